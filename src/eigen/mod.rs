@@ -1,0 +1,392 @@
+//! Stage 3: the `k` smallest generalised eigenpairs `L phi = lambda B phi` (SPEC §3).
+//!
+//! Shift-invert with a real sparse factorisation: with `D = B^{1/2}` (B is diagonal) and a
+//! small shift `s > 0`, the operator `Op = D (L + s B)^{-1} D` is symmetric positive definite,
+//! its largest eigenvalues `theta = 1 / (lambda + s)` are the wanted ones, and its
+//! eigenvectors `y = D phi` are Euclidean-orthonormal exactly when the `phi` are
+//! B-orthonormal. [`lanczos`] finds them; this module maps them back, takes Rayleigh
+//! quotients, measures residuals `||L phi - lambda B phi||_{B^-1}`, and certifies with an
+//! `LDL^T` inertia count of `L - sigma B` ([`factor`]) that no eigenvalue below the largest one
+//! returned was missed. Meshes with at most `dense_below` vertices use a dense solver instead.
+
+pub mod factor;
+pub mod lanczos;
+
+use crate::operators::{csc_matvec, Operators};
+use faer::linalg::matmul::matmul;
+use faer::reborrow::*;
+use faer::{Accum, Mat, MatRef, Par, Side};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of the eigen stage.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EigenParams {
+    /// Number of eigenpairs, zero modes included.
+    pub k: usize,
+    /// Lanczos block size.
+    pub block: usize,
+    /// Lanczos basis size as a multiple of `k`.
+    pub basis_factor: f64,
+    /// Relative convergence tolerance in the shift-inverted spectrum.
+    pub tol: f64,
+    /// Restart cycles before failing.
+    pub max_restarts: usize,
+    /// Shift `s`, as a multiple of `1 / area` (scale-invariant).
+    pub shift: f64,
+    /// Seed of the random start block.
+    pub seed: u64,
+    /// Meshes with at most this many vertices are solved densely.
+    pub dense_below: usize,
+    /// Fail when a relative residual exceeds this.
+    pub max_residual: f64,
+    /// Run the inertia certificate.
+    pub certify: bool,
+}
+
+impl Default for EigenParams {
+    fn default() -> Self {
+        EigenParams {
+            k: 100,
+            block: 10,
+            basis_factor: 2.5,
+            tol: 1e-12,
+            max_restarts: 100,
+            shift: 1e-3,
+            seed: 0,
+            dense_below: 400,
+            max_residual: 1e-8,
+            certify: true,
+        }
+    }
+}
+
+/// The inertia certificate: `count` eigenvalues lie below `sigma`, as many as returned.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Certificate {
+    /// Where eigenvalues were counted (just below the largest returned).
+    pub sigma: f64,
+    /// Negative pivots of `LDL^T(L - sigma B)`.
+    pub count: usize,
+    /// Returned eigenvalues below `sigma`.
+    pub returned: usize,
+    /// Smallest over largest pivot magnitude.
+    pub pivot_ratio: f64,
+}
+
+/// How the pairs were computed, for reports.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SolveStats {
+    /// `"lanczos"` or `"dense"`.
+    pub method: String,
+    /// Shift `s` used.
+    pub shift: f64,
+    /// Lanczos restarts.
+    pub restarts: usize,
+    /// Operator applications (columns).
+    pub applications: usize,
+    /// `max |phi^T B phi - I|`.
+    pub orthogonality_error: f64,
+}
+
+/// `k` eigenpairs of `L phi = lambda B phi`, ascending, B-orthonormal.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Eigenbasis {
+    /// Eigenvalues, ascending.
+    pub eigenvalues: Vec<f64>,
+    /// Vertex count `n`.
+    pub n: usize,
+    /// Eigenvectors, column-major `n x k` (column `i` belongs to `eigenvalues[i]`).
+    pub vectors: Vec<f64>,
+    /// Relative residuals `||L phi - lambda B phi||_{B^-1} / max(lambda, lambda_first_nonzero)`.
+    pub residuals: Vec<f64>,
+    /// Eigenvalues treated as zero (below `1e-8 * lambda_max`): one per component.
+    pub n_zero: usize,
+    /// Inertia certificate (None for dense solves, which are exact by construction).
+    pub certificate: Option<Certificate>,
+    /// Solver statistics.
+    pub stats: SolveStats,
+}
+
+impl Eigenbasis {
+    /// Eigenvectors as an `n x k` matrix view.
+    pub fn vectors(&self) -> MatRef<'_, f64> {
+        MatRef::from_column_major_slice(&self.vectors, self.n, self.eigenvalues.len())
+    }
+    /// Largest relative residual.
+    pub fn max_residual(&self) -> f64 {
+        self.residuals.iter().cloned().fold(0.0, f64::max)
+    }
+}
+
+/// Why eigenpairs could not be computed or certified.
+#[derive(Debug, thiserror::Error)]
+pub enum EigenError {
+    /// Factorisation failed.
+    #[error(transparent)]
+    Factor(#[from] factor::FactorError),
+    /// The Krylov iteration did not converge.
+    #[error(transparent)]
+    Lanczos(#[from] lanczos::LanczosError),
+    /// A residual is above the accepted bound.
+    #[error(
+        "eigenpair {index} (lambda = {lambda:e}) has relative residual {residual:e} > {bound:e}"
+    )]
+    Residual {
+        /// Pair index.
+        index: usize,
+        /// Its eigenvalue.
+        lambda: f64,
+        /// Its residual.
+        residual: f64,
+        /// The bound.
+        bound: f64,
+    },
+    /// The inertia count disagrees with the returned eigenvalues.
+    #[error("inertia certificate failed: {count} eigenvalues below {sigma:e}, but {returned} returned (an eigenvalue was missed)")]
+    Missed {
+        /// Shift counted at.
+        sigma: f64,
+        /// Inertia count.
+        count: usize,
+        /// Returned below sigma.
+        returned: usize,
+    },
+    /// The dense solver failed.
+    #[error("dense eigensolver failed")]
+    Dense,
+    /// Fewer than two vertices.
+    #[error("a mesh with {0} vertices has no spectrum to speak of")]
+    TooSmall(usize),
+}
+
+/// The smallest `k` eigenpairs of `(L, B)`.
+pub fn solve(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, EigenError> {
+    let n = ops.mass.len();
+    if n < 2 {
+        return Err(EigenError::TooSmall(n));
+    }
+    let k = params.k.min(n);
+    let d: Vec<f64> = ops.mass.iter().map(|m| m.sqrt()).collect();
+    let b = params.block.max(1);
+    let basis = ((params.basis_factor * k as f64 / b as f64).ceil() as usize * b).max(k + 2 * b);
+    let nc = ops.n_components;
+    let (y, mut stats, shift) = if n <= params.dense_below || basis + b + nc > n || k <= nc {
+        let (y, _) = dense_smallest(ops, &d, k)?;
+        (
+            y,
+            SolveStats {
+                method: "dense".into(),
+                shift: 0.0,
+                restarts: 0,
+                applications: 0,
+                orthogonality_error: 0.0,
+            },
+            0.0,
+        )
+    } else {
+        let shift = params.shift / ops.area;
+        let analysis = factor::Analysis::new(ops)?;
+        let chol = analysis.cholesky(ops, shift)?;
+        let threads = rayon::current_num_threads().max(1);
+        let chunk = b.div_ceil(threads);
+        let lp = lanczos::LanczosParams {
+            nev: k,
+            block: b,
+            basis,
+            tol: params.tol,
+            max_restarts: params.max_restarts,
+            seed: params.seed,
+            par: Par::rayon(threads),
+        };
+        // The null space is known exactly (one constant per component); lock it so that its
+        // huge shift-inverted eigenvalue 1/s neither dominates rounding nor the iteration.
+        let mut area_c = vec![0.0; nc];
+        for (i, &c) in ops.components.iter().enumerate() {
+            area_c[c as usize] += ops.mass[i];
+        }
+        let mut locked = Mat::<f64>::zeros(n, nc);
+        for (i, &c) in ops.components.iter().enumerate() {
+            locked[(i, c as usize)] = d[i] / area_c[c as usize].sqrt();
+        }
+        let lp = lanczos::LanczosParams { nev: k - nc, ..lp };
+        let out = lanczos::largest(n, &lp, locked.as_ref(), |x, mut out| {
+            for c in 0..x.ncols() {
+                for r in 0..n {
+                    out[(r, c)] = d[r] * x[(r, c)];
+                }
+            }
+            out.rb_mut().par_col_chunks_mut(chunk).for_each(|cols| {
+                let mut buf = chol.scratch(cols.ncols());
+                chol.solve_in_place(cols, &mut buf);
+            });
+            for c in 0..x.ncols() {
+                for r in 0..n {
+                    out[(r, c)] *= d[r];
+                }
+            }
+        })?;
+        let mut y = Mat::<f64>::zeros(n, k);
+        y.as_mut().subcols_mut(0, nc).copy_from(&locked);
+        y.as_mut().subcols_mut(nc, k - nc).copy_from(&out.vectors);
+        (
+            y,
+            SolveStats {
+                method: "lanczos".into(),
+                shift,
+                restarts: out.restarts,
+                applications: out.applications,
+                orthogonality_error: 0.0,
+            },
+            shift,
+        )
+    };
+    let _ = shift;
+    // phi = D^{-1} y; Rayleigh quotients and residuals in the original problem.
+    let mut phi = Mat::<f64>::zeros(n, k);
+    for c in 0..k {
+        for r in 0..n {
+            phi[(r, c)] = y[(r, c)] / d[r];
+        }
+    }
+    let pairs: Vec<(f64, f64)> = (0..k)
+        .into_par_iter()
+        .map(|c| {
+            let x = phi.col_as_slice(c);
+            let mut lx = vec![0.0; n];
+            csc_matvec(&ops.stiffness, x, &mut lx);
+            let bnorm: f64 = x.iter().zip(&ops.mass).map(|(v, m)| v * v * m).sum();
+            let lambda = x.iter().zip(&lx).map(|(a, b)| a * b).sum::<f64>() / bnorm;
+            let res2: f64 = (0..n)
+                .map(|i| {
+                    let r = lx[i] - lambda * ops.mass[i] * x[i];
+                    r * r / ops.mass[i]
+                })
+                .sum();
+            (lambda, res2.sqrt())
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..k).collect();
+    order.sort_by(|&a, &b| pairs[a].0.total_cmp(&pairs[b].0));
+    let eigenvalues: Vec<f64> = order.iter().map(|&i| pairs[i].0).collect();
+    let lambda_max = eigenvalues
+        .last()
+        .copied()
+        .unwrap_or(0.0)
+        .max(f64::MIN_POSITIVE);
+    let zero_tol = 1e-8 * lambda_max;
+    let n_zero = eigenvalues.iter().filter(|&&l| l < zero_tol).count();
+    let first_nonzero = eigenvalues
+        .iter()
+        .copied()
+        .find(|&l| l >= zero_tol)
+        .unwrap_or(lambda_max);
+    let residuals: Vec<f64> = order
+        .iter()
+        .map(|&i| pairs[i].1 / pairs[i].0.abs().max(first_nonzero))
+        .collect();
+    let mut vectors = vec![0.0; n * k];
+    for (c, &i) in order.iter().enumerate() {
+        vectors[c * n..(c + 1) * n].copy_from_slice(phi.col_as_slice(i));
+    }
+    let basis = Eigenbasis {
+        eigenvalues,
+        n,
+        vectors,
+        residuals,
+        n_zero,
+        certificate: None,
+        stats: stats.clone(),
+    };
+    stats.orthogonality_error = b_orthogonality_error(&basis, &ops.mass);
+    let mut basis = Eigenbasis { stats, ..basis };
+    for (i, &r) in basis.residuals.iter().enumerate() {
+        if !(r <= params.max_residual) {
+            return Err(EigenError::Residual {
+                index: i,
+                lambda: basis.eigenvalues[i],
+                residual: r,
+                bound: params.max_residual,
+            });
+        }
+    }
+    if params.certify && basis.stats.method == "lanczos" {
+        basis.certificate = Some(certify(ops, &basis.eigenvalues)?);
+    }
+    Ok(basis)
+}
+
+/// Counts eigenvalues just below the largest returned one and compares with the returned.
+pub fn certify(ops: &Operators, eigenvalues: &[f64]) -> Result<Certificate, EigenError> {
+    let top = *eigenvalues.last().expect("at least one eigenvalue");
+    let sigma = top * (1.0 - 1e-7);
+    let returned = eigenvalues.iter().filter(|&&l| l < sigma).count();
+    let analysis = factor::Analysis::new(ops)?;
+    let (count, pivot_ratio) = analysis.count_below(ops, sigma)?;
+    if count != returned {
+        return Err(EigenError::Missed {
+            sigma,
+            count,
+            returned,
+        });
+    }
+    Ok(Certificate {
+        sigma,
+        count,
+        returned,
+        pivot_ratio,
+    })
+}
+
+/// `max |Phi^T B Phi - I|`.
+fn b_orthogonality_error(basis: &Eigenbasis, mass: &[f64]) -> f64 {
+    let phi = basis.vectors();
+    let (n, k) = (phi.nrows(), phi.ncols());
+    let mut bphi = Mat::<f64>::zeros(n, k);
+    for c in 0..k {
+        for r in 0..n {
+            bphi[(r, c)] = mass[r] * phi[(r, c)];
+        }
+    }
+    let mut g = Mat::<f64>::zeros(k, k);
+    matmul(
+        g.as_mut(),
+        Accum::Replace,
+        phi.transpose(),
+        bphi.as_ref(),
+        1.0,
+        Par::rayon(0),
+    );
+    let mut worst = 0.0f64;
+    for i in 0..k {
+        for j in 0..k {
+            let e = if i == j { 1.0 } else { 0.0 };
+            worst = worst.max((g[(i, j)] - e).abs());
+        }
+    }
+    worst
+}
+
+/// Dense fallback for small meshes: the `k` smallest eigenvectors of `D^-1 L D^-1`.
+fn dense_smallest(
+    ops: &Operators,
+    d: &[f64],
+    k: usize,
+) -> Result<(Mat<f64>, Vec<f64>), EigenError> {
+    let n = d.len();
+    let mut c = Mat::<f64>::zeros(n, n);
+    let l = &ops.stiffness;
+    for j in 0..n {
+        for p in l.indptr().outer_inds_sz(j) {
+            let i = l.indices()[p];
+            c[(i, j)] = l.data()[p] / (d[i] * d[j]);
+        }
+    }
+    let evd = c
+        .self_adjoint_eigen(Side::Lower)
+        .map_err(|_| EigenError::Dense)?;
+    let vals: Vec<f64> = evd.S().column_vector().iter().take(k).copied().collect();
+    let y = evd.U().subcols(0, k).to_owned();
+    Ok((y, vals))
+}

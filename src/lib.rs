@@ -1,0 +1,3 @@
+pub mod eigen;
+pub mod mesh;
+pub mod operators;

@@ -1,0 +1,73 @@
+//! OBJ reader through `tobj`, with groups and materials ignored so that one file is one surface.
+
+use super::{fan, MeshErrorKind, RawMesh};
+use std::io::BufReader;
+
+pub(crate) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
+    // tobj splits a file into models at `o`, `g` and `usemtl` lines and renumbers vertices per
+    // model, which would cut one surface into several components. Those lines carry nothing
+    // geometric, so drop them (and material libraries) before parsing.
+    let mut filtered = Vec::with_capacity(bytes.len());
+    let mut file_vertices = 0usize;
+    for line in bytes.split(|&b| b == b'\n') {
+        let t = line.trim_ascii_start();
+        let keyword = t.split(|b| b.is_ascii_whitespace()).next().unwrap_or(b"");
+        match keyword {
+            b"o" | b"g" | b"usemtl" | b"mtllib" | b"s" => continue,
+            b"v" => file_vertices += 1,
+            _ => {}
+        }
+        filtered.extend_from_slice(line);
+        filtered.push(b'\n');
+    }
+    let opts = tobj::LoadOptions {
+        single_index: false,
+        triangulate: false,
+        ignore_points: true,
+        ignore_lines: true,
+        ..Default::default()
+    };
+    let (models, _) = tobj::load_obj_buf(&mut BufReader::new(&filtered[..]), &opts, |_| {
+        Err(tobj::LoadError::OpenFileFailed)
+    })
+    .map_err(|e| MeshErrorKind::Parse {
+        line: 0,
+        msg: format!("OBJ: {e}"),
+    })?;
+    let mut raw = RawMesh {
+        file_vertices,
+        ..Default::default()
+    };
+    for m in models {
+        let mesh = m.mesh;
+        let base = raw.vertices.len() as u64;
+        if mesh.positions.len() % 3 != 0 {
+            return Err(MeshErrorKind::Parse {
+                line: 0,
+                msg: "OBJ: position array is not a multiple of 3".into(),
+            });
+        }
+        raw.vertices
+            .extend(mesh.positions.chunks_exact(3).map(|p| [p[0], p[1], p[2]]));
+        let idx: Vec<u64> = mesh.indices.iter().map(|&i| base + i as u64).collect();
+        if mesh.face_arities.is_empty() {
+            raw.polygons += idx.len() / 3;
+            for t in idx.chunks_exact(3) {
+                raw.faces.push([t[0], t[1], t[2]]);
+            }
+        } else {
+            let mut at = 0usize;
+            for &a in &mesh.face_arities {
+                let a = a as usize;
+                let poly = idx.get(at..at + a).ok_or_else(|| MeshErrorKind::Parse {
+                    line: 0,
+                    msg: "OBJ: face arities exceed the index list".into(),
+                })?;
+                raw.polygons += 1;
+                fan(poly, &mut raw.faces);
+                at += a;
+            }
+        }
+    }
+    Ok(raw)
+}

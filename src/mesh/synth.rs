@@ -1,0 +1,283 @@
+//! Synthetic meshes with known geometry (icosphere, torus, strips) and the rigid, scaling and
+//! reordering transforms the invariance tests, benchmarks and the demo apply to them.
+
+use super::Mesh;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::HashMap;
+use std::f64::consts::PI;
+
+/// Unit icosphere: an icosahedron subdivided `subdivisions` times, projected on the sphere
+/// (`10 * 4^s + 2` vertices: 642, 2562, 10242, 40962, 163842).
+pub fn icosphere(subdivisions: u32) -> Mesh {
+    let t = (1.0 + 5f64.sqrt()) / 2.0;
+    let mut v: Vec<[f64; 3]> = vec![
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
+    ];
+    let mut f: Vec<[u32; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    let unit = |p: [f64; 3]| {
+        let n = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        [p[0] / n, p[1] / n, p[2] / n]
+    };
+    for p in &mut v {
+        *p = unit(*p);
+    }
+    for _ in 0..subdivisions {
+        let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut nf = Vec::with_capacity(f.len() * 4);
+        let mut midpoint = |a: u32, b: u32, v: &mut Vec<[f64; 3]>| {
+            let key = (a.min(b), a.max(b));
+            *mid.entry(key).or_insert_with(|| {
+                let (pa, pb) = (v[a as usize], v[b as usize]);
+                v.push(unit([
+                    (pa[0] + pb[0]) / 2.0,
+                    (pa[1] + pb[1]) / 2.0,
+                    (pa[2] + pb[2]) / 2.0,
+                ]));
+                (v.len() - 1) as u32
+            })
+        };
+        for &[a, b, c] in &f {
+            let ab = midpoint(a, b, &mut v);
+            let bc = midpoint(b, c, &mut v);
+            let ca = midpoint(c, a, &mut v);
+            nf.extend_from_slice(&[[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        f = nf;
+    }
+    Mesh {
+        vertices: v,
+        faces: f,
+    }
+}
+
+/// Torus with major radius `big_r`, minor radius `r`, `nu` segments around the axis and `nv`
+/// around the tube.
+pub fn torus(big_r: f64, r: f64, nu: usize, nv: usize) -> Mesh {
+    let mut vertices = Vec::with_capacity(nu * nv);
+    for i in 0..nu {
+        let u = 2.0 * PI * i as f64 / nu as f64;
+        for j in 0..nv {
+            let w = 2.0 * PI * j as f64 / nv as f64;
+            let rr = big_r + r * w.cos();
+            vertices.push([rr * u.cos(), rr * u.sin(), r * w.sin()]);
+        }
+    }
+    let id = |i: usize, j: usize| ((i % nu) * nv + (j % nv)) as u32;
+    let mut faces = Vec::with_capacity(2 * nu * nv);
+    for i in 0..nu {
+        for j in 0..nv {
+            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    Mesh { vertices, faces }
+}
+
+/// Flat rectangular strip `[0, length] x [0, width]` in the plane z = 0, `nu x nv` quads, each
+/// split along alternating diagonals.
+pub fn strip(length: f64, width: f64, nu: usize, nv: usize) -> Mesh {
+    let mut vertices = Vec::with_capacity((nu + 1) * (nv + 1));
+    for i in 0..=nu {
+        for j in 0..=nv {
+            vertices.push([
+                length * i as f64 / nu as f64,
+                width * j as f64 / nv as f64,
+                0.0,
+            ]);
+        }
+    }
+    let id = |i: usize, j: usize| (i * (nv + 1) + j) as u32;
+    let mut faces = Vec::with_capacity(2 * nu * nv);
+    for i in 0..nu {
+        for j in 0..nv {
+            if (i + j) % 2 == 0 {
+                faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            } else {
+                faces.push([id(i, j), id(i + 1, j), id(i, j + 1)]);
+                faces.push([id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+    }
+    Mesh { vertices, faces }
+}
+
+/// Bends a strip lying in z = 0 along x into a circular arc of total angle `angle` (radians):
+/// an isometry of the surface, so intrinsic quantities do not change.
+pub fn bend_x(mesh: &Mesh, angle: f64) -> Mesh {
+    let (lo, hi) = mesh
+        .vertices
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v[0]), b.max(v[0])));
+    let radius = (hi - lo) / angle;
+    let vertices = mesh
+        .vertices
+        .iter()
+        .map(|v| {
+            let th = (v[0] - lo) / radius;
+            [
+                lo + radius * th.sin(),
+                v[1],
+                radius * (1.0 - th.cos()) + v[2],
+            ]
+        })
+        .collect();
+    Mesh {
+        vertices,
+        faces: mesh.faces.clone(),
+    }
+}
+
+/// Rotation matrix for `angle` radians about `axis`.
+pub fn rotation(axis: [f64; 3], angle: f64) -> [[f64; 3]; 3] {
+    let n = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
+    let [x, y, z] = axis.map(|a| a / n);
+    let (s, c) = angle.sin_cos();
+    let t = 1.0 - c;
+    [
+        [t * x * x + c, t * x * y - s * z, t * x * z + s * y],
+        [t * x * y + s * z, t * y * y + c, t * y * z - s * x],
+        [t * x * z - s * y, t * y * z + s * x, t * z * z + c],
+    ]
+}
+
+/// Applies `p -> scale * R p + t` to every vertex.
+pub fn transform(mesh: &Mesh, r: [[f64; 3]; 3], scale: f64, t: [f64; 3]) -> Mesh {
+    let vertices = mesh
+        .vertices
+        .iter()
+        .map(|p| {
+            let mut q = [0.0; 3];
+            for i in 0..3 {
+                q[i] = scale * (r[i][0] * p[0] + r[i][1] * p[1] + r[i][2] * p[2]) + t[i];
+            }
+            q
+        })
+        .collect();
+    Mesh {
+        vertices,
+        faces: mesh.faces.clone(),
+    }
+}
+
+/// Randomly renumbers vertices and reorders faces (and rotates each face's corners).
+pub fn permute(mesh: &Mesh, seed: u64) -> Mesh {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n = mesh.vertices.len();
+    let mut perm: Vec<u32> = (0..n as u32).collect();
+    perm.shuffle(&mut rng);
+    let mut vertices = vec![[0.0; 3]; n];
+    for (old, &new) in perm.iter().enumerate() {
+        vertices[new as usize] = mesh.vertices[old];
+    }
+    let mut faces: Vec<[u32; 3]> = mesh
+        .faces
+        .iter()
+        .map(|f| {
+            let g = f.map(|i| perm[i as usize]);
+            let k = rng.gen_range(0..3);
+            [g[k], g[(k + 1) % 3], g[(k + 2) % 3]]
+        })
+        .collect();
+    faces.shuffle(&mut rng);
+    Mesh { vertices, faces }
+}
+
+/// Moves every vertex by a uniform random offset in `[-amplitude, amplitude]^3`.
+pub fn jitter(mesh: &Mesh, amplitude: f64, seed: u64) -> Mesh {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let vertices = mesh
+        .vertices
+        .iter()
+        .map(|p| p.map(|c| c + amplitude * (2.0 * rng.gen::<f64>() - 1.0)))
+        .collect();
+    Mesh {
+        vertices,
+        faces: mesh.faces.clone(),
+    }
+}
+
+/// Concatenates meshes into one (several components).
+pub fn union(meshes: &[Mesh]) -> Mesh {
+    let mut out = Mesh {
+        vertices: Vec::new(),
+        faces: Vec::new(),
+    };
+    for m in meshes {
+        let base = out.vertices.len() as u32;
+        out.vertices.extend_from_slice(&m.vertices);
+        out.faces
+            .extend(m.faces.iter().map(|f| f.map(|i| i + base)));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn icosphere_counts_and_area() {
+        let m = icosphere(3);
+        assert_eq!(m.vertices.len(), 642);
+        assert_eq!(m.faces.len(), 1280);
+        assert!((m.area() - 4.0 * PI).abs() / (4.0 * PI) < 0.01);
+        assert_eq!(m.edge_counts(), (0, 0));
+    }
+
+    #[test]
+    fn bending_a_strip_keeps_edge_lengths() {
+        let s = strip(4.0, 1.0, 40, 10);
+        let b = bend_x(&s, 2.0);
+        for f in &s.faces {
+            for k in 0..3 {
+                let (i, j) = (f[k] as usize, f[(k + 1) % 3] as usize);
+                let l0 = crate::mesh::norm(crate::mesh::sub(s.vertices[i], s.vertices[j]));
+                let l1 = crate::mesh::norm(crate::mesh::sub(b.vertices[i], b.vertices[j]));
+                // Chords of an arc are slightly shorter than the arc: relative 1e-3 here.
+                assert!((l0 - l1).abs() / l0 < 1e-3);
+            }
+        }
+    }
+
+    #[test]
+    fn torus_is_closed() {
+        let t = torus(2.0, 0.5, 30, 12);
+        assert_eq!(t.edge_counts(), (0, 0));
+        assert_eq!(t.components().1, 1);
+    }
+}

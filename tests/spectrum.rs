@@ -1,0 +1,63 @@
+//! Eigen stage against analytic spectra: the unit sphere's `l(l+1)` with multiplicity `2l+1`,
+//! two disjoint spheres' double zero, and the certificate's count against the returned values.
+
+use wdd::eigen::{self, EigenParams};
+use wdd::mesh::synth;
+use wdd::operators::{self, OperatorParams};
+
+#[test]
+fn unit_sphere_spectrum_is_l_l_plus_1() {
+    let mesh = synth::icosphere(5); // 10242 vertices
+    assert!(mesh.n_vertices() >= 10_000);
+    let ops = operators::build(&mesh, &OperatorParams::default()).unwrap();
+    assert!((ops.mass.iter().sum::<f64>() - mesh.area()).abs() < 1e-12 * mesh.area());
+    let basis = eigen::solve(&ops, &EigenParams::default()).unwrap();
+    let ev = &basis.eigenvalues;
+    assert_eq!(ev.len(), 100);
+    assert!(ev[0].abs() < 1e-8, "lambda_0 = {}", ev[0]);
+    assert_eq!(basis.n_zero, 1);
+    // l = 1..4: 3 + 5 + 7 + 9 = 24 eigenvalues after the zero mode.
+    let mut i = 1;
+    for l in 1..=4usize {
+        let exact = (l * (l + 1)) as f64;
+        for _ in 0..(2 * l + 1) {
+            let rel = (ev[i] - exact).abs() / exact;
+            assert!(rel < 5e-3, "lambda_{i} = {} vs {exact} (rel {rel})", ev[i]);
+            i += 1;
+        }
+    }
+    // The next eigenvalue belongs to l = 5 (30), so multiplicities are exactly 2l+1.
+    assert!(
+        (ev[25] - 30.0).abs() / 30.0 < 1e-2,
+        "lambda_25 = {}",
+        ev[25]
+    );
+    assert!(basis.stats.orthogonality_error < 1e-8, "{:?}", basis.stats);
+    assert!(basis.max_residual() < 1e-8, "{}", basis.max_residual());
+    let cert = basis.certificate.as_ref().unwrap();
+    assert_eq!(cert.count, cert.returned);
+    eprintln!("{:?} {:?}", basis.stats, cert);
+}
+
+#[test]
+fn two_disjoint_spheres_give_two_zero_modes() {
+    let a = synth::icosphere(3);
+    let b = synth::transform(
+        &synth::icosphere(3),
+        synth::rotation([0.0, 0.0, 1.0], 0.0),
+        0.7,
+        [5.0, 0.0, 0.0],
+    );
+    let mesh = synth::union(&[a, b]);
+    let ops = operators::build(&mesh, &OperatorParams::default()).unwrap();
+    let basis = eigen::solve(
+        &ops,
+        &EigenParams {
+            k: 40,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(basis.n_zero, 2, "{:?}", &basis.eigenvalues[..4]);
+    assert!(basis.eigenvalues[2] > 1.0);
+}
