@@ -1,3 +1,45 @@
+//! # wdd — spectral distance distribution curves for non-rigid shape similarity
+//!
+//! wdd implements the method of *"3D non-rigid shape similarity measure based on Fréchet
+//! distance between spectral distance distribution curve"*, with every choice the paper leaves
+//! open pinned down by the project's SPEC. Data flows one way, one module per stage:
+//!
+//! ```text
+//! mesh::load ─▶ operators::build ─▶ eigen::solve ─▶ embed::embed ─▶ histogram::histogram ─▶ curve::curve
+//!   Mesh          Operators (L, B)    Eigenbasis       Embedding        PairHistogram           Curve
+//! ```
+//!
+//! 1. [`mesh`]: OBJ/OFF/PLY into a validated triangle mesh and a clean-up report.
+//! 2. [`operators`]: the PSD cotangent stiffness `L` and lumped mass `B`.
+//! 3. [`eigen`]: the `k` smallest pairs of `L phi = lambda B phi` by certified shift-invert
+//!    block Lanczos over a sparse Cholesky factor.
+//! 4. [`embed`]: a spectral filter (wave, commute, biharmonic, heat) and the embedding whose
+//!    Euclidean distances are the spectral distances.
+//! 5. [`histogram`]: all `N(N-1)/2` pair distances binned in tiles (or a DKW-bounded sample).
+//! 6. [`curve`]: the 100-point CDF curve `wdd(M)` and the distances between curves (Fréchet).
+//!
+//! Every stage is a pure function of its input and a parameter struct with a `Default` that
+//! matches the SPEC; [`config::Config`] gathers them (`pipeline.toml`), [`pipeline`] runs them in
+//! order, and [`record`] writes the curve files downstream tools read.
+//!
+//! ```no_run
+//! let (mesh, _report) = wdd::mesh::load("cat.off".as_ref())?;
+//! let curve = wdd::pipeline::wdd_curve(&mesh)?;
+//! # let other = curve.clone();
+//! let d = wdd::curve::distance(&curve, &other, wdd::curve::DistanceKind::Frechet, Default::default());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+// Index loops mirror the math (rows, columns, corners); negated comparisons are NaN-aware on
+// purpose (`!(x > 0.0)` is true for NaN).
+#![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
+
+pub mod config;
+pub mod curve;
 pub mod eigen;
+pub mod embed;
+pub mod histogram;
 pub mod mesh;
 pub mod operators;
+pub mod pipeline;
+pub mod record;

@@ -246,11 +246,21 @@ mod tests {
                 [0.0, 1.0, 0.0],
                 [0.5, 0.0, 0.0],
             ],
-            // The second triangle is collinear.
-            faces: vec![[0, 1, 2], [0, 3, 1]],
+            // Vertex 3 sits on edge (0, 1): the last triangle is collinear.
+            faces: vec![[0, 3, 2], [3, 1, 2], [0, 3, 1]],
         };
         let ops = build(&m, &OperatorParams::default()).unwrap();
-        assert_eq!(ops.degenerate_triangles, 0 + 1);
+        assert_eq!(ops.degenerate_triangles, 1);
         assert!(ops.stiffness.data().iter().all(|v| v.is_finite()));
+        assert!((ops.area - 0.5).abs() < 1e-15);
+        // A vertex that only degenerate triangles touch has no mass: a clear error.
+        let lone = Mesh {
+            vertices: m.vertices.clone(),
+            faces: vec![[0, 1, 2], [0, 3, 1]],
+        };
+        assert!(matches!(
+            build(&lone, &OperatorParams::default()),
+            Err(OperatorError::ZeroMass { count: 1, first: 3 })
+        ));
     }
 }

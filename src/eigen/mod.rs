@@ -15,7 +15,7 @@ pub mod lanczos;
 use crate::operators::{csc_matvec, Operators};
 use faer::linalg::matmul::matmul;
 use faer::reborrow::*;
-use faer::{Accum, Mat, MatRef, Par, Side};
+use faer::{Accum, Mat, MatMut, MatRef, Par, Side};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -211,7 +211,7 @@ pub fn solve(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, EigenE
             locked[(i, c as usize)] = d[i] / area_c[c as usize].sqrt();
         }
         let lp = lanczos::LanczosParams { nev: k - nc, ..lp };
-        let out = lanczos::largest(n, &lp, locked.as_ref(), |x, mut out| {
+        let op = |x: MatRef<'_, f64>, mut out: MatMut<'_, f64>| {
             for c in 0..x.ncols() {
                 for r in 0..n {
                     out[(r, c)] = d[r] * x[(r, c)];
@@ -226,7 +226,13 @@ pub fn solve(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, EigenE
                     out[(r, c)] *= d[r];
                 }
             }
-        })?;
+        };
+        let out = lanczos::largest(n, &lp, locked.as_ref(), op)?;
+        let refined = refine(ops, &d, locked.as_ref(), out.vectors.as_ref(), op);
+        let out = lanczos::LanczosOutput {
+            vectors: refined,
+            ..out
+        };
         let mut y = Mat::<f64>::zeros(n, k);
         y.as_mut().subcols_mut(0, nc).copy_from(&locked);
         y.as_mut().subcols_mut(nc, k - nc).copy_from(&out.vectors);
@@ -337,6 +343,90 @@ pub fn certify(ops: &Operators, eigenvalues: &[f64]) -> Result<Certificate, Eige
         returned,
         pivot_ratio,
     })
+}
+
+/// One more application of the shift-inverted operator, then Rayleigh–Ritz for
+/// `C = D^-1 L D^-1` in the span of `Op Y`. Each application damps the part of a Ritz vector
+/// along eigenvalue `lambda_j` by `(lambda + s) / (lambda_j + s)`, which is what the residual
+/// of the original problem weighs most (`||r|| ~ lambda_j |c_j|`), so this polishes the
+/// residuals of `L phi = lambda B phi` by orders of magnitude for a tenth of the solve's cost.
+fn refine<F>(
+    ops: &Operators,
+    d: &[f64],
+    locked: MatRef<'_, f64>,
+    y: MatRef<'_, f64>,
+    op: F,
+) -> Mat<f64>
+where
+    F: Fn(MatRef<'_, f64>, MatMut<'_, f64>),
+{
+    let (n, m) = (y.nrows(), y.ncols());
+    let mut z = Mat::<f64>::zeros(n, m);
+    op(y, z.as_mut());
+    for _ in 0..2 {
+        let mut c = Mat::<f64>::zeros(locked.ncols(), m);
+        matmul(
+            c.as_mut(),
+            Accum::Replace,
+            locked.transpose(),
+            z.as_ref(),
+            1.0,
+            Par::rayon(0),
+        );
+        matmul(
+            z.as_mut(),
+            Accum::Add,
+            locked,
+            c.as_ref(),
+            -1.0,
+            Par::rayon(0),
+        );
+    }
+    let q = z.qr().compute_thin_Q();
+    let mut cq = Mat::<f64>::zeros(n, m);
+    cq.as_mut()
+        .par_col_chunks_mut(1)
+        .enumerate()
+        .for_each(|(c, mut col)| {
+            let t: Vec<f64> = (0..n).map(|r| q[(r, c)] / d[r]).collect();
+            let mut lt = vec![0.0; n];
+            csc_matvec(&ops.stiffness, &t, &mut lt);
+            for r in 0..n {
+                col[(r, 0)] = lt[r] / d[r];
+            }
+        });
+    let mut g = Mat::<f64>::zeros(m, m);
+    matmul(
+        g.as_mut(),
+        Accum::Replace,
+        q.transpose(),
+        cq.as_ref(),
+        1.0,
+        Par::rayon(0),
+    );
+    for r in 0..m {
+        for c in 0..r {
+            let s = 0.5 * (g[(r, c)] + g[(c, r)]);
+            g[(r, c)] = s;
+            g[(c, r)] = s;
+        }
+    }
+    match g.self_adjoint_eigen(Side::Lower) {
+        Ok(evd) => {
+            let mut out = Mat::<f64>::zeros(n, m);
+            matmul(
+                out.as_mut(),
+                Accum::Replace,
+                q.as_ref(),
+                evd.U(),
+                1.0,
+                Par::rayon(0),
+            );
+            out
+        }
+        // Keep the Lanczos vectors if the small dense problem fails (it does not in practice).
+        Err(_) => y.to_owned(),
+    }
 }
 
 /// `max |Phi^T B Phi - I|`.

@@ -143,8 +143,7 @@ pub enum MeshErrorKind {
 pub struct MeshError {
     /// The file.
     pub path: PathBuf,
-    /// The reason.
-    #[source]
+    /// The reason (part of the message, so not repeated as a source).
     pub kind: MeshErrorKind,
 }
 

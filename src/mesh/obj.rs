@@ -25,7 +25,6 @@ pub(crate) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
         triangulate: false,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     let (models, _) = tobj::load_obj_buf(&mut BufReader::new(&filtered[..]), &opts, |_| {
         Err(tobj::LoadError::OpenFileFailed)

@@ -139,6 +139,9 @@ pub fn strip(length: f64, width: f64, nu: usize, nv: usize) -> Mesh {
 /// Bends a strip lying in z = 0 along x into a circular arc of total angle `angle` (radians):
 /// an isometry of the surface, so intrinsic quantities do not change.
 pub fn bend_x(mesh: &Mesh, angle: f64) -> Mesh {
+    if angle.abs() < 1e-12 {
+        return mesh.clone();
+    }
     let (lo, hi) = mesh
         .vertices
         .iter()
@@ -160,6 +163,45 @@ pub fn bend_x(mesh: &Mesh, angle: f64) -> Mesh {
         vertices,
         faces: mesh.faces.clone(),
     }
+}
+
+/// Open tube of `length` and `radius` around a centreline bent into an arc of total angle
+/// `bend` (0 = straight), `nu` rings of `nv` vertices. Bending is near-isometric for
+/// `radius` much smaller than the bend radius.
+pub fn tube(length: f64, radius: f64, nu: usize, nv: usize, bend: f64) -> Mesh {
+    let mut vertices = Vec::with_capacity((nu + 1) * nv);
+    for i in 0..=nu {
+        let s = length * i as f64 / nu as f64;
+        // Centre and in-plane normal of the centreline at arc length s.
+        let (c, nrm) = if bend.abs() < 1e-12 {
+            ([s, 0.0, 0.0], [0.0, 0.0, 1.0])
+        } else {
+            let big_r = length / bend;
+            let th = s / big_r;
+            (
+                [big_r * th.sin(), 0.0, big_r * (1.0 - th.cos())],
+                [-th.sin(), 0.0, th.cos()],
+            )
+        };
+        for j in 0..nv {
+            let w = 2.0 * PI * j as f64 / nv as f64;
+            let (cw, sw) = (w.cos(), w.sin());
+            vertices.push([
+                c[0] + radius * cw * nrm[0],
+                c[1] + radius * sw,
+                c[2] + radius * cw * nrm[2],
+            ]);
+        }
+    }
+    let id = |i: usize, j: usize| (i * nv + (j % nv)) as u32;
+    let mut faces = Vec::with_capacity(2 * nu * nv);
+    for i in 0..nu {
+        for j in 0..nv {
+            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    Mesh { vertices, faces }
 }
 
 /// Rotation matrix for `angle` radians about `axis`.

@@ -1,0 +1,201 @@
+//! The command line: argument parsing, the stage flags shared by every subcommand, logging, and
+//! the one place where errors become messages and exit codes. One file per subcommand.
+
+mod compare;
+mod curve;
+mod demo;
+mod spectrum;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+use wdd::config::Config;
+use wdd::curve::{Axis, DistanceKind};
+use wdd::embed::{EnergySelection, FilterKind};
+use wdd::histogram::PairMode;
+use wdd::operators::MassKind;
+
+/// Spectral distance distribution curves (wdd) and their Fréchet distances.
+#[derive(Parser, Debug)]
+#[command(name = "wdd", version, about, propagate_version = true)]
+pub struct Cli {
+    /// More log output on stderr (-v info, -vv debug); WDD_LOG overrides.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// The distribution curve of one mesh (JSON on stdout, or --out FILE.json|FILE.csv).
+    Curve(curve::CurveArgs),
+    /// The distance between two meshes or curve files (a bare number on the last line).
+    Compare(compare::CompareArgs),
+    /// The smallest generalised eigenvalues of a mesh's Laplacian.
+    Spectrum(spectrum::SpectrumArgs),
+    /// Builds a small synthetic collection and compares its shapes (no input needed).
+    Demo(demo::DemoArgs),
+}
+
+/// Flags that override `pipeline.toml` for the stages.
+#[derive(Args, Debug, Clone, Default)]
+pub struct StageArgs {
+    /// Parameter file (default: every parameter at its default).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Spectral filter: wave, commute, biharmonic, heat.
+    #[arg(long)]
+    pub filter: Option<FilterKind>,
+    /// Eigenpairs, zero modes included.
+    #[arg(long)]
+    pub k: Option<usize>,
+    /// Histogram bins (the curve has bins + 1 points).
+    #[arg(long)]
+    pub bins: Option<usize>,
+    /// Curve x-axis: zscore (the paper) or unit.
+    #[arg(long)]
+    pub axis: Option<Axis>,
+    /// Mass matrix: barycentric or voronoi.
+    #[arg(long, value_parser = parse_mass)]
+    pub mass: Option<MassKind>,
+    /// Wave filter: one energy, by index in 0..n_energies.
+    #[arg(long, conflicts_with = "band")]
+    pub energy: Option<usize>,
+    /// Wave filter: a band of energies FROM:TO (inclusive indices).
+    #[arg(long, value_parser = parse_band)]
+    pub band: Option<(usize, usize)>,
+    /// Wave filter: sigma factor (sigma = factor * log-span / E).
+    #[arg(long)]
+    pub sigma_factor: Option<f64>,
+    /// Heat filter: diffusion times, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    pub heat_times: Option<Vec<f64>>,
+    /// Sample pairs instead of visiting all (DKW bound from --eps and --alpha).
+    #[arg(long)]
+    pub sampled: bool,
+    /// Sampled mode: CDF error bound.
+    #[arg(long, default_value_t = 1e-3)]
+    pub eps: f64,
+    /// Sampled mode: probability the bound fails.
+    #[arg(long, default_value_t = 1e-3)]
+    pub alpha: f64,
+    /// Sampled mode: seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+fn parse_mass(s: &str) -> Result<MassKind, String> {
+    match s {
+        "barycentric" => Ok(MassKind::Barycentric),
+        "voronoi" => Ok(MassKind::Voronoi),
+        _ => Err(format!("unknown mass {s:?} (barycentric, voronoi)")),
+    }
+}
+
+fn parse_band(s: &str) -> Result<(usize, usize), String> {
+    let (a, b) = s.split_once(':').ok_or("expected FROM:TO")?;
+    Ok((
+        a.trim().parse().map_err(|_| format!("bad FROM in {s:?}"))?,
+        b.trim().parse().map_err(|_| format!("bad TO in {s:?}"))?,
+    ))
+}
+
+impl StageArgs {
+    /// The configuration: the file (or defaults), then these flags, validated.
+    pub fn config(&self) -> Result<Config> {
+        let mut cfg = match &self.config {
+            Some(p) => Config::load(p)?,
+            None => Config::default(),
+        };
+        if let Some(f) = self.filter {
+            cfg.embedding.filter = f;
+        }
+        if let Some(k) = self.k {
+            cfg.eigen.k = k;
+        }
+        if let Some(b) = self.bins {
+            cfg.histogram.bins = b;
+        }
+        if let Some(a) = self.axis {
+            cfg.curve.axis = a;
+        }
+        if let Some(m) = self.mass {
+            cfg.operators.mass = m;
+        }
+        if let Some(index) = self.energy {
+            cfg.embedding.wave.selection = EnergySelection::Single { index };
+        }
+        if let Some((from, to)) = self.band {
+            cfg.embedding.wave.selection = EnergySelection::Band { from, to };
+        }
+        if let Some(s) = self.sigma_factor {
+            cfg.embedding.wave.sigma_factor = s;
+        }
+        if let Some(t) = &self.heat_times {
+            cfg.embedding.heat.times = t.clone();
+        }
+        if self.sampled {
+            cfg.histogram.pairs = PairMode::Sampled {
+                eps: self.eps,
+                alpha: self.alpha,
+                seed: self.seed,
+            };
+        }
+        cfg.validate().context("invalid parameters")?;
+        Ok(cfg)
+    }
+}
+
+fn init_logging(verbose: u8) {
+    use tracing_subscriber::EnvFilter;
+    let default = match verbose {
+        0 => "warn",
+        1 => "info",
+        _ => "debug",
+    };
+    let filter = EnvFilter::try_from_env("WDD_LOG").unwrap_or_else(|_| EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+/// Parses the command line and runs it; the exit code and one error line are decided here.
+pub fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.verbose);
+    if let Some(t) = cli.threads {
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build_global();
+    }
+    let result = match cli.command {
+        Command::Curve(a) => curve::run(a),
+        Command::Compare(a) => compare::run(a),
+        Command::Spectrum(a) => spectrum::run(a),
+        Command::Demo(a) => demo::run(a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("wdd: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+impl std::str::FromStr for DistanceArg {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        s.parse::<DistanceKind>().map(DistanceArg)
+    }
+}
+
+/// A curve distance given on the command line.
+#[derive(Clone, Copy, Debug)]
+pub struct DistanceArg(pub DistanceKind);

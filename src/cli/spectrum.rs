@@ -1,0 +1,57 @@
+//! `wdd spectrum MESH`: eigenvalues, residuals and the certificate, for checking a mesh.
+
+use super::StageArgs;
+use anyhow::{Context, Result};
+use clap::Args;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use wdd::pipeline::{self, Timings};
+
+#[derive(Args, Debug)]
+pub struct SpectrumArgs {
+    /// Mesh file (.obj, .off, .ply).
+    pub mesh: PathBuf,
+    /// One JSON object instead of one eigenvalue per line.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub stages: StageArgs,
+}
+
+pub fn run(a: SpectrumArgs) -> Result<ExitCode> {
+    let cfg = a.stages.config()?;
+    let mut t = Timings::default();
+    let (mesh, report) = pipeline::load(&a.mesh, &mut t)?;
+    let (ops, basis) =
+        pipeline::spectrum(&mesh, &cfg, &mut t).with_context(|| a.mesh.display().to_string())?;
+    if a.json {
+        let out = serde_json::json!({
+            "path": a.mesh.display().to_string(),
+            "n_vertices": mesh.n_vertices(),
+            "n_faces": mesh.faces.len(),
+            "area": ops.area,
+            "mesh_report": report,
+            "eigenvalues": basis.eigenvalues,
+            "n_zero": basis.n_zero,
+            "residuals": basis.residuals,
+            "max_residual": basis.max_residual(),
+            "certificate": basis.certificate,
+            "solver": basis.stats,
+            "timings": t,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        for l in &basis.eigenvalues {
+            println!("{l:.12e}");
+        }
+        eprintln!(
+            "{} vertices, {} eigenvalues ({} zero), max relative residual {:.2e}, {:.2}s",
+            mesh.n_vertices(),
+            basis.eigenvalues.len(),
+            basis.n_zero,
+            basis.max_residual(),
+            t.operators + t.eigen
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,245 @@
+//! `pipeline.toml` and the stages' parameter structs: one [`Config`] holds every parameter,
+//! each section is the `Default`-carrying parameter struct of one stage, unknown keys are
+//! errors, and [`Config::validate`] rejects out-of-range values naming the key.
+
+use crate::curve::{Axis, DistanceKind, GroundMetric};
+use crate::eigen::EigenParams;
+use crate::embed::{EnergySelection, FilterKind, FilterParams};
+use crate::histogram::{HistogramParams, PairMode};
+use crate::operators::OperatorParams;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Parameters of the curve stage and of curve comparison.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CurveParams {
+    /// The curve's x-axis.
+    pub axis: Axis,
+    /// Default distance between curves.
+    pub distance: DistanceKind,
+    /// Ground metric of Fréchet and Hausdorff.
+    pub ground: GroundMetric,
+}
+
+/// Every parameter of the pipeline (the sections of `pipeline.toml`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Stage 2.
+    pub operators: OperatorParams,
+    /// Stage 3.
+    pub eigen: EigenParams,
+    /// Stage 4.
+    pub embedding: FilterParams,
+    /// Stage 5.
+    pub histogram: HistogramParams,
+    /// Stage 6.
+    pub curve: CurveParams,
+}
+
+/// A bad configuration: the key and what is wrong with it.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// TOML syntax, an unknown key or a wrongly typed value.
+    #[error("{path}: {msg}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// The TOML parser's message (it names the key).
+        msg: String,
+    },
+    /// A value out of its range.
+    #[error("invalid value for `{key}`: {msg}")]
+    Range {
+        /// Dotted key.
+        key: &'static str,
+        /// What is wrong.
+        msg: String,
+    },
+}
+
+fn range(key: &'static str, ok: bool, msg: impl Into<String>) -> Result<(), ConfigError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ConfigError::Range {
+            key,
+            msg: msg.into(),
+        })
+    }
+}
+
+impl Config {
+    /// Reads and validates a TOML file.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates TOML text (`origin` names it in errors).
+    pub fn from_toml(text: &str, origin: &str) -> Result<Config, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: origin.to_string(),
+            msg: e.to_string(),
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks every value's range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let o = &self.operators;
+        range(
+            "operators.degenerate_rel_area",
+            o.degenerate_rel_area >= 0.0 && o.degenerate_rel_area < 1.0,
+            "must be in [0, 1)",
+        )?;
+        let e = &self.eigen;
+        range("eigen.k", e.k >= 2, "must be at least 2")?;
+        range(
+            "eigen.block",
+            (1..=64).contains(&e.block),
+            "must be in 1..=64",
+        )?;
+        range(
+            "eigen.basis_factor",
+            e.basis_factor >= 1.5 && e.basis_factor <= 10.0,
+            "must be in [1.5, 10]",
+        )?;
+        range(
+            "eigen.tol",
+            e.tol > 0.0 && e.tol < 1e-4,
+            "must be in (0, 1e-4)",
+        )?;
+        range(
+            "eigen.shift",
+            e.shift > 0.0 && e.shift.is_finite(),
+            "must be positive",
+        )?;
+        range(
+            "eigen.max_residual",
+            e.max_residual > 0.0,
+            "must be positive",
+        )?;
+        let f = &self.embedding;
+        range(
+            "embedding.wave.n_energies",
+            f.wave.n_energies >= 1,
+            "must be at least 1",
+        )?;
+        range(
+            "embedding.wave.sigma_factor",
+            f.wave.sigma_factor > 0.0 && f.wave.sigma_factor.is_finite(),
+            "must be positive",
+        )?;
+        match f.wave.selection {
+            EnergySelection::All => {}
+            EnergySelection::Single { index } => range(
+                "embedding.wave.selection.index",
+                index < f.wave.n_energies,
+                format!("must be below n_energies = {}", f.wave.n_energies),
+            )?,
+            EnergySelection::Band { from, to } => range(
+                "embedding.wave.selection",
+                from <= to && to < f.wave.n_energies,
+                format!("band {from}..={to} must lie in 0..{}", f.wave.n_energies),
+            )?,
+        }
+        range(
+            "embedding.heat.times",
+            f.heat.times.iter().all(|t| *t > 0.0 && t.is_finite()),
+            "times must be positive",
+        )?;
+        range(
+            "embedding.heat.n_times",
+            f.heat.n_times >= 1,
+            "must be at least 1",
+        )?;
+        let h = &self.histogram;
+        range(
+            "histogram.bins",
+            (1..=100_000).contains(&h.bins),
+            "must be in 1..=100000",
+        )?;
+        range(
+            "histogram.tile",
+            (16..=8192).contains(&h.tile),
+            "must be in 16..=8192",
+        )?;
+        if let PairMode::Sampled { eps, alpha, .. } = h.pairs {
+            range(
+                "histogram.pairs.eps",
+                eps > 0.0 && eps < 1.0,
+                "must be in (0, 1)",
+            )?;
+            range(
+                "histogram.pairs.alpha",
+                alpha > 0.0 && alpha < 1.0,
+                "must be in (0, 1)",
+            )?;
+        }
+        let g = &self.curve.ground;
+        range(
+            "curve.ground",
+            g.wx >= 0.0 && g.wf >= 0.0 && (g.wx + g.wf) > 0.0,
+            "weights must be non-negative and not both zero",
+        )?;
+        Ok(())
+    }
+
+    /// The name of the filter in use.
+    pub fn filter(&self) -> FilterKind {
+        self.embedding.filter
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_pipeline_toml_is_the_default() {
+        let text = include_str!("../pipeline.toml");
+        let cfg = Config::from_toml(text, "pipeline.toml").unwrap();
+        assert_eq!(cfg, Config::default());
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_name_the_key() {
+        let e = Config::from_toml("[eigen]\nkk = 3\n", "t").unwrap_err();
+        assert!(e.to_string().contains("kk"), "{e}");
+        let e = Config::from_toml("[histogram]\nbins = 0\n", "t").unwrap_err();
+        assert!(e.to_string().contains("histogram.bins"), "{e}");
+        let e = Config::from_toml(
+            "[histogram.pairs]\nmode = \"sampled\"\neps = 2.0\nalpha = 0.1\nseed = 1\n",
+            "t",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("histogram.pairs.eps"), "{e}");
+    }
+
+    #[test]
+    fn toml_round_trip() {
+        let mut cfg = Config::default();
+        cfg.embedding.wave.selection = EnergySelection::Band { from: 3, to: 9 };
+        cfg.histogram.pairs = PairMode::Sampled {
+            eps: 1e-3,
+            alpha: 1e-3,
+            seed: 5,
+        };
+        let text = toml::to_string(&cfg).unwrap();
+        assert_eq!(Config::from_toml(&text, "t").unwrap(), cfg);
+    }
+}
