@@ -60,4 +60,10 @@ fn two_disjoint_spheres_give_two_zero_modes() {
     .unwrap();
     assert_eq!(basis.n_zero, 2, "{:?}", &basis.eigenvalues[..4]);
     assert!(basis.eigenvalues[2] > 1.0);
+    // The curve is still finite: zero modes get zero weight.
+    let emb = wdd::embed::embed(&basis, &Default::default()).unwrap();
+    let hist = wdd::histogram::histogram(&emb, &Default::default()).unwrap();
+    let curve = wdd::curve::curve(&hist, Default::default());
+    assert!(curve.x.iter().chain(&curve.f).all(|v| v.is_finite()));
+    assert_eq!(*curve.f.last().unwrap(), 1.0);
 }

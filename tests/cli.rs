@@ -1,0 +1,154 @@
+//! The `wdd` binary's output contracts: `spectrum --json`, `curve --out FILE.json|.csv`,
+//! `compare` (a bare number on the last line), and one error line with a non-zero exit.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use wdd::mesh::{synth, write};
+
+fn wdd(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_wdd"))
+        .args(args)
+        .output()
+        .expect("run wdd")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = wdd(args);
+    assert!(
+        out.status.success(),
+        "wdd {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn meshes(dir: &Path) -> (PathBuf, PathBuf) {
+    let a = dir.join("torus.off");
+    let b = dir.join("tube.ply");
+    write::save(&synth::jitter(&synth::torus(2.0, 0.6, 40, 16), 0.01, 1), &a).unwrap();
+    write::save(&synth::tube(4.0, 0.5, 40, 16, 1.0), &b).unwrap();
+    (a, b)
+}
+
+#[test]
+fn spectrum_json_contract() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = meshes(dir.path());
+    let v: serde_json::Value = serde_json::from_str(&ok(&[
+        "spectrum",
+        a.to_str().unwrap(),
+        "--k",
+        "30",
+        "--json",
+    ]))
+    .unwrap();
+    let ev: Vec<f64> = serde_json::from_value(v["eigenvalues"].clone()).unwrap();
+    assert_eq!(ev.len(), 30);
+    assert!(ev.windows(2).all(|w| w[0] <= w[1]));
+    assert_eq!(v["n_vertices"], 640);
+    assert!(v["max_residual"].as_f64().unwrap() < 1e-8);
+    // Plain output: one eigenvalue per line.
+    assert_eq!(
+        ok(&["spectrum", a.to_str().unwrap(), "--k", "30"])
+            .lines()
+            .count(),
+        30
+    );
+}
+
+#[test]
+fn curve_json_and_csv_contracts() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = meshes(dir.path());
+    let json = dir.path().join("c.json");
+    ok(&[
+        "curve",
+        a.to_str().unwrap(),
+        "--filter",
+        "heat",
+        "--out",
+        json.to_str().unwrap(),
+    ]);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for key in [
+        "x",
+        "F",
+        "eigenvalues",
+        "n_vertices",
+        "filter",
+        "mode",
+        "params",
+        "timings",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(v["x"].as_array().unwrap().len(), 100);
+    assert_eq!(v["F"].as_array().unwrap().len(), 100);
+    assert_eq!(v["filter"], "heat");
+    assert_eq!(v["mode"], "exact");
+    let csv = dir.path().join("c.csv");
+    ok(&[
+        "curve",
+        a.to_str().unwrap(),
+        "--bins",
+        "49",
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "x,F");
+    assert_eq!(lines.len(), 51);
+    assert!(lines[50].ends_with(",1.0"));
+    // Sampled mode is recorded as such.
+    let v: serde_json::Value = serde_json::from_str(&ok(&[
+        "curve",
+        a.to_str().unwrap(),
+        "--sampled",
+        "--eps",
+        "0.01",
+    ]))
+    .unwrap();
+    assert_eq!(v["mode"], "sampled");
+    assert_eq!(v["sample"]["eps"], 0.01);
+}
+
+#[test]
+fn compare_prints_a_bare_number() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = meshes(dir.path());
+    let (a, b) = (a.to_str().unwrap(), b.to_str().unwrap());
+    let last = |s: String| s.lines().last().unwrap().trim().parse::<f64>().unwrap();
+    let d = last(ok(&["compare", a, b]));
+    assert!(d > 0.0 && d.is_finite());
+    assert_eq!(last(ok(&["compare", a, a])), 0.0);
+    for dist in ["hausdorff", "l1", "linf", "correlation", "cosine"] {
+        assert!(last(ok(&["compare", a, b, "--distance", dist])) >= 0.0);
+    }
+    // A curve file compares like its mesh.
+    let json = dir.path().join("a.json");
+    ok(&["curve", a, "--out", json.to_str().unwrap()]);
+    assert_eq!(last(ok(&["compare", json.to_str().unwrap(), a])), 0.0);
+    assert_eq!(last(ok(&["compare", json.to_str().unwrap(), b])), d);
+}
+
+#[test]
+fn failures_exit_non_zero_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("broken.off");
+    std::fs::write(&bad, "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 5\n").unwrap();
+    let out = wdd(&["curve", bad.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("broken.off") && err.contains("vertex 5"),
+        "{err}"
+    );
+    let out = wdd(&["curve", bad.to_str().unwrap(), "--bins", "0"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8(out.stderr)
+        .unwrap()
+        .contains("histogram.bins"));
+}
