@@ -22,6 +22,28 @@ pub struct CurveParams {
     pub ground: GroundMetric,
 }
 
+/// Parameters of the collection runner (they change no artifact, so no cache key).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PipelineParams {
+    /// Cache folder.
+    pub cache: String,
+    /// Worker threads of the compute pool (0 = one per core).
+    pub threads: usize,
+    /// Capacity of each bounded channel between stages (meshes in flight per edge).
+    pub channel_capacity: usize,
+}
+
+impl Default for PipelineParams {
+    fn default() -> Self {
+        PipelineParams {
+            cache: "cache".into(),
+            threads: 0,
+            channel_capacity: 2,
+        }
+    }
+}
+
 /// Every parameter of the pipeline (the sections of `pipeline.toml`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -36,6 +58,8 @@ pub struct Config {
     pub histogram: HistogramParams,
     /// Stage 6.
     pub curve: CurveParams,
+    /// The collection runner.
+    pub pipeline: PipelineParams,
 }
 
 /// A bad configuration: the key and what is wrong with it.
@@ -190,6 +214,18 @@ impl Config {
                 "must be in (0, 1)",
             )?;
         }
+        let p = &self.pipeline;
+        range("pipeline.cache", !p.cache.is_empty(), "must name a folder")?;
+        range(
+            "pipeline.threads",
+            p.threads <= 1024,
+            "must be at most 1024",
+        )?;
+        range(
+            "pipeline.channel_capacity",
+            (1..=1024).contains(&p.channel_capacity),
+            "must be in 1..=1024",
+        )?;
         let g = &self.curve.ground;
         range(
             "curve.ground",
@@ -197,6 +233,14 @@ impl Config {
             "weights must be non-negative and not both zero",
         )?;
         Ok(())
+    }
+
+    /// Hash of every parameter that affects results (all but `pipeline`), for records.
+    pub fn params_hash(&self) -> String {
+        let mut c = self.clone();
+        c.pipeline = PipelineParams::default();
+        let json = serde_json::to_vec(&serde_json::to_value(&c).expect("config")).expect("json");
+        blake3::hash(&json).to_hex()[..16].to_string()
     }
 
     /// The name of the filter in use.

@@ -46,7 +46,7 @@ pub struct Curve {
     /// Distance extremes and moments (raw, un-normalised).
     pub stats: DistanceStats,
     /// The sampling bound, for sampled curves.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub sample: Option<SampleBound>,
 }
 

@@ -4,6 +4,7 @@
 //! two vertices is then the Euclidean distance between their rows of the embedding. Zero modes
 //! (constant per component) always get weight zero and are left out of the embedding.
 
+use crate::array::F64Array;
 use crate::eigen::Eigenbasis;
 use serde::{Deserialize, Serialize};
 
@@ -244,7 +245,7 @@ pub struct Embedding {
     /// Embedding dimension (non-zero modes kept).
     pub dim: usize,
     /// Row-major `n x dim` values.
-    pub data: Vec<f64>,
+    pub data: F64Array,
     /// The weights `w_i` of the non-zero modes, in eigenvalue order.
     pub weights: Vec<f64>,
 }
@@ -279,7 +280,7 @@ pub fn embed(basis: &Eigenbasis, params: &FilterParams) -> Result<Embedding, Fil
     Ok(Embedding {
         n,
         dim,
-        data,
+        data: data.into(),
         weights: w,
     })
 }

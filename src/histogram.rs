@@ -506,7 +506,10 @@ mod tests {
         Embedding {
             n,
             dim,
-            data: (0..n * dim).map(|_| rng.gen::<f64>()).collect(),
+            data: (0..n * dim)
+                .map(|_| rng.gen::<f64>())
+                .collect::<Vec<_>>()
+                .into(),
             weights: vec![1.0; dim],
         }
     }

@@ -34,11 +34,14 @@
 // purpose (`!(x > 0.0)` is true for NaN).
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod array;
+pub mod cache;
 pub mod config;
 pub mod curve;
 pub mod eigen;
 pub mod embed;
 pub mod histogram;
+pub mod inputs;
 pub mod mesh;
 pub mod operators;
 pub mod pipeline;

@@ -13,7 +13,7 @@ use std::path::Path;
 use std::time::Instant;
 
 /// The stages, in pipeline order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Stage {
     /// Reading and cleaning the mesh.
@@ -193,4 +193,542 @@ pub fn compute(mesh: &Mesh, cfg: &Config, mut timings: Timings) -> Result<Comput
 /// The curve of a mesh under the default parameters (a one-line library entry point).
 pub fn wdd_curve(mesh: &Mesh) -> Result<Curve, WddError> {
     Ok(compute(mesh, &Config::default(), Timings::default())?.curve)
+}
+
+// ---------------------------------------------------------------------------------------
+// Collections: stage threads over bounded channels, every artifact through the cache.
+// ---------------------------------------------------------------------------------------
+
+use crate::cache::{keys, Cache, Key, MeshArtifact, SourceIndex};
+use crate::embed::Embedding;
+use crate::histogram::PairHistogram;
+use crate::inputs::Input;
+use crate::operators::Operators;
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+
+/// The content addresses of one mesh's artifacts.
+#[derive(Clone, Copy, Debug)]
+pub struct Keys {
+    /// The file's bytes and format.
+    pub source: Key,
+    /// Canonical geometry.
+    pub mesh: Key,
+    /// `L`, `B`.
+    pub operators: Key,
+    /// Eigenpairs.
+    pub eigen: Key,
+    /// Embedding.
+    pub embedding: Key,
+    /// Histogram.
+    pub histogram: Key,
+    /// Curve.
+    pub curve: Key,
+}
+
+impl Keys {
+    /// Derives the stage keys after the mesh from the parameters each stage depends on.
+    pub fn derive(source: Key, mesh: Key, cfg: &Config) -> Keys {
+        use crate::cache::Artifact;
+        let operators = keys::derive(&mesh, Operators::STAGE, Operators::SCHEMA, &cfg.operators);
+        let eigen = keys::derive(
+            &operators,
+            Eigenbasis::STAGE,
+            Eigenbasis::SCHEMA,
+            &cfg.eigen,
+        );
+        let embedding = keys::derive(
+            &eigen,
+            Embedding::STAGE,
+            Embedding::SCHEMA,
+            &cfg.embedding.effective(),
+        );
+        let histogram = keys::derive(
+            &embedding,
+            PairHistogram::STAGE,
+            PairHistogram::SCHEMA,
+            &cfg.histogram.effective(),
+        );
+        let curve = keys::derive(&histogram, Curve::STAGE, Curve::SCHEMA, &cfg.curve.axis);
+        Keys {
+            source,
+            mesh,
+            operators,
+            eigen,
+            embedding,
+            histogram,
+            curve,
+        }
+    }
+}
+
+/// The key of a file's bytes read as `format`.
+pub fn source_key(bytes: &[u8], format: mesh::Format) -> Key {
+    let mut h = blake3::Hasher::new();
+    h.update(b"wdd-source-v1\0");
+    h.update(format!("{format:?}").as_bytes());
+    h.update(&[0]);
+    h.update(bytes);
+    h.finalize().into()
+}
+
+/// One mesh's line of output.
+#[derive(Clone, Debug, Serialize)]
+pub struct MeshRecord {
+    /// Name (manifest path, or path relative to the input folder).
+    pub path: String,
+    /// Class, when known.
+    pub class: Option<String>,
+    /// `"ok"` or `"error"`.
+    pub status: &'static str,
+    /// Failing stage, for errors.
+    pub stage: Option<Stage>,
+    /// The failure, for errors.
+    pub error: Option<String>,
+    /// The mesh's content key (canonical geometry).
+    pub key: Option<String>,
+    /// The curve's key.
+    pub curve_key: Option<String>,
+    /// Vertices after clean-up.
+    pub n_vertices: Option<usize>,
+    /// Faces after clean-up.
+    pub n_faces: Option<usize>,
+    /// Filter name.
+    pub filter: &'static str,
+    /// Curve x-axis.
+    pub axis: crate::curve::Axis,
+    /// `"exact"` or `"sampled"`.
+    pub mode: Option<String>,
+    /// Hash of every result-affecting parameter ([`Config::params_hash`]).
+    pub params_hash: String,
+    /// Curve x values.
+    pub x: Option<Vec<f64>>,
+    /// Curve CDF values.
+    #[serde(rename = "F")]
+    pub f: Option<Vec<f64>>,
+    /// Stages computed for this mesh in this run (the rest came from the cache).
+    pub computed: Vec<Stage>,
+}
+
+/// Per-stage counts of a run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct StageCount {
+    /// Artifacts computed.
+    pub computed: usize,
+    /// Artifacts taken from the cache (or not needed because a later one was cached).
+    pub reused: usize,
+    /// Seconds spent computing.
+    pub seconds: f64,
+}
+
+/// A failed mesh.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Failure {
+    /// Name.
+    pub path: String,
+    /// Stage.
+    pub stage: Stage,
+    /// Reason.
+    pub reason: String,
+}
+
+/// The end-of-run summary (`--summary FILE.json`).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Summary {
+    /// Meshes in the collection that were processed.
+    pub meshes: usize,
+    /// Meshes with a curve.
+    pub ok: usize,
+    /// Meshes that failed.
+    pub failed: Vec<Failure>,
+    /// Per stage.
+    pub stages: BTreeMap<Stage, StageCount>,
+    /// Cache writes that failed (the run went on without caching them).
+    pub cache_write_failures: usize,
+    /// Whether the run was stopped early (Ctrl-C).
+    pub interrupted: bool,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+    /// [`Config::params_hash`].
+    pub params_hash: String,
+}
+
+/// One mesh on its way through the stage threads.
+struct Work {
+    index: usize,
+    input: Input,
+    keys: Option<Keys>,
+    mesh: Option<Mesh>,
+    report: Option<MeshReport>,
+    n_vertices: usize,
+    n_faces: usize,
+    ops: Option<Operators>,
+    basis: Option<Eigenbasis>,
+    curve: Option<Curve>,
+    computed: Vec<Stage>,
+    failure: Option<(Stage, String)>,
+}
+
+struct Ctx<'a> {
+    cache: &'a Cache,
+    cfg: &'a Config,
+    seconds: Mutex<BTreeMap<Stage, f64>>,
+    write_failures: AtomicUsize,
+}
+
+impl Ctx<'_> {
+    fn put<A: crate::cache::Artifact>(&self, key: &Key, a: &A) {
+        if let Err(e) = self.cache.put(key, a) {
+            if self.write_failures.fetch_add(1, Ordering::Relaxed) == 0 {
+                tracing::warn!("{e}; continuing without caching");
+            } else {
+                tracing::debug!("{e}");
+            }
+        }
+    }
+
+    fn timed<T>(&self, w: &mut Work, stage: Stage, f: impl FnOnce() -> T) -> T {
+        let t = Instant::now();
+        let out = f();
+        *self.seconds.lock().unwrap().entry(stage).or_default() += t.elapsed().as_secs_f64();
+        w.computed.push(stage);
+        out
+    }
+
+    /// Parses the file (stage 1) and stores the mesh and the source index.
+    fn parse(
+        &self,
+        w: &mut Work,
+        bytes: &[u8],
+        format: mesh::Format,
+        source: Key,
+    ) -> Result<(), WddError> {
+        let file = w.input.file.clone();
+        let parsed = self.timed(w, Stage::Mesh, || {
+            mesh::parse(bytes, format)
+                .and_then(mesh::clean)
+                .map_err(|kind| mesh::MeshError::new(&file, kind))
+        })?;
+        let (m, report) = parsed;
+        let mesh_key: Key = m.content_hash().into();
+        self.put(&mesh_key, &MeshArtifact { mesh: m.clone() });
+        self.put(
+            &source,
+            &SourceIndex {
+                mesh: mesh_key.0,
+                report: report.clone(),
+                n_vertices: m.n_vertices(),
+                n_faces: m.faces.len(),
+            },
+        );
+        w.n_vertices = m.n_vertices();
+        w.n_faces = m.faces.len();
+        w.report = Some(report);
+        w.keys = Some(Keys::derive(source, mesh_key, self.cfg));
+        w.mesh = Some(m);
+        Ok(())
+    }
+
+    /// Stage 1 through the source index: reads and hashes the file, parses only on a miss.
+    fn locate(&self, w: &mut Work) -> Result<(), WddError> {
+        let err = |kind| WddError::Mesh(mesh::MeshError::new(&w.input.file, kind));
+        let format = mesh::Format::from_path(&w.input.file).ok_or_else(|| {
+            err(mesh::MeshErrorKind::UnsupportedFormat(
+                w.input
+                    .file
+                    .extension()
+                    .map(|e| e.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+            ))
+        })?;
+        let bytes = std::fs::read(&w.input.file).map_err(|e| err(e.into()))?;
+        let source = source_key(&bytes, format);
+        match self.cache.get::<SourceIndex>(&source) {
+            Some(ix) => {
+                w.n_vertices = ix.n_vertices;
+                w.n_faces = ix.n_faces;
+                w.report = Some(ix.report);
+                w.keys = Some(Keys::derive(source, Key(ix.mesh), self.cfg));
+                Ok(())
+            }
+            None => self.parse(w, &bytes, format, source),
+        }
+    }
+
+    fn keys(w: &Work) -> Keys {
+        w.keys.expect("keys are set by the mesh stage")
+    }
+
+    fn mesh(&self, w: &mut Work) -> Result<Mesh, WddError> {
+        if let Some(m) = w.mesh.take() {
+            return Ok(m);
+        }
+        let k = Self::keys(w);
+        if let Some(a) = self.cache.get::<MeshArtifact>(&k.mesh) {
+            return Ok(a.mesh);
+        }
+        // The index survived but the mesh entry did not: parse the file again.
+        let format = mesh::Format::from_path(&w.input.file).expect("checked by locate");
+        let bytes = std::fs::read(&w.input.file)
+            .map_err(|e| mesh::MeshError::new(&w.input.file, e.into()))?;
+        self.parse(w, &bytes, format, k.source)?;
+        Ok(w.mesh.take().expect("parsed"))
+    }
+
+    fn operators(&self, w: &mut Work) -> Result<Operators, WddError> {
+        if let Some(o) = w.ops.take() {
+            return Ok(o);
+        }
+        let k = Self::keys(w);
+        if let Some(o) = self.cache.get::<Operators>(&k.operators) {
+            return Ok(o);
+        }
+        let m = self.mesh(w)?;
+        let ops = self.timed(w, Stage::Operators, || {
+            operators::build(&m, &self.cfg.operators)
+        })?;
+        self.put(&k.operators, &ops);
+        Ok(ops)
+    }
+
+    fn eigen(&self, w: &mut Work) -> Result<Eigenbasis, WddError> {
+        if let Some(b) = w.basis.take() {
+            return Ok(b);
+        }
+        let k = Self::keys(w);
+        if let Some(b) = self.cache.get::<Eigenbasis>(&k.eigen) {
+            return Ok(b);
+        }
+        let ops = self.operators(w)?;
+        let _span = tracing::info_span!("eigen", path = %w.input.name).entered();
+        let b = self.timed(w, Stage::Eigen, || eigen::solve(&ops, &self.cfg.eigen))?;
+        self.put(&k.eigen, &b);
+        Ok(b)
+    }
+
+    fn embedding(&self, w: &mut Work) -> Result<Embedding, WddError> {
+        let k = Self::keys(w);
+        if let Some(e) = self.cache.get::<Embedding>(&k.embedding) {
+            return Ok(e);
+        }
+        let b = self.eigen(w)?;
+        let e = self.timed(w, Stage::Embedding, || {
+            embed::embed(&b, &self.cfg.embedding)
+        })?;
+        self.put(&k.embedding, &e);
+        Ok(e)
+    }
+
+    fn histogram(&self, w: &mut Work) -> Result<PairHistogram, WddError> {
+        let k = Self::keys(w);
+        if let Some(h) = self.cache.get::<PairHistogram>(&k.histogram) {
+            return Ok(h);
+        }
+        let e = self.embedding(w)?;
+        let _span = tracing::info_span!("histogram", path = %w.input.name).entered();
+        let h = self.timed(w, Stage::Histogram, || {
+            histogram::histogram(&e, &self.cfg.histogram)
+        })?;
+        self.put(&k.histogram, &h);
+        Ok(h)
+    }
+
+    fn curve(&self, w: &mut Work) -> Result<Curve, WddError> {
+        let k = Self::keys(w);
+        if let Some(c) = self.cache.get::<Curve>(&k.curve) {
+            return Ok(c);
+        }
+        let h = self.histogram(w)?;
+        let c = self.timed(w, Stage::Curve, || curve::curve(&h, self.cfg.curve.axis));
+        self.put(&k.curve, &c);
+        Ok(c)
+    }
+
+    fn fail(w: &mut Work, e: WddError) {
+        let stage = e.stage();
+        w.failure = Some((stage, e.to_string()));
+        w.mesh = None;
+        w.ops = None;
+        w.basis = None;
+    }
+}
+
+/// Options of [`ingest`].
+#[derive(Clone, Default)]
+pub struct IngestOptions {
+    /// Set to stop taking new meshes (Ctrl-C); meshes in flight finish.
+    pub stop: Arc<AtomicBool>,
+}
+
+/// Runs a collection through every stage: a loader thread (stage 1 and the keys), a spectrum
+/// thread (operators and eigenpairs), a curve thread (embedding, histogram, curve) and the
+/// calling thread collecting records in input order, connected by bounded channels of
+/// `cfg.pipeline.channel_capacity`. Heavy work inside stages runs on the global rayon pool,
+/// so the stage threads never add compute threads of their own. Each artifact is taken from
+/// `cache` when present and stored when computed. `on_record` sees every mesh, in order, as
+/// soon as it is done.
+pub fn ingest(
+    inputs: Vec<Input>,
+    cfg: &Config,
+    cache: &Cache,
+    opts: &IngestOptions,
+    mut on_record: impl FnMut(&MeshRecord),
+) -> Summary {
+    let start = Instant::now();
+    let cap = cfg.pipeline.channel_capacity.max(1);
+    let ctx = Ctx {
+        cache,
+        cfg,
+        seconds: Mutex::new(BTreeMap::new()),
+        write_failures: AtomicUsize::new(0),
+    };
+    let mut summary = Summary {
+        params_hash: cfg.params_hash(),
+        ..Default::default()
+    };
+    for s in Stage::ALL {
+        summary.stages.insert(s, StageCount::default());
+    }
+    let (to_spectrum, from_loader) = crossbeam_channel::bounded::<Work>(cap);
+    let (to_curve, from_spectrum) = crossbeam_channel::bounded::<Work>(cap);
+    let (to_collector, done) = crossbeam_channel::bounded::<Work>(cap);
+    let ctx = &ctx;
+    std::thread::scope(|s| {
+        s.spawn(move || {
+            for (index, input) in inputs.into_iter().enumerate() {
+                if opts.stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                let mut w = Work {
+                    index,
+                    input,
+                    keys: None,
+                    mesh: None,
+                    report: None,
+                    n_vertices: 0,
+                    n_faces: 0,
+                    ops: None,
+                    basis: None,
+                    curve: None,
+                    computed: Vec::new(),
+                    failure: None,
+                };
+                let _span = tracing::info_span!("mesh", path = %w.input.name).entered();
+                if let Err(e) = ctx.locate(&mut w) {
+                    Ctx::fail(&mut w, e);
+                }
+                if to_spectrum.send(w).is_err() {
+                    break;
+                }
+            }
+        });
+        s.spawn(move || {
+            for mut w in from_loader {
+                if w.failure.is_none() {
+                    let k = Ctx::keys(&w);
+                    let needed = !cache.contains::<Curve>(&k.curve)
+                        && !cache.contains::<PairHistogram>(&k.histogram)
+                        && !cache.contains::<Embedding>(&k.embedding);
+                    if needed {
+                        match ctx.eigen(&mut w) {
+                            Ok(b) => w.basis = Some(b),
+                            Err(e) => Ctx::fail(&mut w, e),
+                        }
+                    }
+                    w.mesh = None;
+                    w.ops = None;
+                }
+                if to_curve.send(w).is_err() {
+                    break;
+                }
+            }
+        });
+        s.spawn(move || {
+            for mut w in from_spectrum {
+                if w.failure.is_none() {
+                    match ctx.curve(&mut w) {
+                        Ok(c) => w.curve = Some(c),
+                        Err(e) => Ctx::fail(&mut w, e),
+                    }
+                    w.basis = None;
+                }
+                if to_collector.send(w).is_err() {
+                    break;
+                }
+            }
+        });
+        for w in done {
+            let record = finish(&mut summary, cfg, w);
+            on_record(&record);
+        }
+    });
+    let seconds = ctx.seconds.lock().unwrap();
+    for (stage, t) in seconds.iter() {
+        summary.stages.get_mut(stage).unwrap().seconds = *t;
+    }
+    summary.cache_write_failures = ctx.write_failures.load(Ordering::Relaxed);
+    summary.interrupted = opts.stop.load(Ordering::Relaxed);
+    summary.seconds = start.elapsed().as_secs_f64();
+    summary
+}
+
+/// Counts a finished mesh into the summary and builds its record.
+fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> MeshRecord {
+    summary.meshes += 1;
+    let failed_at = w.failure.as_ref().map(|(s, _)| *s);
+    for s in Stage::ALL {
+        if let Some(f) = failed_at {
+            if s >= f {
+                break;
+            }
+        }
+        let c = summary.stages.get_mut(&s).unwrap();
+        if w.computed.contains(&s) {
+            c.computed += 1;
+        } else {
+            c.reused += 1;
+        }
+    }
+    let _ = w.index;
+    let keys = w.keys;
+    let mut rec = MeshRecord {
+        path: w.input.name.clone(),
+        class: w.input.class.clone(),
+        status: "ok",
+        stage: None,
+        error: None,
+        key: keys.map(|k| k.mesh.hex()),
+        curve_key: None,
+        n_vertices: (w.n_vertices > 0).then_some(w.n_vertices),
+        n_faces: (w.n_faces > 0).then_some(w.n_faces),
+        filter: cfg.embedding.filter.name(),
+        axis: cfg.curve.axis,
+        mode: None,
+        params_hash: summary.params_hash.clone(),
+        x: None,
+        f: None,
+        computed: w.computed.clone(),
+    };
+    match (w.failure, w.curve) {
+        (Some((stage, reason)), _) => {
+            rec.status = "error";
+            rec.stage = Some(stage);
+            rec.error = Some(reason.clone());
+            summary.failed.push(Failure {
+                path: w.input.name,
+                stage,
+                reason,
+            });
+        }
+        (None, Some(c)) => {
+            summary.ok += 1;
+            rec.curve_key = keys.map(|k| k.curve.hex());
+            rec.mode = Some(c.mode);
+            rec.x = Some(c.x);
+            rec.f = Some(c.f);
+        }
+        (None, None) => unreachable!("a mesh without failure has a curve"),
+    }
+    rec
 }

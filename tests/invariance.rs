@@ -48,7 +48,7 @@ fn eigenvector_signs_change_nothing() {
     let c = compute(&m, &cfg);
     let mut flipped = c.basis.clone();
     let n = flipped.n;
-    for (i, chunk) in flipped.vectors.chunks_mut(n).enumerate() {
+    for (i, chunk) in flipped.vectors.to_mut().chunks_mut(n).enumerate() {
         if i % 2 == 1 || i % 7 == 0 {
             chunk.iter_mut().for_each(|v| *v = -*v);
         }

@@ -1,9 +1,11 @@
 //! The command line: argument parsing, the stage flags shared by every subcommand, logging, and
 //! the one place where errors become messages and exit codes. One file per subcommand.
 
+mod cache;
 mod compare;
 mod curve;
 mod demo;
+mod ingest;
 mod spectrum;
 
 use anyhow::{Context, Result};
@@ -37,6 +39,10 @@ enum Command {
     Compare(compare::CompareArgs),
     /// The smallest generalised eigenvalues of a mesh's Laplacian.
     Spectrum(spectrum::SpectrumArgs),
+    /// A whole collection through the cached streaming pipeline (records as JSON lines).
+    Ingest(ingest::IngestArgs),
+    /// Inspect, verify or trim the artifact cache.
+    Cache(cache::CacheArgs),
     /// Builds a small synthetic collection and compares its shapes (no input needed).
     Demo(demo::DemoArgs),
 }
@@ -174,10 +180,13 @@ pub fn main() -> std::process::ExitCode {
             .num_threads(t)
             .build_global();
     }
+    let threads_given = cli.threads.is_some();
     let result = match cli.command {
         Command::Curve(a) => curve::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Spectrum(a) => spectrum::run(a),
+        Command::Ingest(a) => ingest::run(a, threads_given),
+        Command::Cache(a) => cache::run(a),
         Command::Demo(a) => demo::run(a),
     };
     match result {

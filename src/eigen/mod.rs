@@ -12,6 +12,7 @@
 pub mod factor;
 pub mod lanczos;
 
+use crate::array::F64Array;
 use crate::operators::{csc_matvec, Operators};
 use faer::linalg::matmul::matmul;
 use faer::reborrow::*;
@@ -98,7 +99,7 @@ pub struct Eigenbasis {
     /// Vertex count `n`.
     pub n: usize,
     /// Eigenvectors, column-major `n x k` (column `i` belongs to `eigenvalues[i]`).
-    pub vectors: Vec<f64>,
+    pub vectors: F64Array,
     /// Relative residuals `||L phi - lambda B phi||_{B^-1} / max(lambda, lambda_first_nonzero)`.
     pub residuals: Vec<f64>,
     /// Eigenvalues treated as zero (below `1e-8 * lambda_max`): one per component.
@@ -299,7 +300,7 @@ pub fn solve(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, EigenE
     let basis = Eigenbasis {
         eigenvalues,
         n,
-        vectors,
+        vectors: vectors.into(),
         residuals,
         n_zero,
         certificate: None,

@@ -1,0 +1,454 @@
+//! The content-addressed artifact cache.
+//!
+//! Every artifact of the pipeline (the source index, mesh, operators, eigenbasis, embedding,
+//! histogram, curve) is stored once under its [`Key`] ([`keys`]), in the entry format of
+//! [`entry`], through a [`Store`] ([`store`]; [`FileStore`] on local disk). Small records are
+//! bincode; eigenvectors and embeddings are raw 64-aligned `f64` arrays that are read back as
+//! memory-mapped views ([`F64Array`]). Every read re-hashes the entry; a corrupt, truncated,
+//! foreign or older-schema entry is logged, removed and reported as a miss, so the caller
+//! recomputes it. A write that fails (read-only or full disk) is logged once and the run goes
+//! on without caching.
+
+pub mod entry;
+pub mod keys;
+pub mod store;
+
+pub use keys::Key;
+pub use store::{FileStore, Store};
+
+use crate::array::F64Array;
+use crate::curve::Curve;
+use crate::eigen::{Certificate, Eigenbasis, SolveStats};
+use crate::embed::Embedding;
+use crate::histogram::PairHistogram;
+use crate::mesh::{Mesh, MeshReport};
+use crate::operators::Operators;
+use serde::{de::DeserializeOwned, Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// A value the cache can store: a stage name, a schema version and an encoding as a bincode
+/// record plus an optional flat array.
+pub trait Artifact: Sized {
+    /// Stage folder and header name.
+    const STAGE: &'static str;
+    /// Bumped whenever the stage's output or encoding changes meaning.
+    const SCHEMA: u32;
+    /// The record and the array.
+    fn encode(&self) -> (Vec<u8>, &[f64]);
+    /// Rebuilds the value; `array` views the entry's array (mapped for large entries).
+    fn decode(meta: &[u8], array: F64Array) -> Result<Self, String>;
+}
+
+fn to_bincode(v: &impl Serialize) -> Vec<u8> {
+    bincode::serde::encode_to_vec(v, bincode::config::standard()).expect("bincode encode")
+}
+
+fn from_bincode<T: DeserializeOwned>(b: &[u8]) -> Result<T, String> {
+    let (v, used) = bincode::serde::decode_from_slice(b, bincode::config::standard())
+        .map_err(|e| e.to_string())?;
+    if used != b.len() {
+        return Err("trailing bytes in record".into());
+    }
+    Ok(v)
+}
+
+macro_rules! record_artifact {
+    ($t:ty, $stage:expr, $schema:expr) => {
+        impl Artifact for $t {
+            const STAGE: &'static str = $stage;
+            const SCHEMA: u32 = $schema;
+            fn encode(&self) -> (Vec<u8>, &[f64]) {
+                (to_bincode(self), &[])
+            }
+            fn decode(meta: &[u8], _: F64Array) -> Result<Self, String> {
+                from_bincode(meta)
+            }
+        }
+    };
+}
+
+/// The source index: a file's bytes (and format) to the mesh they hold.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SourceIndex {
+    /// The canonical mesh's key.
+    pub mesh: [u8; 32],
+    /// The loader's report.
+    pub report: MeshReport,
+    /// Vertices after clean-up.
+    pub n_vertices: usize,
+    /// Faces after clean-up.
+    pub n_faces: usize,
+}
+
+/// A cleaned mesh as cached.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MeshArtifact {
+    /// The mesh.
+    pub mesh: Mesh,
+}
+
+record_artifact!(SourceIndex, "source", 1);
+record_artifact!(MeshArtifact, "mesh", 1);
+record_artifact!(Operators, "operators", 1);
+record_artifact!(PairHistogram, "histogram", 1);
+record_artifact!(Curve, "curve", 1);
+
+#[derive(Serialize, Deserialize)]
+struct EigenMeta {
+    eigenvalues: Vec<f64>,
+    n: usize,
+    residuals: Vec<f64>,
+    n_zero: usize,
+    certificate: Option<Certificate>,
+    stats: SolveStats,
+}
+
+impl Artifact for Eigenbasis {
+    const STAGE: &'static str = "eigen";
+    const SCHEMA: u32 = 1;
+    fn encode(&self) -> (Vec<u8>, &[f64]) {
+        let meta = EigenMeta {
+            eigenvalues: self.eigenvalues.clone(),
+            n: self.n,
+            residuals: self.residuals.clone(),
+            n_zero: self.n_zero,
+            certificate: self.certificate.clone(),
+            stats: self.stats.clone(),
+        };
+        (to_bincode(&meta), &self.vectors)
+    }
+    fn decode(meta: &[u8], array: F64Array) -> Result<Self, String> {
+        let m: EigenMeta = from_bincode(meta)?;
+        if array.len() != m.n * m.eigenvalues.len() {
+            return Err("eigenvector array has the wrong size".into());
+        }
+        Ok(Eigenbasis {
+            eigenvalues: m.eigenvalues,
+            n: m.n,
+            vectors: array,
+            residuals: m.residuals,
+            n_zero: m.n_zero,
+            certificate: m.certificate,
+            stats: m.stats,
+        })
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+struct EmbedMeta {
+    n: usize,
+    dim: usize,
+    weights: Vec<f64>,
+}
+
+impl Artifact for Embedding {
+    const STAGE: &'static str = "embedding";
+    const SCHEMA: u32 = 1;
+    fn encode(&self) -> (Vec<u8>, &[f64]) {
+        let meta = EmbedMeta {
+            n: self.n,
+            dim: self.dim,
+            weights: self.weights.clone(),
+        };
+        (to_bincode(&meta), &self.data)
+    }
+    fn decode(meta: &[u8], array: F64Array) -> Result<Self, String> {
+        let m: EmbedMeta = from_bincode(meta)?;
+        if array.len() != m.n * m.dim {
+            return Err("embedding array has the wrong size".into());
+        }
+        Ok(Embedding {
+            n: m.n,
+            dim: m.dim,
+            data: array,
+            weights: m.weights,
+        })
+    }
+}
+
+/// The stage names in pipeline order (the cache's folders).
+pub const STAGES: [&str; 7] = [
+    "source",
+    "mesh",
+    "operators",
+    "eigen",
+    "embedding",
+    "histogram",
+    "curve",
+];
+
+/// Schema version of a stage folder (for `cache verify`).
+pub fn schema_of(stage: &str) -> Option<u32> {
+    Some(match stage {
+        "source" => SourceIndex::SCHEMA,
+        "mesh" => MeshArtifact::SCHEMA,
+        "operators" => Operators::SCHEMA,
+        "eigen" => Eigenbasis::SCHEMA,
+        "embedding" => Embedding::SCHEMA,
+        "histogram" => PairHistogram::SCHEMA,
+        "curve" => Curve::SCHEMA,
+        _ => return None,
+    })
+}
+
+/// A failed cache write.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write {stage} entry to the cache at {location}: {source}")]
+pub struct WriteError {
+    /// Stage.
+    pub stage: &'static str,
+    /// Store location.
+    pub location: String,
+    /// Cause.
+    pub source: std::io::Error,
+}
+
+/// The typed cache over a store.
+pub struct Cache {
+    store: Arc<dyn Store>,
+    write_failed: AtomicBool,
+}
+
+impl Cache {
+    /// A cache over `store`.
+    pub fn new(store: Arc<dyn Store>) -> Self {
+        Cache {
+            store,
+            write_failed: AtomicBool::new(false),
+        }
+    }
+
+    /// A file cache rooted at `dir`.
+    pub fn open(dir: impl Into<std::path::PathBuf>) -> Self {
+        Self::new(Arc::new(FileStore::new(dir)))
+    }
+
+    /// The store underneath.
+    pub fn store(&self) -> &dyn Store {
+        &*self.store
+    }
+
+    /// Whether some write failed during this run.
+    pub fn had_write_failure(&self) -> bool {
+        self.write_failed.load(Ordering::Relaxed)
+    }
+
+    /// Whether an entry exists (unverified; a corrupt one is still caught by `get`).
+    pub fn contains<A: Artifact>(&self, key: &Key) -> bool {
+        self.store.contains(A::STAGE, key)
+    }
+
+    /// The verified artifact, or `None` (absent, unreadable or corrupt; corrupt ones removed).
+    pub fn get<A: Artifact>(&self, key: &Key) -> Option<A> {
+        let blob = match self.store.get(A::STAGE, key) {
+            Ok(Some(b)) => b,
+            Ok(None) => return None,
+            Err(e) => {
+                tracing::warn!(stage = A::STAGE, key = %key, "cache read failed: {e}");
+                return None;
+            }
+        };
+        let decoded = entry::verify(&blob, A::STAGE, A::SCHEMA, key)
+            .map_err(|e| e.to_string())
+            .and_then(|layout| {
+                let (off, len) = layout.array;
+                let array = match &blob {
+                    store::Blob::Mapped(map) if len > 0 => F64Array::mapped(map.clone(), off, len)
+                        .ok_or_else(|| "misaligned array".to_string())?,
+                    _ => F64Array::from(
+                        blob[off..off + len * 8]
+                            .chunks_exact(8)
+                            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+                            .collect::<Vec<_>>(),
+                    ),
+                };
+                A::decode(&blob[layout.meta.0..layout.meta.1], array)
+            });
+        match decoded {
+            Ok(a) => {
+                self.store.touch(A::STAGE, key);
+                Some(a)
+            }
+            Err(why) => {
+                tracing::warn!(stage = A::STAGE, key = %key, "corrupt cache entry removed ({why}); recomputing");
+                let _ = self.store.remove(A::STAGE, key);
+                None
+            }
+        }
+    }
+
+    /// Stores an artifact unless present. Errors are returned for the caller to report; after
+    /// the first failure further writes are still attempted (space may come back).
+    pub fn put<A: Artifact>(&self, key: &Key, a: &A) -> Result<(), WriteError> {
+        let (meta, array) = a.encode();
+        let (header, padding) = entry::encode_header(A::STAGE, A::SCHEMA, key, &meta, array);
+        self.store
+            .put_if_absent(
+                A::STAGE,
+                key,
+                &[&header, &meta, &padding, entry::array_bytes(array)],
+            )
+            .map(|_| ())
+            .map_err(|source| {
+                self.write_failed.store(true, Ordering::Relaxed);
+                WriteError {
+                    stage: A::STAGE,
+                    location: self.store.location(),
+                    source,
+                }
+            })
+    }
+}
+
+/// Entries and bytes of one stage.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct StageUsage {
+    /// Entries.
+    pub entries: usize,
+    /// Bytes.
+    pub bytes: u64,
+}
+
+/// Entries and bytes per stage.
+pub fn stats(store: &dyn Store) -> std::io::Result<Vec<(String, StageUsage)>> {
+    let mut per: std::collections::BTreeMap<String, StageUsage> = Default::default();
+    for e in store.list()? {
+        let u = per.entry(e.stage).or_default();
+        u.entries += 1;
+        u.bytes += e.bytes;
+    }
+    let mut out: Vec<(String, StageUsage)> = per.into_iter().collect();
+    out.sort_by_key(|(s, _)| STAGES.iter().position(|x| x == s).unwrap_or(usize::MAX));
+    Ok(out)
+}
+
+/// Result of [`verify_all`].
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct VerifyReport {
+    /// Entries that verified.
+    pub ok: usize,
+    /// Entries removed, with the reason.
+    pub removed: Vec<(String, String, String)>,
+    /// Leftover temporary files of interrupted writes removed.
+    pub temporaries: usize,
+}
+
+/// Re-hashes every entry; removes (and reports) those that fail, and stale temporaries.
+pub fn verify_all(store: &dyn Store) -> std::io::Result<VerifyReport> {
+    let mut report = VerifyReport {
+        temporaries: store.clean_temporaries(std::time::Duration::from_secs(600))?,
+        ..Default::default()
+    };
+    for e in store.list()? {
+        let why = match (store.get(&e.stage, &e.key), schema_of(&e.stage)) {
+            (_, None) => Some("unknown stage folder".to_string()),
+            (Err(err), _) => Some(err.to_string()),
+            (Ok(None), _) => continue,
+            (Ok(Some(blob)), Some(schema)) => entry::verify(&blob, &e.stage, schema, &e.key)
+                .err()
+                .map(|x| x.to_string()),
+        };
+        match why {
+            None => report.ok += 1,
+            Some(w) => {
+                store.remove(&e.stage, &e.key)?;
+                report.removed.push((e.stage, e.key.hex(), w));
+            }
+        }
+    }
+    Ok(report)
+}
+
+/// Removes least-recently-used entries until the store holds at most `max_bytes`; returns
+/// (entries removed, bytes freed).
+pub fn gc(store: &dyn Store, max_bytes: u64) -> std::io::Result<(usize, u64)> {
+    let mut all = store.list()?;
+    let mut total: u64 = all.iter().map(|e| e.bytes).sum();
+    all.sort_by_key(|e| e.last_used);
+    let (mut n, mut freed) = (0, 0);
+    for e in all {
+        if total <= max_bytes {
+            break;
+        }
+        store.remove(&e.stage, &e.key)?;
+        total -= e.bytes;
+        freed += e.bytes;
+        n += 1;
+    }
+    Ok((n, freed))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::mesh::synth;
+
+    #[test]
+    fn every_artifact_round_trips_and_large_arrays_are_mapped() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Cache::open(dir.path());
+        let mesh = synth::jitter(&synth::torus(2.0, 0.6, 40, 16), 0.01, 1);
+        let cfg = Config::default();
+        let mut t = crate::pipeline::Timings::default();
+        let (ops, basis) = crate::pipeline::spectrum(&mesh, &cfg, &mut t).unwrap();
+        let emb = crate::embed::embed(&basis, &cfg.embedding).unwrap();
+        let hist = crate::histogram::histogram(&emb, &cfg.histogram).unwrap();
+        let curve = crate::curve::curve(&hist, cfg.curve.axis);
+        let k = |i: u8| Key([i; 32]);
+        cache
+            .put(&k(1), &MeshArtifact { mesh: mesh.clone() })
+            .unwrap();
+        cache.put(&k(2), &ops).unwrap();
+        cache.put(&k(3), &basis).unwrap();
+        cache.put(&k(4), &emb).unwrap();
+        cache.put(&k(5), &hist).unwrap();
+        cache.put(&k(6), &curve).unwrap();
+        assert_eq!(cache.get::<MeshArtifact>(&k(1)).unwrap().mesh, mesh);
+        let o: Operators = cache.get(&k(2)).unwrap();
+        assert_eq!(o.stiffness, ops.stiffness);
+        assert_eq!(o.mass, ops.mass);
+        let b: Eigenbasis = cache.get(&k(3)).unwrap();
+        assert!(b.vectors.is_mapped());
+        assert_eq!(b.vectors, basis.vectors);
+        assert_eq!(b.eigenvalues, basis.eigenvalues);
+        let e: Embedding = cache.get(&k(4)).unwrap();
+        assert!(e.data.is_mapped());
+        assert_eq!(e.data, emb.data);
+        assert_eq!(cache.get::<PairHistogram>(&k(5)).unwrap(), hist);
+        assert_eq!(cache.get::<Curve>(&k(6)).unwrap(), curve);
+        // A wrong key or stage is a miss, never another artifact.
+        assert!(cache.get::<Curve>(&k(5)).is_none());
+        let usage = stats(cache.store()).unwrap();
+        assert_eq!(usage.len(), 6);
+        assert_eq!(verify_all(cache.store()).unwrap().ok, 6);
+        let (removed, _) = gc(cache.store(), 0).unwrap();
+        assert_eq!(removed, 6);
+    }
+
+    #[test]
+    fn corrupt_entries_are_removed_on_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = Cache::open(dir.path());
+        let key = Key([1; 32]);
+        let emb = Embedding {
+            n: 3,
+            dim: 2,
+            data: vec![1.0; 6].into(),
+            weights: vec![1.0, 2.0],
+        };
+        cache.put(&key, &emb).unwrap();
+        let path = dir
+            .path()
+            .join("embedding")
+            .join(&key.hex()[..2])
+            .join(format!("{}.wdd", key.hex()));
+        let mut bytes = std::fs::read(&path).unwrap();
+        let last = bytes.len() - 3;
+        bytes[last] ^= 1;
+        std::fs::write(&path, &bytes).unwrap();
+        assert!(cache.get::<Embedding>(&key).is_none());
+        assert!(!path.exists(), "corrupt entry must be removed");
+    }
+}

@@ -1,0 +1,258 @@
+//! The storage interface behind the cache (get, put-if-absent, list, remove) and its file
+//! implementation: one file per entry at `<root>/<stage>/<2 hex>/<key>.wdd`, written to a
+//! temporary file in the same folder, synced, then linked into place (never replacing an
+//! existing entry) so a reader never sees half an entry.
+
+use super::keys::Key;
+use std::fs::{self, File};
+use std::io::{self, Write};
+use std::ops::Deref;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::SystemTime;
+
+/// The bytes of an entry: a read-only memory map, or a copy for small entries.
+#[derive(Clone)]
+pub enum Blob {
+    /// Memory-mapped file (large entries; arrays view it in place).
+    Mapped(Arc<memmap2::Mmap>),
+    /// Bytes read into memory.
+    Bytes(Arc<Vec<u8>>),
+}
+
+impl Deref for Blob {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match self {
+            Blob::Mapped(m) => m,
+            Blob::Bytes(b) => b,
+        }
+    }
+}
+
+/// Entries at least this large are memory-mapped rather than read.
+const MAP_FROM: u64 = 1 << 16;
+
+/// One stored entry, as listed.
+#[derive(Clone, Debug)]
+pub struct Listed {
+    /// Stage folder.
+    pub stage: String,
+    /// Key (from the file name).
+    pub key: Key,
+    /// Size in bytes.
+    pub bytes: u64,
+    /// Last use (modification time, refreshed on every hit).
+    pub last_used: SystemTime,
+}
+
+/// What a cache backend provides.
+pub trait Store: Send + Sync {
+    /// The entry, if present.
+    fn get(&self, stage: &str, key: &Key) -> io::Result<Option<Blob>>;
+    /// Whether an entry is present (not verified).
+    fn contains(&self, stage: &str, key: &Key) -> bool;
+    /// Stores `parts` concatenated unless the key is present; `Ok(true)` if this call wrote it.
+    fn put_if_absent(&self, stage: &str, key: &Key, parts: &[&[u8]]) -> io::Result<bool>;
+    /// Every entry.
+    fn list(&self) -> io::Result<Vec<Listed>>;
+    /// Deletes an entry (absent is fine).
+    fn remove(&self, stage: &str, key: &Key) -> io::Result<()>;
+    /// Records a use, for least-recently-used collection.
+    fn touch(&self, stage: &str, key: &Key);
+    /// Removes leftovers of interrupted writes older than `age`; returns how many.
+    fn clean_temporaries(&self, age: std::time::Duration) -> io::Result<usize>;
+    /// A human-readable location.
+    fn location(&self) -> String;
+}
+
+/// Entries as files under a root folder.
+pub struct FileStore {
+    root: PathBuf,
+}
+
+static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+impl FileStore {
+    /// A store rooted at `root` (created on first write).
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        FileStore { root: root.into() }
+    }
+
+    fn path(&self, stage: &str, key: &Key) -> PathBuf {
+        let hex = key.hex();
+        self.root
+            .join(stage)
+            .join(&hex[..2])
+            .join(format!("{hex}.wdd"))
+    }
+
+    fn walk(&self, mut f: impl FnMut(&str, &Path, &fs::Metadata)) -> io::Result<()> {
+        let stages = match fs::read_dir(&self.root) {
+            Ok(d) => d,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+            Err(e) => return Err(e),
+        };
+        for stage in stages.flatten() {
+            if !stage.file_type().is_ok_and(|t| t.is_dir()) {
+                continue;
+            }
+            let name = stage.file_name().to_string_lossy().into_owned();
+            for shard in fs::read_dir(stage.path())?.flatten() {
+                if !shard.file_type().is_ok_and(|t| t.is_dir()) {
+                    continue;
+                }
+                for file in fs::read_dir(shard.path())?.flatten() {
+                    if let Ok(meta) = file.metadata() {
+                        if meta.is_file() {
+                            f(&name, &file.path(), &meta);
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Store for FileStore {
+    fn get(&self, stage: &str, key: &Key) -> io::Result<Option<Blob>> {
+        let mut file = match File::open(self.path(stage, key)) {
+            Ok(f) => f,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(e),
+        };
+        if file.metadata()?.len() < MAP_FROM {
+            let mut v = Vec::new();
+            io::Read::read_to_end(&mut file, &mut v)?;
+            return Ok(Some(Blob::Bytes(Arc::new(v))));
+        }
+        // SAFETY: entries are never modified in place (written once, then linked), so the
+        // mapped bytes do not change under us; a file truncated by someone else is caught by
+        // verification before any value is used, except if truncated while mapped.
+        let map = unsafe { memmap2::Mmap::map(&file)? };
+        Ok(Some(Blob::Mapped(Arc::new(map))))
+    }
+
+    fn contains(&self, stage: &str, key: &Key) -> bool {
+        self.path(stage, key).is_file()
+    }
+
+    fn put_if_absent(&self, stage: &str, key: &Key, parts: &[&[u8]]) -> io::Result<bool> {
+        let path = self.path(stage, key);
+        if path.exists() {
+            return Ok(false);
+        }
+        let dir = path.parent().expect("entry has a folder");
+        fs::create_dir_all(dir)?;
+        let tmp = dir.join(format!(
+            ".tmp-{}-{}-{}",
+            key.hex(),
+            std::process::id(),
+            TMP_COUNTER.fetch_add(1, Ordering::Relaxed)
+        ));
+        let result = (|| {
+            let mut f = File::create(&tmp)?;
+            for p in parts {
+                f.write_all(p)?;
+            }
+            f.sync_all()?;
+            drop(f);
+            match fs::hard_link(&tmp, &path) {
+                Ok(()) => Ok(true),
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => Ok(false),
+                // Filesystems without hard links: rename (replacing an equal entry is harmless).
+                Err(_) => fs::rename(&tmp, &path).map(|_| true),
+            }
+        })();
+        let _ = fs::remove_file(&tmp);
+        if result.is_ok() {
+            if let Ok(d) = File::open(dir) {
+                let _ = d.sync_all();
+            }
+        }
+        result
+    }
+
+    fn list(&self) -> io::Result<Vec<Listed>> {
+        let mut out = Vec::new();
+        self.walk(|stage, path, meta| {
+            let name = path
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            if let Some(key) = name.strip_suffix(".wdd").and_then(Key::from_hex) {
+                out.push(Listed {
+                    stage: stage.to_string(),
+                    key,
+                    bytes: meta.len(),
+                    last_used: meta.modified().unwrap_or(SystemTime::UNIX_EPOCH),
+                });
+            }
+        })?;
+        out.sort_by(|a, b| (&a.stage, a.key).cmp(&(&b.stage, b.key)));
+        Ok(out)
+    }
+
+    fn remove(&self, stage: &str, key: &Key) -> io::Result<()> {
+        match fs::remove_file(self.path(stage, key)) {
+            Err(e) if e.kind() != io::ErrorKind::NotFound => Err(e),
+            _ => Ok(()),
+        }
+    }
+
+    fn touch(&self, stage: &str, key: &Key) {
+        if let Ok(f) = File::options().append(true).open(self.path(stage, key)) {
+            let _ = f.set_modified(SystemTime::now());
+        }
+    }
+
+    fn clean_temporaries(&self, age: std::time::Duration) -> io::Result<usize> {
+        let now = SystemTime::now();
+        let mut stale = Vec::new();
+        self.walk(|_, path, meta| {
+            let is_tmp = path
+                .file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(".tmp-"));
+            let old = meta
+                .modified()
+                .ok()
+                .and_then(|m| now.duration_since(m).ok())
+                .is_some_and(|d| d >= age);
+            if is_tmp && old {
+                stale.push(path.to_path_buf());
+            }
+        })?;
+        for p in &stale {
+            let _ = fs::remove_file(p);
+        }
+        Ok(stale.len())
+    }
+
+    fn location(&self) -> String {
+        self.root.display().to_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn put_if_absent_get_list_remove() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = FileStore::new(dir.path());
+        let k = Key([9; 32]);
+        assert!(s.get("eigen", &k).unwrap().is_none());
+        assert!(s.put_if_absent("eigen", &k, &[b"abc", b"def"]).unwrap());
+        assert!(!s.put_if_absent("eigen", &k, &[b"zzz"]).unwrap());
+        assert_eq!(&*s.get("eigen", &k).unwrap().unwrap(), b"abcdef");
+        let l = s.list().unwrap();
+        assert_eq!(l.len(), 1);
+        assert_eq!((l[0].stage.as_str(), l[0].key, l[0].bytes), ("eigen", k, 6));
+        s.remove("eigen", &k).unwrap();
+        assert!(!s.contains("eigen", &k));
+        assert_eq!(s.clean_temporaries(std::time::Duration::ZERO).unwrap(), 0);
+    }
+}

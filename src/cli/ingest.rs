@@ -1,0 +1,213 @@
+//! `wdd ingest INPUT`: a whole collection through the streaming pipeline and the cache.
+
+use super::StageArgs;
+use anyhow::{Context, Result};
+use clap::{Args, ValueEnum};
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+use wdd::cache::Cache;
+use wdd::pipeline::{self, IngestOptions, MeshRecord, Summary};
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum OutFormat {
+    /// One JSON object per line.
+    Jsonl,
+    /// One CSV row per mesh: metadata, then x_0..x_I and F_0..F_I.
+    Csv,
+}
+
+#[derive(Args, Debug)]
+pub struct IngestArgs {
+    /// A folder (searched recursively), a manifest CSV (`path[,class]`) or one mesh file.
+    pub input: PathBuf,
+    /// Records file (default: stdout).
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Records format.
+    #[arg(long, value_enum, default_value = "jsonl")]
+    pub format: OutFormat,
+    /// Writes the run summary as JSON.
+    #[arg(long, value_name = "FILE.json")]
+    pub summary: Option<PathBuf>,
+    /// Cache folder (default from the config: `cache`).
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+    #[command(flatten)]
+    pub stages: StageArgs,
+}
+
+fn csv_header(bins: usize) -> String {
+    let mut h = String::from("path,class,status,stage,error,key,n_vertices");
+    for i in 0..=bins {
+        h.push_str(&format!(",x_{i}"));
+    }
+    for i in 0..=bins {
+        h.push_str(&format!(",F_{i}"));
+    }
+    h
+}
+
+fn csv_row(r: &MeshRecord, bins: usize) -> Result<String> {
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    let mut row: Vec<String> = vec![
+        r.path.clone(),
+        r.class.clone().unwrap_or_default(),
+        r.status.to_string(),
+        r.stage.map(|s| s.name().to_string()).unwrap_or_default(),
+        r.error.clone().unwrap_or_default(),
+        r.key.clone().unwrap_or_default(),
+        r.n_vertices.map(|n| n.to_string()).unwrap_or_default(),
+    ];
+    for v in [&r.x, &r.f] {
+        match v {
+            Some(v) => row.extend(v.iter().map(|x| format!("{x:?}"))),
+            None => row.extend(std::iter::repeat_n(String::new(), bins + 1)),
+        }
+    }
+    w.write_record(&row)?;
+    Ok(String::from_utf8(w.into_inner()?)?.trim_end().to_string())
+}
+
+pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
+    let mut cfg = a.stages.config()?;
+    if let Some(c) = &a.cache {
+        cfg.pipeline.cache = c.display().to_string();
+    }
+    if !threads_given && cfg.pipeline.threads > 0 {
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(cfg.pipeline.threads)
+            .build_global();
+    }
+    let (inputs, skipped) = wdd::inputs::list(&a.input)?;
+    for s in &skipped {
+        eprintln!("wdd: skipped {}: {}", s.path, s.reason);
+    }
+    let total = inputs.len();
+    let cache = Cache::open(&cfg.pipeline.cache);
+    let opts = IngestOptions::default();
+    {
+        let stop = opts.stop.clone();
+        ctrlc::set_handler(move || {
+            if stop.swap(true, Ordering::SeqCst) {
+                // Second Ctrl-C: leave now. Entries are atomic, so nothing is half-written.
+                std::process::exit(130);
+            }
+            eprintln!("\nwdd: stopping after the meshes in flight (Ctrl-C again to quit now)");
+        })
+        .context("installing the Ctrl-C handler")?;
+    }
+    let mut out: Box<dyn Write> = match &a.out {
+        Some(p) => Box::new(std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
+        )),
+        None => Box::new(std::io::stdout().lock()),
+    };
+    let bins = cfg.histogram.bins;
+    if let OutFormat::Csv = a.format {
+        writeln!(out, "{}", csv_header(bins))?;
+    }
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let b = indicatif::ProgressBar::new(total as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} meshes  {elapsed_precise} (eta {eta})  {msg}",
+            )
+            .expect("template"),
+        );
+        b
+    });
+    let mut write_error: Option<anyhow::Error> = None;
+    let mut done = 0usize;
+    let summary = pipeline::ingest(inputs, &cfg, &cache, &opts, |r| {
+        done += 1;
+        let line = match a.format {
+            OutFormat::Jsonl => serde_json::to_string(r).map_err(anyhow::Error::from),
+            OutFormat::Csv => csv_row(r, bins),
+        };
+        let res = line.and_then(|l| {
+            writeln!(out, "{l}")?;
+            out.flush()?;
+            Ok(())
+        });
+        if let Err(e) = res {
+            write_error.get_or_insert(e);
+        }
+        let note = match (&r.error, r.computed.is_empty()) {
+            (Some(e), _) => format!("error {}: {e}", r.path),
+            (None, true) => format!("ok {} (cached)", r.path),
+            (None, false) => format!(
+                "ok {} (computed {})",
+                r.path,
+                r.computed
+                    .iter()
+                    .map(|s| s.name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        };
+        match &bar {
+            Some(b) => {
+                if r.error.is_some() {
+                    b.println(format!("wdd: {note}"));
+                }
+                b.set_message(r.path.clone());
+                b.inc(1);
+            }
+            None => eprintln!("[{done}/{total}] {note}"),
+        }
+    });
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    drop(out);
+    if let Some(e) = write_error {
+        return Err(e.context("writing records"));
+    }
+    print_summary(&summary, cache.store().location());
+    if let Some(p) = &a.summary {
+        std::fs::write(p, serde_json::to_string_pretty(&summary)? + "\n")
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    Ok(if summary.interrupted {
+        ExitCode::from(130)
+    } else if summary.failed.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+fn print_summary(s: &Summary, cache: String) {
+    eprintln!(
+        "{} meshes: {} ok, {} failed{} in {:.2}s (cache {cache})",
+        s.meshes,
+        s.ok,
+        s.failed.len(),
+        if s.interrupted { ", interrupted" } else { "" },
+        s.seconds
+    );
+    eprintln!(
+        "{:>10} {:>9} {:>9} {:>10}",
+        "stage", "computed", "reused", "seconds"
+    );
+    for (stage, c) in &s.stages {
+        let name = stage.name();
+        eprintln!(
+            "{name:>10} {:>9} {:>9} {:>10.2}",
+            c.computed, c.reused, c.seconds
+        );
+    }
+    for f in &s.failed {
+        eprintln!("failed: {} [{}]: {}", f.path, f.stage.name(), f.reason);
+    }
+    if s.cache_write_failures > 0 {
+        eprintln!(
+            "warning: {} cache writes failed; those artifacts were not cached",
+            s.cache_write_failures
+        );
+    }
+}

@@ -1,0 +1,332 @@
+//! `wdd ingest` end to end on a generated collection: warm reruns compute nothing, a filter
+//! change reuses eigenbases, a `k` change reuses operators, OBJ and OFF copies share entries,
+//! a corrupted eigenbasis is detected and recomputed identically, SIGKILL leaves a cache that
+//! verifies, a bad mesh does not stop the batch, and two concurrent ingests agree.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use wdd::mesh::{synth, write};
+
+fn wdd(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_wdd"))
+        .args(args)
+        .output()
+        .expect("run wdd")
+}
+
+/// A small labelled collection: (name, mesh).
+fn collection(dir: &Path) -> PathBuf {
+    let root = dir.join("meshes");
+    std::fs::create_dir_all(root.join("sub")).unwrap();
+    let shapes = [
+        (
+            "torus_a.off",
+            synth::jitter(&synth::torus(2.0, 0.6, 36, 14), 0.01, 1),
+        ),
+        (
+            "torus_b.off",
+            synth::jitter(&synth::torus(2.0, 0.6, 40, 16), 0.01, 2),
+        ),
+        ("sub/tube_a.ply", synth::tube(4.0, 0.4, 40, 14, 0.0)),
+        ("sub/tube_b.obj", synth::tube(4.0, 0.4, 40, 14, 1.2)),
+        ("sphere.off", synth::icosphere(3)),
+        ("sphere_copy.obj", synth::icosphere(3)),
+    ];
+    for (name, m) in &shapes {
+        write::save(m, &root.join(name)).unwrap();
+    }
+    root
+}
+
+struct Run {
+    records: Vec<Value>,
+    summary: Value,
+    ok: bool,
+}
+
+fn ingest(input: &Path, cache: &Path, out: &Path, extra: &[&str]) -> Run {
+    let summary = out.with_extension("summary.json");
+    let mut args = vec![
+        "ingest",
+        input.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--summary",
+        summary.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let o = wdd(&args);
+    let text = std::fs::read_to_string(out).unwrap_or_default();
+    Run {
+        records: text
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect(),
+        summary: serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap(),
+        ok: o.status.success(),
+    }
+}
+
+fn count(s: &Value, stage: &str, what: &str) -> u64 {
+    s["stages"][stage][what].as_u64().unwrap()
+}
+
+fn curves(r: &Run) -> Vec<(String, Value, Value)> {
+    r.records
+        .iter()
+        .map(|v| {
+            (
+                v["path"].as_str().unwrap().to_string(),
+                v["x"].clone(),
+                v["F"].clone(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn warm_reruns_and_parameter_changes_reuse_what_they_can() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let cache = dir.path().join("cache");
+    let cold = ingest(&input, &cache, &dir.path().join("cold.jsonl"), &[]);
+    assert!(cold.ok);
+    assert_eq!(cold.summary["meshes"], 6);
+    assert_eq!(cold.records.len(), 6);
+    let names: Vec<_> = cold
+        .records
+        .iter()
+        .map(|r| r["path"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "sphere.off",
+            "sphere_copy.obj",
+            "sub/tube_a.ply",
+            "sub/tube_b.obj",
+            "torus_a.off",
+            "torus_b.off"
+        ]
+    );
+    // The OBJ copy of the sphere shares every artifact with the OFF file.
+    assert_eq!(cold.records[0]["key"], cold.records[1]["key"]);
+    assert_eq!(count(&cold.summary, "eigen", "computed"), 5);
+    assert_eq!(count(&cold.summary, "eigen", "reused"), 1);
+    assert_eq!(
+        count(&cold.summary, "mesh", "computed"),
+        6,
+        "both files are parsed once"
+    );
+
+    let warm = ingest(&input, &cache, &dir.path().join("warm.jsonl"), &[]);
+    assert!(warm.ok);
+    for stage in [
+        "mesh",
+        "operators",
+        "eigen",
+        "embedding",
+        "histogram",
+        "curve",
+    ] {
+        assert_eq!(
+            count(&warm.summary, stage, "computed"),
+            0,
+            "{stage} recomputed on a warm run"
+        );
+        assert_eq!(count(&warm.summary, stage, "reused"), 6);
+    }
+    assert_eq!(curves(&warm), curves(&cold));
+
+    // A filter parameter: embeddings onwards are recomputed, eigenbases reused.
+    let band = ingest(
+        &input,
+        &cache,
+        &dir.path().join("band.jsonl"),
+        &["--band", "10:40"],
+    );
+    assert_eq!(count(&band.summary, "eigen", "computed"), 0);
+    assert_eq!(count(&band.summary, "embedding", "computed"), 5);
+    assert_eq!(count(&band.summary, "histogram", "computed"), 5);
+    assert_ne!(curves(&band), curves(&cold));
+    // k: eigenpairs recomputed, operators reused.
+    let k = ingest(&input, &cache, &dir.path().join("k.jsonl"), &["--k", "60"]);
+    assert_eq!(count(&k.summary, "operators", "computed"), 0);
+    assert_eq!(count(&k.summary, "eigen", "computed"), 5);
+    // A parameter of no stage (the tile size) changes no key.
+    let cfg = dir.path().join("tile.toml");
+    std::fs::write(&cfg, "[histogram]\ntile = 64\n").unwrap();
+    let tile = ingest(
+        &input,
+        &cache,
+        &dir.path().join("tile.jsonl"),
+        &["--config", cfg.to_str().unwrap()],
+    );
+    assert_eq!(count(&tile.summary, "histogram", "computed"), 0);
+}
+
+fn entries(cache: &Path, stage: &str) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for shard in std::fs::read_dir(cache.join(stage)).unwrap().flatten() {
+        for f in std::fs::read_dir(shard.path()).unwrap().flatten() {
+            out.push(f.path());
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn a_flipped_byte_in_an_eigenbasis_is_detected_and_recomputed() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let cache = dir.path().join("cache");
+    let cold = ingest(&input, &cache, &dir.path().join("cold.jsonl"), &[]);
+    // Flip one byte of every eigenbasis, and drop the later stages so they are needed.
+    for e in entries(&cache, "eigen") {
+        let mut b = std::fs::read(&e).unwrap();
+        let at = b.len() / 2;
+        b[at] ^= 0x40;
+        std::fs::write(&e, b).unwrap();
+    }
+    for stage in ["embedding", "histogram", "curve"] {
+        std::fs::remove_dir_all(cache.join(stage)).unwrap();
+    }
+    let again = ingest(&input, &cache, &dir.path().join("again.jsonl"), &[]);
+    assert!(again.ok);
+    assert_eq!(
+        count(&again.summary, "eigen", "computed"),
+        5,
+        "corrupt eigenbases must be recomputed"
+    );
+    assert_eq!(curves(&again), curves(&cold));
+    let v = wdd(&["cache", "verify", "--cache", cache.to_str().unwrap()]);
+    assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stdout));
+}
+
+#[test]
+fn a_bad_mesh_fails_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    std::fs::write(
+        input.join("broken.off"),
+        "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n",
+    )
+    .unwrap();
+    std::fs::write(
+        input.join("flat.off"),
+        "OFF\n3 1 0\n0 0 0\n1 0 0\n2 0 0\n3 0 1 2\n",
+    )
+    .unwrap();
+    let cache = dir.path().join("cache");
+    let run = ingest(&input, &cache, &dir.path().join("out.jsonl"), &[]);
+    assert!(!run.ok, "a failed mesh must make the exit code non-zero");
+    assert_eq!(run.records.len(), 8);
+    let errors: Vec<_> = run
+        .records
+        .iter()
+        .filter(|r| r["status"] == "error")
+        .collect();
+    assert_eq!(errors.len(), 2);
+    assert_eq!(errors[0]["path"], "broken.off");
+    assert_eq!(errors[0]["stage"], "mesh");
+    assert!(errors[0]["error"].as_str().unwrap().contains("vertex 9"));
+    assert_eq!(run.summary["failed"].as_array().unwrap().len(), 2);
+    assert_eq!(run.summary["ok"], 6);
+    // A manifest naming a missing file is handled the same way.
+    let manifest = dir.path().join("list.csv");
+    std::fs::write(
+        &manifest,
+        "path,class\nmeshes/torus_a.off,torus\nmeshes/nope.off,torus\n",
+    )
+    .unwrap();
+    let run = ingest(&manifest, &cache, &dir.path().join("m.jsonl"), &[]);
+    assert!(!run.ok);
+    assert_eq!(run.records[0]["class"], "torus");
+    assert_eq!(run.records[0]["status"], "ok");
+    assert_eq!(run.records[1]["status"], "error");
+    assert_eq!(run.records[1]["path"], "meshes/nope.off");
+}
+
+#[test]
+fn sigkill_leaves_a_cache_that_verifies_and_the_rerun_completes() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let clean = ingest(
+        &input,
+        &dir.path().join("clean-cache"),
+        &dir.path().join("clean.jsonl"),
+        &[],
+    );
+    let cache = dir.path().join("cache");
+    for (trial, delay_ms) in [40u64, 120, 250, 400, 700].into_iter().enumerate() {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_wdd"))
+            .args([
+                "ingest",
+                input.to_str().unwrap(),
+                "--cache",
+                cache.to_str().unwrap(),
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        let _ = child.kill();
+        let _ = child.wait();
+        let v = wdd(&["cache", "verify", "--cache", cache.to_str().unwrap()]);
+        let text = String::from_utf8_lossy(&v.stdout);
+        assert!(
+            v.status.success() && text.contains(" 0 corrupt removed"),
+            "trial {trial}: {text}"
+        );
+    }
+    let rerun = ingest(&input, &cache, &dir.path().join("rerun.jsonl"), &[]);
+    assert!(rerun.ok);
+    assert_eq!(curves(&rerun), curves(&clean));
+}
+
+#[test]
+fn two_concurrent_ingests_agree() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let cache = dir.path().join("cache");
+    let spawn = |out: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_wdd"))
+            .args([
+                "ingest",
+                input.to_str().unwrap(),
+                "--cache",
+                cache.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let (a, b) = (dir.path().join("a.jsonl"), dir.path().join("b.jsonl"));
+    let (mut pa, mut pb) = (spawn(&a), spawn(&b));
+    assert!(pa.wait().unwrap().success() && pb.wait().unwrap().success());
+    let read = |p: &Path| -> Vec<(String, Value, Value)> {
+        std::fs::read_to_string(p)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str::<Value>(l).unwrap())
+            .map(|v| {
+                (
+                    v["path"].as_str().unwrap().to_string(),
+                    v["x"].clone(),
+                    v["F"].clone(),
+                )
+            })
+            .collect()
+    };
+    assert_eq!(read(&a), read(&b));
+    assert_eq!(read(&a).len(), 6);
+    let v = wdd(&["cache", "verify", "--cache", cache.to_str().unwrap()]);
+    assert!(v.status.success());
+}
