@@ -284,6 +284,30 @@ fn sigkill_leaves_a_cache_that_verifies_and_the_rerun_completes() {
             "trial {trial}: {text}"
         );
     }
+    // SIGINT: a clean stop (exit 130 when it lands mid-run), then the same checks.
+    std::fs::remove_dir_all(&cache).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_wdd"))
+        .args([
+            "ingest",
+            input.to_str().unwrap(),
+            "--cache",
+            cache.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(150));
+    let _ = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    let code = child.wait().unwrap().code();
+    assert!(
+        matches!(code, Some(130) | Some(0)),
+        "SIGINT exit code {code:?}"
+    );
+    let v = wdd(&["cache", "verify", "--cache", cache.to_str().unwrap()]);
+    assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stdout));
     let rerun = ingest(&input, &cache, &dir.path().join("rerun.jsonl"), &[]);
     assert!(rerun.ok);
     assert_eq!(curves(&rerun), curves(&clean));

@@ -1,17 +1,17 @@
 //! `wdd demo`: a built-in labelled collection of synthetic shapes (isometric bends, remeshings
-//! and jitter of four base surfaces), their curves, the Fréchet distance table and the
-//! nearest-neighbour score, with no input data at all.
+//! and jitter of four base surfaces) written to disk and ingested through the cached pipeline,
+//! then the Fréchet distance table and the nearest-neighbour score, with no input data at all.
 
 use super::StageArgs;
 use anyhow::{Context, Result};
 use clap::Args;
-use rayon::prelude::*;
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use wdd::cache::Cache;
 use wdd::curve::{self, Curve};
 use wdd::mesh::{synth, write, Mesh};
-use wdd::pipeline::{self, Timings};
-use wdd::record::{self, CurveRecord};
+use wdd::pipeline::{self, IngestOptions};
 
 #[derive(Args, Debug)]
 pub struct DemoArgs {
@@ -81,61 +81,102 @@ pub fn collection() -> Vec<(&'static str, String, Mesh)> {
 
 pub fn run(a: DemoArgs) -> Result<ExitCode> {
     let cfg = a.stages.config()?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let meshes = a.out.join("meshes");
+    std::fs::create_dir_all(&meshes).with_context(|| format!("creating {}", meshes.display()))?;
     let shapes = collection();
-    let t0 = std::time::Instant::now();
-    let curves: Vec<Result<Curve>> = shapes
-        .par_iter()
-        .map(|(_, name, mesh)| {
-            let path = a.out.join(format!("{name}.off"));
-            write::save(mesh, &path).with_context(|| format!("writing {}", path.display()))?;
-            let mut t = Timings::default();
-            let (m, report) = pipeline::load(&path, &mut t)?;
-            let c = pipeline::compute(&m, &cfg, t).with_context(|| name.clone())?;
-            let rec = CurveRecord::new(&c, Some(report), &cfg, Some(path.display().to_string()));
-            record::save(&rec, &a.out.join(format!("{name}.json")))?;
-            Ok(c.curve)
+    let mut classes = String::from("path,class\n");
+    for (class, name, mesh) in &shapes {
+        let path = meshes.join(format!("{name}.off"));
+        write::save(mesh, &path).with_context(|| format!("writing {}", path.display()))?;
+        classes.push_str(&format!("{name}.off,{class}\n"));
+    }
+    std::fs::write(meshes.join("classes.csv"), classes)?;
+    // The main job: ingest the collection through the cached pipeline.
+    let (inputs, _) = wdd::inputs::list(&meshes)?;
+    let cache = Cache::open(&cfg.pipeline.cache);
+    let jsonl = a.out.join("curves.jsonl");
+    let mut out = std::io::BufWriter::new(std::fs::File::create(&jsonl)?);
+    let mut records = Vec::new();
+    let summary = pipeline::ingest(inputs, &cfg, &cache, &IngestOptions::default(), |r| {
+        records.push(r.clone());
+    });
+    for r in &records {
+        writeln!(out, "{}", serde_json::to_string(r)?)?;
+    }
+    out.flush()?;
+    if let Some(f) = summary.failed.first() {
+        anyhow::bail!("{} [{}]: {}", f.path, f.stage.name(), f.reason);
+    }
+    let curves: Vec<Curve> = records
+        .iter()
+        .map(|r| Curve {
+            x: r.x.clone().unwrap_or_default(),
+            f: r.f.clone().unwrap_or_default(),
+            axis: r.axis,
+            mode: r.mode.clone().unwrap_or_default(),
+            stats: wdd::histogram::DistanceStats {
+                n_pairs: 0,
+                min: 0.0,
+                max: 0.0,
+                mean: 0.0,
+                std: 0.0,
+            },
+            sample: None,
         })
         .collect();
-    let curves: Vec<Curve> = curves.into_iter().collect::<Result<_>>()?;
-    let n = shapes.len();
+    let names: Vec<String> = records
+        .iter()
+        .map(|r| r.path.trim_end_matches(".off").to_string())
+        .collect();
+    let class: Vec<String> = records
+        .iter()
+        .map(|r| r.class.clone().unwrap_or_default())
+        .collect();
+    let n = records.len();
     let kind = cfg.curve.distance;
-    let mut d = vec![vec![0.0; n]; n];
-    for i in 0..n {
-        for j in 0..n {
-            d[i][j] = curve::distance(&curves[i], &curves[j], kind, cfg.curve.ground);
-        }
-    }
+    let d: Vec<Vec<f64>> = (0..n)
+        .map(|i| {
+            (0..n)
+                .map(|j| curve::distance(&curves[i], &curves[j], kind, cfg.curve.ground))
+                .collect()
+        })
+        .collect();
+    let computed = summary.stages.values().map(|c| c.computed).sum::<usize>();
     println!(
-        "{} distances between the demo shapes ({} shapes, {:.1}s):",
+        "{} distances between {n} demo shapes ({:.1}s, {} artifacts computed, cache {}):",
         kind.name(),
-        n,
-        t0.elapsed().as_secs_f64()
+        summary.seconds,
+        computed,
+        cache.store().location()
     );
     print!("{:>16}", "");
-    for (_, name, _) in &shapes {
+    for name in &names {
         print!(" {:>6.6}", name);
     }
     println!();
     let mut hits = 0;
     for i in 0..n {
-        print!("{:>16}", shapes[i].1);
-        for j in 0..n {
-            print!(" {:>6.3}", d[i][j]);
+        print!("{:>16}", names[i]);
+        for dij in &d[i] {
+            print!(" {dij:>6.3}");
         }
         let nn = (0..n)
             .filter(|&j| j != i)
             .min_by(|&x, &y| d[i][x].total_cmp(&d[i][y]))
-            .unwrap();
-        let ok = shapes[nn].0 == shapes[i].0;
+            .expect("two shapes at least");
+        let ok = class[nn] == class[i];
         hits += ok as usize;
         println!(
             "  nearest: {}{}",
-            shapes[nn].1,
+            names[nn],
             if ok { "" } else { "  (other class)" }
         );
     }
     println!("nearest-neighbour accuracy: {hits}/{n}");
-    println!("meshes and curves written to {}", a.out.display());
+    println!(
+        "meshes in {}, curves in {}",
+        meshes.display(),
+        jsonl.display()
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -163,7 +163,23 @@ pub enum EigenError {
 }
 
 /// The smallest `k` eigenpairs of `(L, B)`.
+///
+/// Meshes below 5,000 vertices are solved on one thread: their dense products and solves are
+/// too small to gain from threads (two threads were 2x slower at 642 vertices), and
+/// collections of them parallelise across meshes instead.
 pub fn solve(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, EigenError> {
+    static SINGLE: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
+    if ops.mass.len() < 5000 && rayon::current_num_threads() > 1 {
+        let pool =
+            SINGLE.get_or_init(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok());
+        if let Some(pool) = pool {
+            return pool.install(|| solve_here(ops, params));
+        }
+    }
+    solve_here(ops, params)
+}
+
+fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, EigenError> {
     let n = ops.mass.len();
     if n < 2 {
         return Err(EigenError::TooSmall(n));
