@@ -45,4 +45,6 @@ pub mod inputs;
 pub mod mesh;
 pub mod operators;
 pub mod pipeline;
+pub mod plot;
 pub mod record;
+pub mod retrieval;

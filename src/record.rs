@@ -228,3 +228,74 @@ pub fn save(record: &CurveRecord, path: &Path) -> std::io::Result<()> {
     }
     w.flush()
 }
+
+/// One ok record of an ingest JSONL file.
+#[derive(Clone, Debug)]
+pub struct LabelledCurve {
+    /// The record's `path`.
+    pub path: String,
+    /// Its `class`.
+    pub class: Option<String>,
+    /// Its curve.
+    pub curve: Curve,
+}
+
+/// Reads the `status: ok` records of a `wdd ingest` JSONL file (error records are counted).
+pub fn read_jsonl(path: &Path) -> Result<(Vec<LabelledCurve>, usize), RecordError> {
+    let p = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| RecordError::Io {
+        path: p.clone(),
+        source,
+    })?;
+    #[derive(Deserialize)]
+    struct Line {
+        path: String,
+        #[serde(default)]
+        class: Option<String>,
+        status: String,
+        #[serde(default)]
+        x: Option<Vec<f64>>,
+        #[serde(rename = "F", default)]
+        f: Option<Vec<f64>>,
+        #[serde(default)]
+        axis: Axis,
+        #[serde(default)]
+        mode: Option<String>,
+    }
+    let mut out = Vec::new();
+    let mut errors = 0;
+    for (i, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let l: Line = serde_json::from_str(line).map_err(|e| RecordError::Format {
+            path: p.clone(),
+            msg: format!("line {}: {e}", i + 1),
+        })?;
+        match (l.status.as_str(), l.x, l.f) {
+            ("ok", Some(x), Some(f)) if x.len() == f.len() && x.len() >= 2 => {
+                out.push(LabelledCurve {
+                    path: l.path,
+                    class: l.class,
+                    curve: Curve {
+                        x,
+                        f,
+                        axis: l.axis,
+                        mode: l.mode.unwrap_or_else(|| "exact".into()),
+                        stats: DistanceStats {
+                            n_pairs: 0,
+                            min: f64::NAN,
+                            max: f64::NAN,
+                            mean: f64::NAN,
+                            std: f64::NAN,
+                        },
+                        sample: None,
+                    },
+                })
+            }
+            _ => errors += 1,
+        }
+    }
+    Ok((out, errors))
+}

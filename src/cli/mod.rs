@@ -5,7 +5,10 @@ mod cache;
 mod compare;
 mod curve;
 mod demo;
+mod eval;
 mod ingest;
+mod matrix;
+mod plot;
 mod spectrum;
 
 use anyhow::{Context, Result};
@@ -41,6 +44,12 @@ enum Command {
     Spectrum(spectrum::SpectrumArgs),
     /// A whole collection through the cached streaming pipeline (records as JSON lines).
     Ingest(ingest::IngestArgs),
+    /// The all-pairs distance matrix of ingested curves (CSV or .npy).
+    Matrix(matrix::MatrixArgs),
+    /// Retrieval scores (NN, FT, ST, E, DCG), Dunn index and precision-recall of a matrix.
+    Eval(eval::EvalArgs),
+    /// Figures: curves by class, the distance heat map, precision-recall (SVG or PNG).
+    Plot(plot::PlotArgs),
     /// Inspect, verify or trim the artifact cache.
     Cache(cache::CacheArgs),
     /// Builds a small synthetic collection and compares its shapes (no input needed).
@@ -187,6 +196,9 @@ pub fn main() -> std::process::ExitCode {
         Command::Spectrum(a) => spectrum::run(a),
         Command::Ingest(a) => ingest::run(a, threads_given),
         Command::Cache(a) => cache::run(a),
+        Command::Matrix(a) => matrix::run(a),
+        Command::Eval(a) => eval::run(a),
+        Command::Plot(a) => plot::run(a),
         Command::Demo(a) => demo::run(a),
     };
     match result {

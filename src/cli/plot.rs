@@ -1,0 +1,148 @@
+//! `wdd plot curves|matrix|pr`: the paper's Figs. 6, 7 and 8 as SVG or PNG.
+
+use super::eval::read_classes;
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use wdd::plot::{self, Series};
+
+#[derive(Args, Debug)]
+pub struct PlotArgs {
+    #[command(subcommand)]
+    pub what: PlotWhat,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum PlotWhat {
+    /// One CDF curve per shape, coloured by class (Fig. 6).
+    Curves {
+        /// Ingest records (JSON lines).
+        curves: PathBuf,
+        /// `path,class` CSV (default: the records' own classes).
+        #[arg(long)]
+        classes: Option<PathBuf>,
+        /// Output .svg or .png.
+        #[arg(short, long)]
+        out: PathBuf,
+    },
+    /// The distance matrix as a heat map grouped by class (Fig. 7).
+    Matrix {
+        /// Labelled CSV from `wdd matrix`.
+        matrix: PathBuf,
+        /// `path,class` CSV or ingest JSONL.
+        #[arg(long)]
+        classes: PathBuf,
+        /// Output .svg or .png.
+        #[arg(short, long)]
+        out: PathBuf,
+    },
+    /// Precision-recall curves of one or more `wdd eval --json` files (Fig. 8).
+    Pr {
+        /// Evaluation JSON files.
+        #[arg(required = true)]
+        evals: Vec<PathBuf>,
+        /// Legend names, in order (default: file names).
+        #[arg(long)]
+        label: Vec<String>,
+        /// Output .svg or .png.
+        #[arg(short, long)]
+        out: PathBuf,
+    },
+}
+
+pub fn run(a: PlotArgs) -> Result<ExitCode> {
+    match a.what {
+        PlotWhat::Curves {
+            curves,
+            classes,
+            out,
+        } => {
+            let (recs, _) = wdd::record::read_jsonl(&curves)?;
+            let map = classes.as_deref().map(read_classes).transpose()?;
+            let class_of = |r: &wdd::record::LabelledCurve| -> String {
+                map.as_ref()
+                    .and_then(|m| m.get(&r.path).cloned())
+                    .or_else(|| r.class.clone())
+                    .unwrap_or_else(|| "unlabelled".into())
+            };
+            let names: Vec<String> = recs.iter().map(class_of).collect();
+            let mut idx: Vec<usize> = (0..recs.len()).collect();
+            idx.sort_by(|&a, &b| names[a].cmp(&names[b]));
+            let series: Vec<Series> = idx
+                .iter()
+                .map(|&i| Series {
+                    class: &names[i],
+                    x: &recs[i].curve.x,
+                    y: &recs[i].curve.f,
+                })
+                .collect();
+            let xlabel = match recs.first().map(|r| r.curve.axis) {
+                Some(wdd::curve::Axis::Unit) => "spectral distance / max",
+                _ => "z-scored spectral distance",
+            };
+            plot::lines(
+                &out,
+                "Spectral distance distribution curves",
+                xlabel,
+                "CDF",
+                &series,
+                Some((0.0, 1.0)),
+            )?;
+        }
+        PlotWhat::Matrix {
+            matrix,
+            classes,
+            out,
+        } => {
+            let d = wdd::retrieval::read_csv(&matrix)?;
+            let map = read_classes(&classes)?;
+            let labels: Vec<String> = d
+                .labels
+                .iter()
+                .map(|l| map.get(l).cloned().unwrap_or_else(|| "unlabelled".into()))
+                .collect();
+            plot::heatmap(&out, "Shape distances (rows grouped by class)", &d, &labels)?;
+        }
+        PlotWhat::Pr { evals, label, out } => {
+            let mut data = Vec::new();
+            for (i, p) in evals.iter().enumerate() {
+                let v: serde_json::Value = serde_json::from_str(
+                    &std::fs::read_to_string(p)
+                        .with_context(|| format!("reading {}", p.display()))?,
+                )
+                .with_context(|| format!("{} is not JSON", p.display()))?;
+                let get = |k: &str| -> Result<Vec<f64>> {
+                    serde_json::from_value(v[k].clone())
+                        .with_context(|| format!("{}: no `{k}` array", p.display()))
+                };
+                let name = label.get(i).cloned().unwrap_or_else(|| {
+                    p.file_stem()
+                        .map(|s| s.to_string_lossy().into_owned())
+                        .unwrap_or_default()
+                });
+                data.push((name, get("recall")?, get("pr")?));
+            }
+            if data.iter().any(|(_, r, p)| r.len() != p.len()) {
+                bail!("recall and pr lengths differ");
+            }
+            let series: Vec<Series> = data
+                .iter()
+                .map(|(n, r, p)| Series {
+                    class: n,
+                    x: r,
+                    y: p,
+                })
+                .collect();
+            plot::lines(
+                &out,
+                "Precision-recall",
+                "recall",
+                "precision",
+                &series,
+                Some((0.0, 1.02)),
+            )?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
