@@ -35,6 +35,7 @@
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod array;
+pub mod baselines;
 pub mod cache;
 pub mod config;
 pub mod curve;

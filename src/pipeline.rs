@@ -732,3 +732,53 @@ fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> MeshRecord {
     }
     rec
 }
+
+/// What the retrieval baselines need of one mesh, through the cache.
+pub struct ShapeArtifacts {
+    /// The cleaned mesh.
+    pub mesh: Mesh,
+    /// Surface area.
+    pub area: f64,
+    /// Eigenvalues, ascending.
+    pub eigenvalues: Vec<f64>,
+    /// Zero modes.
+    pub n_zero: usize,
+}
+
+/// The mesh, area and spectrum of one input, taken from `cache` when present.
+pub fn shape_artifacts(
+    input: &Input,
+    cfg: &Config,
+    cache: &Cache,
+) -> Result<ShapeArtifacts, WddError> {
+    let ctx = Ctx {
+        cache,
+        cfg,
+        seconds: Mutex::new(BTreeMap::new()),
+        write_failures: AtomicUsize::new(0),
+    };
+    let mut w = Work {
+        index: 0,
+        input: input.clone(),
+        keys: None,
+        mesh: None,
+        report: None,
+        n_vertices: 0,
+        n_faces: 0,
+        ops: None,
+        basis: None,
+        curve: None,
+        computed: Vec::new(),
+        failure: None,
+    };
+    ctx.locate(&mut w)?;
+    let basis = ctx.eigen(&mut w)?;
+    let ops = ctx.operators(&mut w)?;
+    let mesh = ctx.mesh(&mut w)?;
+    Ok(ShapeArtifacts {
+        mesh,
+        area: ops.area,
+        eigenvalues: basis.eigenvalues,
+        n_zero: basis.n_zero,
+    })
+}

@@ -9,26 +9,76 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use wdd::cache::Cache;
-use wdd::curve::{self, Curve};
+use wdd::curve::Curve;
 use wdd::mesh::{synth, write, Mesh};
 use wdd::pipeline::{self, IngestOptions};
+use wdd::plot;
+use wdd::retrieval;
 
 #[derive(Args, Debug)]
 pub struct DemoArgs {
     /// Folder for the generated meshes and their curves.
     #[arg(long, short, default_value = "wdd-demo")]
     pub out: PathBuf,
+    /// Cache folder (default from the config: `cache`).
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
     #[command(flatten)]
     pub stages: StageArgs,
 }
 
-/// The demo collection: (class, name, mesh).
+/// The demo collection: (class, name, mesh). Five classes of five shapes: four poses of an
+/// articulated limb (or isometric rolls / jitter for the strip and the torus) and a remeshed
+/// copy at a finer resolution.
 pub fn collection() -> Vec<(&'static str, String, Mesh)> {
     let mut out = Vec::new();
-    for (i, bend) in [0.0, 1.5, 3.0].into_iter().enumerate() {
+    let poses2 = [[0.0, 0.0], [0.8, 0.5], [1.4, -1.0], [-0.6, 1.3]];
+    for (i, a) in poses2.iter().enumerate() {
+        out.push((
+            "finger",
+            format!("finger_pose{i}"),
+            synth::limb(5.0, 0.35, &[1.7, 3.4], a, 0.6, 60, 16),
+        ));
+    }
+    out.push((
+        "finger",
+        "finger_fine".into(),
+        synth::limb(5.0, 0.35, &[1.7, 3.4], &[1.0, 0.7], 0.6, 84, 22),
+    ));
+    for (i, a) in [0.0, 0.7, 1.3, -1.1].iter().enumerate() {
+        out.push((
+            "arm",
+            format!("arm_pose{i}"),
+            synth::limb(4.0, 0.7, &[2.0], &[*a], 1.2, 40, 20),
+        ));
+    }
+    out.push((
+        "arm",
+        "arm_fine".into(),
+        synth::limb(4.0, 0.7, &[2.0], &[0.9], 1.2, 56, 28),
+    ));
+    let poses4 = [
+        [0.0; 4],
+        [0.6, -0.6, 0.6, -0.6],
+        [1.0, 1.0, -0.5, 0.3],
+        [-0.8, 0.2, 1.2, 0.9],
+    ];
+    for (i, a) in poses4.iter().enumerate() {
+        out.push((
+            "snake",
+            format!("snake_pose{i}"),
+            synth::limb(10.0, 0.3, &[2.0, 4.0, 6.0, 8.0], a, 0.8, 100, 12),
+        ));
+    }
+    out.push((
+        "snake",
+        "snake_fine".into(),
+        synth::limb(10.0, 0.3, &[2.0, 4.0, 6.0, 8.0], &[0.5; 4], 0.8, 140, 16),
+    ));
+    for (i, bend) in [0.0, 1.5, 3.0, 4.5].into_iter().enumerate() {
         out.push((
             "strip",
-            format!("strip_bend{i}"),
+            format!("strip_roll{i}"),
             synth::bend_x(&synth::strip(4.0, 1.0, 60, 15), bend),
         ));
     }
@@ -37,50 +87,24 @@ pub fn collection() -> Vec<(&'static str, String, Mesh)> {
         "strip_fine".into(),
         synth::bend_x(&synth::strip(4.0, 1.0, 84, 21), 2.0),
     ));
-    for (i, bend) in [0.0, 1.0, 2.0].into_iter().enumerate() {
-        out.push((
-            "tube",
-            format!("tube_bend{i}"),
-            synth::tube(5.0, 0.4, 60, 20, bend),
-        ));
-    }
-    out.push((
-        "tube",
-        "tube_fine".into(),
-        synth::tube(5.0, 0.4, 80, 26, 1.5),
-    ));
-    let sphere = synth::icosphere(4);
-    out.push(("sphere", "sphere".into(), sphere.clone()));
-    out.push((
-        "sphere",
-        "sphere_jitter".into(),
-        synth::jitter(&sphere, 0.01, 1),
-    ));
-    out.push(("sphere", "sphere_coarse".into(), synth::icosphere(3)));
-    out.push((
-        "sphere",
-        "sphere_moved".into(),
-        synth::transform(
-            &sphere,
-            synth::rotation([1.0, 2.0, 3.0], 0.7),
-            2.5,
-            [1.0, -2.0, 0.5],
-        ),
-    ));
     let torus = synth::torus(2.0, 0.6, 60, 24);
     out.push(("torus", "torus".into(), torus.clone()));
-    out.push((
-        "torus",
-        "torus_jitter".into(),
-        synth::jitter(&torus, 0.01, 2),
-    ));
+    for seed in 1..=3u64 {
+        out.push((
+            "torus",
+            format!("torus_jitter{seed}"),
+            synth::jitter(&torus, 0.01 * seed as f64, seed),
+        ));
+    }
     out.push(("torus", "torus_fine".into(), synth::torus(2.0, 0.6, 80, 32)));
-    out.push(("torus", "torus_permuted".into(), synth::permute(&torus, 3)));
     out
 }
 
 pub fn run(a: DemoArgs) -> Result<ExitCode> {
-    let cfg = a.stages.config()?;
+    let mut cfg = a.stages.config()?;
+    if let Some(c) = &a.cache {
+        cfg.pipeline.cache = c.display().to_string();
+    }
     let meshes = a.out.join("meshes");
     std::fs::create_dir_all(&meshes).with_context(|| format!("creating {}", meshes.display()))?;
     let shapes = collection();
@@ -107,6 +131,11 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
     if let Some(f) = summary.failed.first() {
         anyhow::bail!("{} [{}]: {}", f.path, f.stage.name(), f.reason);
     }
+    let labels: Vec<String> = records.iter().map(|r| r.path.clone()).collect();
+    let class: Vec<String> = records
+        .iter()
+        .map(|r| r.class.clone().unwrap_or_default())
+        .collect();
     let curves: Vec<Curve> = records
         .iter()
         .map(|r| Curve {
@@ -124,59 +153,76 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
             sample: None,
         })
         .collect();
-    let names: Vec<String> = records
-        .iter()
-        .map(|r| r.path.trim_end_matches(".off").to_string())
-        .collect();
-    let class: Vec<String> = records
-        .iter()
-        .map(|r| r.class.clone().unwrap_or_default())
-        .collect();
-    let n = records.len();
     let kind = cfg.curve.distance;
-    let d: Vec<Vec<f64>> = (0..n)
-        .map(|i| {
-            (0..n)
-                .map(|j| curve::distance(&curves[i], &curves[j], kind, cfg.curve.ground))
-                .collect()
+    let d = retrieval::matrix(labels.clone(), &curves, kind, cfg.curve.ground);
+    let csv = a.out.join("distances.csv");
+    super::matrix::save(&d, &csv)?;
+    super::matrix::save(&d, &a.out.join("distances.npy"))?;
+    let e = retrieval::evaluate(&d, &class);
+    let scores = a.out.join("scores.json");
+    std::fs::write(&scores, serde_json::to_string_pretty(&e)? + "\n")?;
+    let series: Vec<plot::Series> = records
+        .iter()
+        .zip(&class)
+        .map(|(r, c)| plot::Series {
+            class: c,
+            x: r.x.as_deref().unwrap_or(&[]),
+            y: r.f.as_deref().unwrap_or(&[]),
         })
         .collect();
+    let figs = [
+        a.out.join("curves.svg"),
+        a.out.join("distances.svg"),
+        a.out.join("pr.svg"),
+    ];
+    let xlabel = match cfg.curve.axis {
+        wdd::curve::Axis::Unit => "spectral distance / max",
+        wdd::curve::Axis::Zscore => "z-scored spectral distance",
+    };
+    plot::lines(
+        &figs[0],
+        "Demo: distribution curves by class",
+        xlabel,
+        "CDF",
+        &series,
+        Some((0.0, 1.0)),
+    )?;
+    plot::heatmap(
+        &figs[1],
+        &format!("Demo: {} distances", kind.name()),
+        &d,
+        &class,
+    )?;
+    let pr = [plot::Series {
+        class: "wdd (this run)",
+        x: &e.recall,
+        y: &e.all.pr,
+    }];
+    plot::lines(
+        &figs[2],
+        "Demo: precision-recall",
+        "recall",
+        "precision",
+        &pr,
+        Some((0.0, 1.02)),
+    )?;
     let computed = summary.stages.values().map(|c| c.computed).sum::<usize>();
     println!(
-        "{} distances between {n} demo shapes ({:.1}s, {} artifacts computed, cache {}):",
-        kind.name(),
+        "demo: {} shapes in {} classes, {:.1}s ({} artifacts computed, cache {})",
+        d.n(),
+        e.classes.len(),
         summary.seconds,
         computed,
         cache.store().location()
     );
-    print!("{:>16}", "");
-    for name in &names {
-        print!(" {:>6.6}", name);
-    }
+    super::eval::print_table(&e);
     println!();
-    let mut hits = 0;
-    for i in 0..n {
-        print!("{:>16}", names[i]);
-        for dij in &d[i] {
-            print!(" {dij:>6.3}");
-        }
-        let nn = (0..n)
-            .filter(|&j| j != i)
-            .min_by(|&x, &y| d[i][x].total_cmp(&d[i][y]))
-            .expect("two shapes at least");
-        let ok = class[nn] == class[i];
-        hits += ok as usize;
-        println!(
-            "  nearest: {}{}",
-            names[nn],
-            if ok { "" } else { "  (other class)" }
-        );
+    println!("meshes      {}", meshes.display());
+    println!("curves      {}", jsonl.display());
+    println!("distances   {} (and .npy)", csv.display());
+    println!("scores      {}", scores.display());
+    for f in &figs {
+        println!("figure      {}", f.display());
     }
-    println!("nearest-neighbour accuracy: {hits}/{n}");
-    println!(
-        "meshes in {}, curves in {}",
-        meshes.display(),
-        jsonl.display()
-    );
     Ok(ExitCode::SUCCESS)
 }

@@ -1,6 +1,7 @@
 //! The command line: argument parsing, the stage flags shared by every subcommand, logging, and
 //! the one place where errors become messages and exit codes. One file per subcommand.
 
+mod bench_retrieval;
 mod cache;
 mod compare;
 mod curve;
@@ -50,6 +51,8 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Figures: curves by class, the distance heat map, precision-recall (SVG or PNG).
     Plot(plot::PlotArgs),
+    /// Every filter x axis x distance, with NN/FT/ST/E/DCG and Dunn, plus ShapeDNA and D2.
+    BenchRetrieval(bench_retrieval::BenchArgs),
     /// Inspect, verify or trim the artifact cache.
     Cache(cache::CacheArgs),
     /// Builds a small synthetic collection and compares its shapes (no input needed).
@@ -199,6 +202,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Matrix(a) => matrix::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Plot(a) => plot::run(a),
+        Command::BenchRetrieval(a) => bench_retrieval::run(a),
         Command::Demo(a) => demo::run(a),
     };
     match result {

@@ -204,6 +204,67 @@ pub fn tube(length: f64, radius: f64, nu: usize, nv: usize, bend: f64) -> Mesh {
     Mesh { vertices, faces }
 }
 
+/// An articulated limb: an open tube of `radius` whose centreline is straight except at
+/// joints, where it turns by `angles[j]` over an arc of length `joint` centred at arc length
+/// `joints[j]`; `nu` rings of `nv` vertices. Posing the joints differently is near-isometric
+/// (the surface stretches by about `radius * curvature` at a joint).
+pub fn limb(
+    length: f64,
+    radius: f64,
+    joints: &[f64],
+    angles: &[f64],
+    joint: f64,
+    nu: usize,
+    nv: usize,
+) -> Mesh {
+    assert_eq!(joints.len(), angles.len());
+    let curvature = |s: f64| -> f64 {
+        joints
+            .iter()
+            .zip(angles)
+            .filter(|(c, _)| (s - **c).abs() <= joint / 2.0)
+            .map(|(_, a)| a / joint)
+            .sum()
+    };
+    // Integrate the heading and the centreline with small steps.
+    let steps = nu * 16;
+    let h = length / steps as f64;
+    let (mut th, mut c) = (0.0f64, [0.0f64, 0.0, 0.0]);
+    let mut frames = Vec::with_capacity(nu + 1);
+    for i in 0..=steps {
+        if i % 16 == 0 {
+            frames.push((c, th));
+        }
+        let s = i as f64 * h;
+        let k1 = curvature(s);
+        let k2 = curvature(s + h);
+        let th_mid = th + 0.25 * h * (k1 + k2);
+        c = [c[0] + h * th_mid.cos(), 0.0, c[2] + h * th_mid.sin()];
+        th += 0.5 * h * (k1 + k2);
+    }
+    let mut vertices = Vec::with_capacity((nu + 1) * nv);
+    for &(c, th) in &frames {
+        let nrm = [-th.sin(), 0.0, th.cos()];
+        for j in 0..nv {
+            let w = 2.0 * PI * j as f64 / nv as f64;
+            vertices.push([
+                c[0] + radius * w.cos() * nrm[0],
+                radius * w.sin(),
+                c[2] + radius * w.cos() * nrm[2],
+            ]);
+        }
+    }
+    let id = |i: usize, j: usize| (i * nv + (j % nv)) as u32;
+    let mut faces = Vec::with_capacity(2 * nu * nv);
+    for i in 0..nu {
+        for j in 0..nv {
+            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    Mesh { vertices, faces }
+}
+
 /// Rotation matrix for `angle` radians about `axis`.
 pub fn rotation(axis: [f64; 3], angle: f64) -> [[f64; 3]; 3] {
     let n = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();

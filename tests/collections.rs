@@ -1,0 +1,152 @@
+//! Collections end to end: the demo (matrix symmetric with a zero diagonal, .npy equal to the
+//! CSV, scores with NN >= 0.9 for wave + Fréchet, three valid figures with one series per
+//! shape), `wdd matrix`, `wdd eval --json` and `wdd plot` in SVG and PNG.
+
+use std::path::Path;
+use std::process::Command;
+use wdd::retrieval;
+
+fn ok(args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_wdd"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "wdd {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn is_svg(p: &Path) -> String {
+    let s = std::fs::read_to_string(p).unwrap();
+    assert!(
+        s.trim_start().starts_with("<svg") || s.trim_start().starts_with("<?xml"),
+        "{}",
+        p.display()
+    );
+    assert!(s.trim_end().ends_with("</svg>"));
+    s
+}
+
+#[test]
+fn demo_end_to_end_and_the_collection_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let cache = dir.path().join("cache");
+    let printed = ok(&[
+        "demo",
+        "--out",
+        out.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+    ]);
+    assert!(printed.contains("figure"));
+    // Scores.
+    let scores: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("scores.json")).unwrap()).unwrap();
+    let nn = scores["nn"].as_f64().unwrap();
+    assert!(nn >= 0.9, "demo NN {nn}");
+    for k in ["ft", "st", "e", "dcg", "dunn", "pr"] {
+        assert!(scores.get(k).is_some(), "scores lack {k}");
+    }
+    // Matrix: symmetric, zero diagonal, .npy equal to the CSV.
+    let d = retrieval::read_csv(&out.join("distances.csv")).unwrap();
+    let n = d.n();
+    assert_eq!(n, 25);
+    for i in 0..n {
+        assert_eq!(d.get(i, i), 0.0);
+        for j in 0..n {
+            assert_eq!(d.get(i, j), d.get(j, i));
+        }
+    }
+    let npy =
+        retrieval::read_npy(&mut std::fs::File::open(out.join("distances.npy")).unwrap()).unwrap();
+    assert_eq!(npy, d.values);
+    let paths = std::fs::read_to_string(out.join("distances.paths.txt")).unwrap();
+    assert_eq!(paths.lines().collect::<Vec<_>>(), d.labels);
+    // Figures: valid SVG, one polyline per shape in the curves figure, one per method in PR.
+    let curves = is_svg(&out.join("curves.svg"));
+    assert!(curves.matches("<polyline").count() >= 25);
+    for class in ["arm", "finger", "snake", "strip", "torus"] {
+        assert!(curves.contains(class), "legend lacks {class}");
+    }
+    is_svg(&out.join("distances.svg"));
+    is_svg(&out.join("pr.svg"));
+
+    // The same through the separate commands, PNG included.
+    let jsonl = out.join("curves.jsonl");
+    let m = dir.path().join("m.csv");
+    ok(&[
+        "matrix",
+        jsonl.to_str().unwrap(),
+        "--distance",
+        "all",
+        "--out",
+        m.to_str().unwrap(),
+    ]);
+    let fr = dir.path().join("m_frechet.csv");
+    assert_eq!(retrieval::read_csv(&fr).unwrap(), d);
+    let classes = out.join("meshes/classes.csv");
+    let e: serde_json::Value = serde_json::from_str(&ok(&[
+        "eval",
+        fr.to_str().unwrap(),
+        "--classes",
+        classes.to_str().unwrap(),
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(e["nn"], scores["nn"]);
+    let e_path = dir.path().join("e.json");
+    std::fs::write(&e_path, e.to_string()).unwrap();
+    let png = dir.path().join("c.png");
+    ok(&[
+        "plot",
+        "curves",
+        jsonl.to_str().unwrap(),
+        "-o",
+        png.to_str().unwrap(),
+    ]);
+    assert_eq!(&std::fs::read(&png).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
+    let heat = dir.path().join("h.png");
+    ok(&[
+        "plot",
+        "matrix",
+        fr.to_str().unwrap(),
+        "--classes",
+        classes.to_str().unwrap(),
+        "-o",
+        heat.to_str().unwrap(),
+    ]);
+    assert_eq!(&std::fs::read(&heat).unwrap()[..4], b"\x89PNG");
+    let pr = dir.path().join("pr.svg");
+    let e2 = dir.path().join("l1.json");
+    let l1 = dir.path().join("m_l1.csv");
+    std::fs::write(
+        &e2,
+        ok(&[
+            "eval",
+            l1.to_str().unwrap(),
+            "--classes",
+            classes.to_str().unwrap(),
+            "--json",
+        ]),
+    )
+    .unwrap();
+    ok(&[
+        "plot",
+        "pr",
+        e_path.to_str().unwrap(),
+        e2.to_str().unwrap(),
+        "--label",
+        "frechet",
+        "--label",
+        "l1",
+        "-o",
+        pr.to_str().unwrap(),
+    ]);
+    let svg = is_svg(&pr);
+    assert!(svg.contains("frechet") && svg.contains("l1"));
+    assert!(svg.matches("<polyline").count() >= 2);
+}
