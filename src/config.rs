@@ -235,6 +235,30 @@ impl Config {
         Ok(())
     }
 
+    /// Applies a named preset: `paper` is the paper's exact setting (wave filter over all
+    /// energies, z-scored x-axis, discrete Fréchet with an unweighted ground metric).
+    pub fn apply_preset(&mut self, name: &str) -> Result<(), ConfigError> {
+        match name {
+            "paper" => {
+                self.embedding.filter = FilterKind::Wave;
+                self.embedding.wave.selection = EnergySelection::All;
+                self.curve.axis = Axis::Zscore;
+                self.curve.distance = DistanceKind::Frechet;
+                self.curve.ground = GroundMetric::default();
+                Ok(())
+            }
+            "default" => {
+                self.embedding = FilterParams::default();
+                self.curve = CurveParams::default();
+                Ok(())
+            }
+            _ => Err(ConfigError::Range {
+                key: "preset",
+                msg: format!("unknown preset {name:?} (paper, default)"),
+            }),
+        }
+    }
+
     /// Hash of every parameter that affects results (all but `pipeline`), for records.
     pub fn params_hash(&self) -> String {
         let mut c = self.clone();
@@ -272,6 +296,23 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.to_string().contains("histogram.pairs.eps"), "{e}");
+    }
+
+    #[test]
+    fn paper_preset_is_the_papers_setting() {
+        let mut cfg = Config::default();
+        cfg.embedding.filter = FilterKind::Heat;
+        cfg.apply_preset("paper").unwrap();
+        assert_eq!(cfg.embedding.filter, FilterKind::Wave);
+        assert_eq!(cfg.curve.axis, Axis::Zscore);
+        assert_eq!(cfg.curve.distance, DistanceKind::Frechet);
+        assert!(cfg.apply_preset("fast").is_err());
+        // The default differs from the paper only in the axis.
+        let mut d = Config::default();
+        d.curve.axis = Axis::Zscore;
+        let mut p = Config::default();
+        p.apply_preset("paper").unwrap();
+        assert_eq!(d, p);
     }
 
     #[test]

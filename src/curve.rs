@@ -13,10 +13,10 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Axis {
-    /// Z-scored distances `(d - mean) / std` (the paper).
-    #[default]
+    /// Z-scored distances `(d - mean) / std` (the paper; `--preset paper`).
     Zscore,
-    /// Distances scaled to `[0, 1]`: `x_i = i / I`.
+    /// Distances scaled to `[0, 1]`: `x_i = i / I` (wdd's default, see docs/retrieval.md).
+    #[default]
     Unit,
 }
 

@@ -22,6 +22,8 @@ fn rigid_motion_scale_and_order_change_nothing() {
     for filter in [FilterKind::Wave, FilterKind::Commute, FilterKind::Heat] {
         let mut cfg = Config::default();
         cfg.embedding.filter = filter;
+        // The z-scored axis, so that x is tested too (on the unit axis x is fixed).
+        cfg.curve.axis = wdd::curve::Axis::Zscore;
         let c0 = curve(&m, &cfg);
         let r = synth::rotation([0.3, -1.0, 0.6], 1.1);
         let moved = synth::transform(&m, r, 1.0, [4.0, -7.0, 2.5]);
@@ -44,7 +46,8 @@ fn rigid_motion_scale_and_order_change_nothing() {
 #[test]
 fn eigenvector_signs_change_nothing() {
     let m = base();
-    let cfg = Config::default();
+    let mut cfg = Config::default();
+    cfg.curve.axis = wdd::curve::Axis::Zscore;
     let c = compute(&m, &cfg);
     let mut flipped = c.basis.clone();
     let n = flipped.n;
@@ -62,7 +65,15 @@ fn eigenvector_signs_change_nothing() {
 
 #[test]
 fn bending_and_remeshing_move_the_curve_far_less_than_changing_the_shape() {
-    let cfg = Config::default();
+    for axis in [wdd::curve::Axis::Unit, wdd::curve::Axis::Zscore] {
+        let mut cfg = Config::default();
+        cfg.curve.axis = axis;
+        margins(&cfg);
+    }
+}
+
+fn margins(cfg: &Config) {
+    let cfg = cfg.clone();
     let g = GroundMetric::default();
     let d = |a: &wdd::curve::Curve, b: &wdd::curve::Curve| distance(a, b, DistanceKind::Frechet, g);
     // A developable bend: a strip rolled into an arc. The surface is isometric; the mesh's
@@ -88,7 +99,7 @@ fn bending_and_remeshing_move_the_curve_far_less_than_changing_the_shape() {
         .min(d(&tube, &sphere))
         .min(d(&tube, &c_strip));
     let sphere_torus = d(&sphere, &torus);
-    eprintln!("tube: bend {bend:.4}, remesh {remesh:.4}; nearest other shape {other:.4}; sphere-torus {sphere_torus:.4}");
+    eprintln!("{:?} tube: bend {bend:.4}, remesh {remesh:.4}; nearest other shape {other:.4}; sphere-torus {sphere_torus:.4}", cfg.curve.axis);
     assert!(bend < 0.5 * other, "bend {bend} vs other {other}");
     assert!(remesh < 0.5 * other, "remesh {remesh} vs other {other}");
     assert!(sphere_torus > 4.0 * bend.max(remesh));

@@ -65,6 +65,10 @@ pub struct StageArgs {
     /// Parameter file (default: every parameter at its default).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// A named setting applied before the other flags: `paper` (the paper's exact setting:
+    /// wave filter, z-scored axis, Fréchet) or `default`.
+    #[arg(long)]
+    pub preset: Option<String>,
     /// Spectral filter: wave, commute, biharmonic, heat.
     #[arg(long)]
     pub filter: Option<FilterKind>,
@@ -129,6 +133,9 @@ impl StageArgs {
             Some(p) => Config::load(p)?,
             None => Config::default(),
         };
+        if let Some(p) = &self.preset {
+            cfg.apply_preset(p)?;
+        }
         if let Some(f) = self.filter {
             cfg.embedding.filter = f;
         }
