@@ -50,6 +50,20 @@ pub struct Curve {
     pub sample: Option<SampleBound>,
 }
 
+impl Curve {
+    /// A curve from its points alone (as read back from files; the distance stats unknown).
+    pub fn from_points(x: Vec<f64>, f: Vec<f64>, axis: Axis, mode: impl Into<String>) -> Curve {
+        Curve {
+            x,
+            f,
+            axis,
+            mode: mode.into(),
+            stats: DistanceStats::unknown(),
+            sample: None,
+        }
+    }
+}
+
 /// Builds the curve of a histogram. With zero spread (all distances equal), `x` is all zero.
 pub fn curve(hist: &PairHistogram, axis: Axis) -> Curve {
     let bins = hist.bins();

@@ -85,6 +85,19 @@ pub struct DistanceStats {
     pub std: f64,
 }
 
+impl DistanceStats {
+    /// Stats of a curve read from a file that does not carry them (all NaN, no pairs).
+    pub fn unknown() -> Self {
+        DistanceStats {
+            n_pairs: 0,
+            min: f64::NAN,
+            max: f64::NAN,
+            mean: f64::NAN,
+            std: f64::NAN,
+        }
+    }
+}
+
 /// How a sampled histogram was drawn and what it guarantees.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SampleBound {

@@ -370,6 +370,25 @@ struct Work {
     failure: Option<(Stage, String)>,
 }
 
+impl Work {
+    fn new(index: usize, input: Input) -> Work {
+        Work {
+            index,
+            input,
+            keys: None,
+            mesh: None,
+            report: None,
+            n_vertices: 0,
+            n_faces: 0,
+            ops: None,
+            basis: None,
+            curve: None,
+            computed: Vec::new(),
+            failure: None,
+        }
+    }
+}
+
 struct Ctx<'a> {
     cache: &'a Cache,
     cfg: &'a Config,
@@ -377,7 +396,16 @@ struct Ctx<'a> {
     write_failures: AtomicUsize,
 }
 
-impl Ctx<'_> {
+impl<'a> Ctx<'a> {
+    fn new(cache: &'a Cache, cfg: &'a Config) -> Self {
+        Ctx {
+            cache,
+            cfg,
+            seconds: Mutex::new(BTreeMap::new()),
+            write_failures: AtomicUsize::new(0),
+        }
+    }
+
     fn put<A: crate::cache::Artifact>(&self, key: &Key, a: &A) {
         if let Err(e) = self.cache.put(key, a) {
             if self.write_failures.fetch_add(1, Ordering::Relaxed) == 0 {
@@ -577,12 +605,7 @@ pub fn ingest(
 ) -> Summary {
     let start = Instant::now();
     let cap = cfg.pipeline.channel_capacity.max(1);
-    let ctx = Ctx {
-        cache,
-        cfg,
-        seconds: Mutex::new(BTreeMap::new()),
-        write_failures: AtomicUsize::new(0),
-    };
+    let ctx = Ctx::new(cache, cfg);
     let mut summary = Summary {
         params_hash: cfg.params_hash(),
         ..Default::default()
@@ -600,20 +623,7 @@ pub fn ingest(
                 if opts.stop.load(Ordering::Relaxed) {
                     break;
                 }
-                let mut w = Work {
-                    index,
-                    input,
-                    keys: None,
-                    mesh: None,
-                    report: None,
-                    n_vertices: 0,
-                    n_faces: 0,
-                    ops: None,
-                    basis: None,
-                    curve: None,
-                    computed: Vec::new(),
-                    failure: None,
-                };
+                let mut w = Work::new(index, input);
                 let _span = tracing::info_span!("mesh", path = %w.input.name).entered();
                 if let Err(e) = ctx.locate(&mut w) {
                     Ctx::fail(&mut w, e);
@@ -751,26 +761,8 @@ pub fn shape_artifacts(
     cfg: &Config,
     cache: &Cache,
 ) -> Result<ShapeArtifacts, WddError> {
-    let ctx = Ctx {
-        cache,
-        cfg,
-        seconds: Mutex::new(BTreeMap::new()),
-        write_failures: AtomicUsize::new(0),
-    };
-    let mut w = Work {
-        index: 0,
-        input: input.clone(),
-        keys: None,
-        mesh: None,
-        report: None,
-        n_vertices: 0,
-        n_faces: 0,
-        ops: None,
-        basis: None,
-        curve: None,
-        computed: Vec::new(),
-        failure: None,
-    };
+    let ctx = Ctx::new(cache, cfg);
+    let mut w = Work::new(0, input.clone());
     ctx.locate(&mut w)?;
     let basis = ctx.eigen(&mut w)?;
     let ops = ctx.operators(&mut w)?;

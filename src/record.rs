@@ -198,20 +198,7 @@ pub fn read_curve(path: &Path) -> Result<Curve, RecordError> {
     if x.iter().chain(&f).any(|v| !v.is_finite()) {
         return Err(bad("non-finite value".into()));
     }
-    Ok(Curve {
-        x,
-        f,
-        axis,
-        mode,
-        stats: DistanceStats {
-            n_pairs: 0,
-            min: f64::NAN,
-            max: f64::NAN,
-            mean: f64::NAN,
-            std: f64::NAN,
-        },
-        sample: None,
-    })
+    Ok(Curve::from_points(x, f, axis, mode))
 }
 
 /// Writes a record as pretty JSON, or its curve as CSV when `path` ends in `.csv`.
@@ -278,20 +265,12 @@ pub fn read_jsonl(path: &Path) -> Result<(Vec<LabelledCurve>, usize), RecordErro
                 out.push(LabelledCurve {
                     path: l.path,
                     class: l.class,
-                    curve: Curve {
+                    curve: Curve::from_points(
                         x,
                         f,
-                        axis: l.axis,
-                        mode: l.mode.unwrap_or_else(|| "exact".into()),
-                        stats: DistanceStats {
-                            n_pairs: 0,
-                            min: f64::NAN,
-                            max: f64::NAN,
-                            mean: f64::NAN,
-                            std: f64::NAN,
-                        },
-                        sample: None,
-                    },
+                        l.axis,
+                        l.mode.unwrap_or_else(|| "exact".into()),
+                    ),
                 })
             }
             _ => errors += 1,

@@ -122,20 +122,12 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
                 if let (Some(x), Some(f)) = (&r.x, &r.f) {
                     got.insert(
                         r.path.clone(),
-                        Curve {
-                            x: x.clone(),
-                            f: f.clone(),
+                        Curve::from_points(
+                            x.clone(),
+                            f.clone(),
                             axis,
-                            mode: r.mode.clone().unwrap_or_default(),
-                            stats: wdd::histogram::DistanceStats {
-                                n_pairs: 0,
-                                min: 0.0,
-                                max: 0.0,
-                                mean: 0.0,
-                                std: 0.0,
-                            },
-                            sample: None,
-                        },
+                            r.mode.clone().unwrap_or_default(),
+                        ),
                     );
                 }
             });

@@ -138,19 +138,13 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         .collect();
     let curves: Vec<Curve> = records
         .iter()
-        .map(|r| Curve {
-            x: r.x.clone().unwrap_or_default(),
-            f: r.f.clone().unwrap_or_default(),
-            axis: r.axis,
-            mode: r.mode.clone().unwrap_or_default(),
-            stats: wdd::histogram::DistanceStats {
-                n_pairs: 0,
-                min: 0.0,
-                max: 0.0,
-                mean: 0.0,
-                std: 0.0,
-            },
-            sample: None,
+        .map(|r| {
+            Curve::from_points(
+                r.x.clone().unwrap_or_default(),
+                r.f.clone().unwrap_or_default(),
+                r.axis,
+                r.mode.clone().unwrap_or_default(),
+            )
         })
         .collect();
     let kind = cfg.curve.distance;

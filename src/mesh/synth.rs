@@ -169,30 +169,37 @@ pub fn bend_x(mesh: &Mesh, angle: f64) -> Mesh {
 /// `bend` (0 = straight), `nu` rings of `nv` vertices. Bending is near-isometric for
 /// `radius` much smaller than the bend radius.
 pub fn tube(length: f64, radius: f64, nu: usize, nv: usize, bend: f64) -> Mesh {
-    let mut vertices = Vec::with_capacity((nu + 1) * nv);
-    for i in 0..=nu {
-        let s = length * i as f64 / nu as f64;
-        // Centre and in-plane normal of the centreline at arc length s.
-        let (c, nrm) = if bend.abs() < 1e-12 {
-            ([s, 0.0, 0.0], [0.0, 0.0, 1.0])
-        } else {
-            let big_r = length / bend;
-            let th = s / big_r;
-            (
-                [big_r * th.sin(), 0.0, big_r * (1.0 - th.cos())],
-                [-th.sin(), 0.0, th.cos()],
-            )
-        };
+    let frames: Vec<([f64; 3], f64)> = (0..=nu)
+        .map(|i| {
+            let s = length * i as f64 / nu as f64;
+            if bend.abs() < 1e-12 {
+                ([s, 0.0, 0.0], 0.0)
+            } else {
+                let big_r = length / bend;
+                let th = s / big_r;
+                ([big_r * th.sin(), 0.0, big_r * (1.0 - th.cos())], th)
+            }
+        })
+        .collect();
+    sweep(&frames, radius, nv)
+}
+
+/// Rings of `nv` vertices of `radius` around a centreline in the x-z plane, given as
+/// (centre, heading angle) per ring, joined by triangles into an open tube.
+fn sweep(frames: &[([f64; 3], f64)], radius: f64, nv: usize) -> Mesh {
+    let mut vertices = Vec::with_capacity(frames.len() * nv);
+    for &(c, th) in frames {
+        let nrm = [-th.sin(), 0.0, th.cos()];
         for j in 0..nv {
             let w = 2.0 * PI * j as f64 / nv as f64;
-            let (cw, sw) = (w.cos(), w.sin());
             vertices.push([
-                c[0] + radius * cw * nrm[0],
-                c[1] + radius * sw,
-                c[2] + radius * cw * nrm[2],
+                c[0] + radius * w.cos() * nrm[0],
+                c[1] + radius * w.sin(),
+                c[2] + radius * w.cos() * nrm[2],
             ]);
         }
     }
+    let nu = frames.len() - 1;
     let id = |i: usize, j: usize| (i * nv + (j % nv)) as u32;
     let mut faces = Vec::with_capacity(2 * nu * nv);
     for i in 0..nu {
@@ -242,27 +249,7 @@ pub fn limb(
         c = [c[0] + h * th_mid.cos(), 0.0, c[2] + h * th_mid.sin()];
         th += 0.5 * h * (k1 + k2);
     }
-    let mut vertices = Vec::with_capacity((nu + 1) * nv);
-    for &(c, th) in &frames {
-        let nrm = [-th.sin(), 0.0, th.cos()];
-        for j in 0..nv {
-            let w = 2.0 * PI * j as f64 / nv as f64;
-            vertices.push([
-                c[0] + radius * w.cos() * nrm[0],
-                radius * w.sin(),
-                c[2] + radius * w.cos() * nrm[2],
-            ]);
-        }
-    }
-    let id = |i: usize, j: usize| (i * nv + (j % nv)) as u32;
-    let mut faces = Vec::with_capacity(2 * nu * nv);
-    for i in 0..nu {
-        for j in 0..nv {
-            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
-        }
-    }
-    Mesh { vertices, faces }
+    sweep(&frames, radius, nv)
 }
 
 /// Rotation matrix for `angle` radians about `axis`.
