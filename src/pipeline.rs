@@ -356,7 +356,6 @@ pub struct Summary {
 
 /// One mesh on its way through the stage threads.
 struct Work {
-    index: usize,
     input: Input,
     keys: Option<Keys>,
     mesh: Option<Mesh>,
@@ -371,9 +370,8 @@ struct Work {
 }
 
 impl Work {
-    fn new(index: usize, input: Input) -> Work {
+    fn new(input: Input) -> Work {
         Work {
-            index,
             input,
             keys: None,
             mesh: None,
@@ -619,11 +617,11 @@ pub fn ingest(
     let ctx = &ctx;
     std::thread::scope(|s| {
         s.spawn(move || {
-            for (index, input) in inputs.into_iter().enumerate() {
+            for input in inputs {
                 if opts.stop.load(Ordering::Relaxed) {
                     break;
                 }
-                let mut w = Work::new(index, input);
+                let mut w = Work::new(input);
                 let _span = tracing::info_span!("mesh", path = %w.input.name).entered();
                 if let Err(e) = ctx.locate(&mut w) {
                     Ctx::fail(&mut w, e);
@@ -700,7 +698,6 @@ fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> MeshRecord {
             c.reused += 1;
         }
     }
-    let _ = w.index;
     let keys = w.keys;
     let mut rec = MeshRecord {
         path: w.input.name.clone(),
@@ -762,7 +759,7 @@ pub fn shape_artifacts(
     cache: &Cache,
 ) -> Result<ShapeArtifacts, WddError> {
     let ctx = Ctx::new(cache, cfg);
-    let mut w = Work::new(0, input.clone());
+    let mut w = Work::new(input.clone());
     ctx.locate(&mut w)?;
     let basis = ctx.eigen(&mut w)?;
     let ops = ctx.operators(&mut w)?;

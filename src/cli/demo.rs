@@ -173,33 +173,46 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         wdd::curve::Axis::Unit => "spectral distance / max",
         wdd::curve::Axis::Zscore => "z-scored spectral distance",
     };
-    plot::lines(
+    let pr = [plot::Series {
+        class: "wdd (this run)",
+        x: &e.recall,
+        y: &e.all.pr,
+    }];
+    // Figures need a TrueType font; without one the demo still delivers everything else.
+    let drawn = plot::lines(
         &figs[0],
         "Demo: distribution curves by class",
         xlabel,
         "CDF",
         &series,
         Some((0.0, 1.0)),
-    )?;
-    plot::heatmap(
-        &figs[1],
-        &format!("Demo: {} distances", kind.name()),
-        &d,
-        &class,
-    )?;
-    let pr = [plot::Series {
-        class: "wdd (this run)",
-        x: &e.recall,
-        y: &e.all.pr,
-    }];
-    plot::lines(
-        &figs[2],
-        "Demo: precision-recall",
-        "recall",
-        "precision",
-        &pr,
-        Some((0.0, 1.02)),
-    )?;
+    )
+    .and_then(|_| {
+        plot::heatmap(
+            &figs[1],
+            &format!("Demo: {} distances", kind.name()),
+            &d,
+            &class,
+        )
+    })
+    .and_then(|_| {
+        plot::lines(
+            &figs[2],
+            "Demo: precision-recall",
+            "recall",
+            "precision",
+            &pr,
+            Some((0.0, 1.02)),
+        )
+    });
+    let figures = match drawn {
+        Ok(()) => true,
+        Err(e @ plot::PlotError::NoFont) => {
+            eprintln!("wdd: warning: figures skipped: {e}");
+            false
+        }
+        Err(e) => return Err(e.into()),
+    };
     let computed = summary.stages.values().map(|c| c.computed).sum::<usize>();
     println!(
         "demo: {} shapes in {} classes, {:.1}s ({} artifacts computed, cache {})",
@@ -215,7 +228,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
     println!("curves      {}", jsonl.display());
     println!("distances   {} (and .npy)", csv.display());
     println!("scores      {}", scores.display());
-    for f in &figs {
+    for f in figs.iter().filter(|_| figures) {
         println!("figure      {}", f.display());
     }
     Ok(ExitCode::SUCCESS)
