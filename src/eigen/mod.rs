@@ -164,19 +164,40 @@ pub enum EigenError {
 
 /// The smallest `k` eigenpairs of `(L, B)`.
 ///
+/// The problem is solved for the area-normalised mass `B / area` (so every quantity the solver
+/// sees is of order one, whatever the mesh's units: the dense eigensolvers underneath use
+/// absolute thresholds, and at 1e-6 or 1e6 scale the iteration otherwise stalls), then mapped
+/// back: `lambda = lambda' / area`, `phi = phi' / sqrt(area)`.
+///
 /// Meshes below 5,000 vertices are solved on one thread: their dense products and solves are
 /// too small to gain from threads (two threads were 2x slower at 642 vertices), and
 /// collections of them parallelise across meshes instead.
 pub fn solve(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, EigenError> {
+    let area = ops.area;
+    let unit = Operators {
+        stiffness: ops.stiffness.clone(),
+        mass: ops.mass.iter().map(|m| m / area).collect(),
+        area: 1.0,
+        degenerate_triangles: ops.degenerate_triangles,
+        components: ops.components.clone(),
+        n_components: ops.n_components,
+    };
     static SINGLE: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
-    if ops.mass.len() < 5000 && rayon::current_num_threads() > 1 {
-        let pool =
-            SINGLE.get_or_init(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok());
-        if let Some(pool) = pool {
-            return pool.install(|| solve_here(ops, params));
-        }
+    let mut basis =
+        match SINGLE.get_or_init(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok()) {
+            Some(pool) if unit.mass.len() < 5000 && rayon::current_num_threads() > 1 => {
+                pool.install(|| solve_here(&unit, params))?
+            }
+            _ => solve_here(&unit, params)?,
+        };
+    basis.eigenvalues.iter_mut().for_each(|l| *l /= area);
+    let inv = 1.0 / area.sqrt();
+    basis.vectors.to_mut().iter_mut().for_each(|v| *v *= inv);
+    if let Some(c) = &mut basis.certificate {
+        c.sigma /= area;
     }
-    solve_here(ops, params)
+    basis.stats.shift /= area;
+    Ok(basis)
 }
 
 fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, EigenError> {
@@ -245,7 +266,15 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
             }
         };
         let out = lanczos::largest(n, &lp, locked.as_ref(), op)?;
-        let refined = refine(ops, &d, locked.as_ref(), out.vectors.as_ref(), op);
+        // Refine until the residuals of the original problem are well inside the bound (one
+        // step suffices on clean meshes; slivers with huge cotangents may need more).
+        let mut refined = refine(ops, &d, locked.as_ref(), out.vectors.as_ref(), op);
+        for _ in 0..3 {
+            if worst_residual(ops, &d, refined.as_ref()) <= 0.1 * params.max_residual {
+                break;
+            }
+            refined = refine(ops, &d, locked.as_ref(), refined.as_ref(), op);
+        }
         let out = lanczos::LanczosOutput {
             vectors: refined,
             ..out
@@ -360,6 +389,26 @@ pub fn certify(ops: &Operators, eigenvalues: &[f64]) -> Result<Certificate, Eige
         returned,
         pivot_ratio,
     })
+}
+
+/// Largest `||L phi - lambda B phi||_{B^-1} / lambda` over the columns `y = D phi` (all of
+/// non-zero eigenvalue).
+fn worst_residual(ops: &Operators, d: &[f64], y: MatRef<'_, f64>) -> f64 {
+    let n = y.nrows();
+    (0..y.ncols())
+        .into_par_iter()
+        .map(|c| {
+            let x: Vec<f64> = (0..n).map(|r| y[(r, c)] / d[r]).collect();
+            let mut lx = vec![0.0; n];
+            csc_matvec(&ops.stiffness, &x, &mut lx);
+            let bnorm: f64 = x.iter().zip(&ops.mass).map(|(v, m)| v * v * m).sum();
+            let lambda = x.iter().zip(&lx).map(|(a, b)| a * b).sum::<f64>() / bnorm;
+            let r2: f64 = (0..n)
+                .map(|i| (lx[i] - lambda * ops.mass[i] * x[i]).powi(2) / ops.mass[i])
+                .sum();
+            (r2 / bnorm).sqrt() / lambda.abs().max(f64::MIN_POSITIVE)
+        })
+        .reduce(|| 0.0, f64::max)
 }
 
 /// One more application of the shift-inverted operator, then Rayleigh–Ritz for

@@ -1,0 +1,200 @@
+//! Messy geometry: every case gives a valid, finite curve or its own clear error, and the
+//! loaders never panic on random bytes or random (possibly broken) small meshes.
+
+mod common;
+
+use proptest::prelude::*;
+use wdd::config::Config;
+use wdd::mesh::{self, synth, Mesh, MeshErrorKind, RawMesh};
+use wdd::pipeline::{self, Timings, WddError};
+
+fn run(m: &Mesh) -> Result<wdd::curve::Curve, WddError> {
+    let raw = RawMesh {
+        vertices: m.vertices.clone(),
+        faces: m.faces.iter().map(|f| f.map(|i| i as u64)).collect(),
+        polygons: m.faces.len(),
+        file_vertices: m.vertices.len(),
+    };
+    let (m, _) = mesh::clean(raw).map_err(|k| WddError::Mesh(mesh::MeshError::new("test", k)))?;
+    Ok(pipeline::compute(&m, &Config::default(), Timings::default())?.curve)
+}
+
+fn finite(c: &wdd::curve::Curve) -> bool {
+    c.x.iter().chain(&c.f).all(|v| v.is_finite()) && *c.f.last().unwrap() == 1.0
+}
+
+#[test]
+fn scale_extremes_give_the_same_curve() {
+    let m = synth::jitter(&synth::torus(2.0, 0.7, 40, 16), 0.02, 3);
+    let id = synth::rotation([0.0, 0.0, 1.0], 0.0);
+    let c = run(&m).unwrap();
+    for s in [1e-12, 1e12] {
+        let cs = run(&synth::transform(&m, id, s, [0.0; 3])).unwrap();
+        let df =
+            c.f.iter()
+                .zip(&cs.f)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+        assert!(df < 1e-6, "scale {s}: dF {df}");
+    }
+}
+
+#[test]
+fn degenerate_but_usable_meshes_give_finite_curves() {
+    let base = synth::torus(2.0, 0.7, 40, 16);
+    // Duplicate faces, a reversed duplicate and isolated vertices.
+    let mut dup = base.clone();
+    dup.faces.extend_from_slice(&base.faces[..10]);
+    dup.faces
+        .push([base.faces[0][2], base.faces[0][1], base.faces[0][0]]);
+    dup.vertices.push([9.0, 9.0, 9.0]);
+    assert!(finite(&run(&dup).unwrap()));
+    // A needle: a sliver triangle on an edge, 1e-3 of the edge length high. (Much thinner
+    // slivers make L + sB too ill-conditioned for a residual of 1e-8: the solve then fails
+    // loudly; see the issue notes.)
+    let mut needle = base.clone();
+    let n = needle.vertices.len() as u32;
+    let (p, q) = (needle.vertices[0], needle.vertices[1]);
+    needle.vertices.push([
+        (p[0] + q[0]) / 2.0,
+        (p[1] + q[1]) / 2.0,
+        (p[2] + q[2]) / 2.0 + 1e-3 * edge_len(p, q),
+    ]);
+    needle.faces.push([0, 1, n]);
+    assert!(finite(&run(&needle).unwrap_or_else(|e| panic!("{e}"))));
+    // A zero-area triangle between existing vertices contributes nothing.
+    let mut flat = base.clone();
+    flat.faces.push([0, 1, 0]);
+    let (a0, b0) = (flat.faces[0][0], flat.faces[0][1]);
+    flat.faces.push([a0, b0, a0]);
+    assert!(finite(&run(&flat).unwrap()));
+    // Non-manifold: a fin glued to one edge.
+    let mut fin = base.clone();
+    let (a, b) = (fin.faces[0][0], fin.faces[0][1]);
+    fin.vertices.push([0.0, 0.0, 5.0]);
+    fin.faces.push([a, b, fin.vertices.len() as u32 - 1]);
+    assert!(finite(&run(&fin).unwrap()));
+    // Open boundary and several components.
+    let strip = synth::strip(2.0, 1.0, 20, 10);
+    assert!(finite(&run(&strip).unwrap()));
+    let two = synth::union(&[
+        strip.clone(),
+        synth::transform(
+            &base,
+            synth::rotation([1.0, 0.0, 0.0], 0.3),
+            0.5,
+            [9.0, 0.0, 0.0],
+        ),
+    ]);
+    assert!(finite(&run(&two).unwrap()));
+    // A single triangle.
+    let tri = Mesh {
+        vertices: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        faces: vec![[0, 1, 2]],
+    };
+    assert!(finite(&run(&tri).unwrap()));
+}
+
+#[test]
+fn hopeless_meshes_give_specific_errors() {
+    let line = Mesh {
+        vertices: vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [2.0, 0.0, 0.0],
+            [3.0, 0.0, 0.0],
+        ],
+        faces: vec![[0, 1, 2], [1, 2, 3]],
+    };
+    assert!(matches!(
+        run(&line),
+        Err(WddError::Mesh(mesh::MeshError {
+            kind: MeshErrorKind::ZeroArea,
+            ..
+        }))
+    ));
+    let mut nan = synth::icosphere(1);
+    nan.vertices[3][1] = f64::NAN;
+    assert!(matches!(
+        run(&nan),
+        Err(WddError::Mesh(mesh::MeshError {
+            kind: MeshErrorKind::NonFinite { vertex: 3, .. },
+            ..
+        }))
+    ));
+    // A vertex that only a zero-area triangle touches has no mass: a clear operator error.
+    let base = synth::torus(2.0, 0.7, 30, 12);
+    let mut dup = base.clone();
+    let n = dup.vertices.len() as u32;
+    dup.vertices.push(dup.vertices[0]);
+    dup.faces.push([0, 1, n]);
+    let e = run(&dup).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            WddError::Operators(wdd::operators::OperatorError::ZeroMass { count: 1, .. })
+        ),
+        "{e}"
+    );
+    let none = Mesh {
+        vertices: vec![[0.0; 3]; 3],
+        faces: vec![[0, 0, 1]],
+    };
+    assert!(matches!(
+        run(&none),
+        Err(WddError::Mesh(mesh::MeshError {
+            kind: MeshErrorKind::NoFaces { .. },
+            ..
+        }))
+    ));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    #[test]
+    fn parsers_never_panic_on_random_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..600), which in 0..3usize) {
+        let format = [mesh::Format::Off, mesh::Format::Ply, mesh::Format::Obj][which];
+        if let Ok(raw) = mesh::parse(&bytes, format) {
+            let _ = mesh::clean(raw);
+        }
+    }
+
+    #[test]
+    fn headers_with_random_counts_are_bounded(nv in 0u64..u64::MAX / 4, nf in 0u64..u64::MAX / 4, body in proptest::collection::vec(any::<u8>(), 0..200)) {
+        let mut off = format!("OFF\n{nv} {nf} 0\n").into_bytes();
+        off.extend_from_slice(&body);
+        // Must return (error or mesh) without trying to allocate what the header claims.
+        let _ = mesh::parse(&off, mesh::Format::Off);
+        let mut ply = format!("ply\nformat binary_little_endian 1.0\nelement vertex {nv}\nproperty float x\nproperty float y\nproperty float z\nelement face {nf}\nproperty list uchar int vertex_indices\nend_header\n").into_bytes();
+        ply.extend_from_slice(&body);
+        let _ = mesh::parse(&ply, mesh::Format::Ply);
+    }
+
+    #[test]
+    fn random_small_meshes_clean_to_valid_meshes_or_typed_errors(
+        verts in proptest::collection::vec((-2.0f64..2.0, -2.0f64..2.0, -2.0f64..2.0), 0..12),
+        faces in proptest::collection::vec((0u64..14, 0u64..14, 0u64..14), 0..20),
+    ) {
+        let raw = RawMesh {
+            vertices: verts.iter().map(|&(a, b, c)| [a, b, c]).collect(),
+            faces: faces.iter().map(|&(a, b, c)| [a, b, c]).collect(),
+            polygons: faces.len(),
+            file_vertices: verts.len(),
+        };
+        if let Ok((m, r)) = mesh::clean(raw) {
+                prop_assert!(!m.faces.is_empty());
+                prop_assert!(m.faces.iter().all(|f| f.iter().all(|&i| (i as usize) < m.n_vertices())));
+                prop_assert!(m.faces.iter().all(|f| f[0] != f[1] && f[1] != f[2] && f[0] != f[2]));
+                prop_assert!(r.components >= 1);
+                // Operators and eigenpairs either work or fail with a typed error, no panic.
+                if let Ok(ops) = wdd::operators::build(&m, &Default::default()) {
+                    let _ = wdd::eigen::solve(&ops, &wdd::eigen::EigenParams { k: 6, ..Default::default() });
+                }
+        }
+    }
+}
+
+fn edge_len(p: [f64; 3], q: [f64; 3]) -> f64 {
+    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+}
