@@ -198,6 +198,29 @@ struct Binning {
     bins: usize,
 }
 
+impl Binning {
+    fn new(min: f64, max: f64, bins: usize) -> Self {
+        Binning {
+            min,
+            inv_delta: if max > min {
+                bins as f64 / (max - min)
+            } else {
+                0.0
+            },
+            inv_max: if max > 0.0 { 1.0 / max } else { 0.0 },
+            bins,
+        }
+    }
+
+    /// Bin of distance `d`: `ceil((d - min) / delta)` clamped to `[0, bins]` (NaN gives 0).
+    #[inline(always)]
+    fn index(&self, d: f64) -> usize {
+        ((d - self.min) * self.inv_delta)
+            .ceil()
+            .clamp(0.0, self.bins as f64) as usize
+    }
+}
+
 /// Computes the pair histogram of an embedding.
 pub fn histogram(
     emb: &Embedding,
@@ -270,16 +293,7 @@ fn exact(emb: &Embedding, params: &HistogramParams) -> Result<PairHistogram, His
         return Err(HistogramError::NonFinite);
     }
     let (min, max) = (first.min2.max(0.0).sqrt(), first.max2.max(0.0).sqrt());
-    let binning = Binning {
-        min,
-        inv_delta: if max > min {
-            bins as f64 / (max - min)
-        } else {
-            0.0
-        },
-        inv_max: if max > 0.0 { 1.0 / max } else { 0.0 },
-        bins,
-    };
+    let binning = Binning::new(min, max, bins);
     let acc = run(Some(binning));
     let n_pairs = (n as u64) * (n as u64 - 1) / 2;
     Ok(finish(
@@ -351,14 +365,11 @@ fn tile_body(
                 }
             }
             Some(b) => {
-                let top = b.bins as f64;
                 // Four independent accumulators so the sums vectorise (still a fixed order).
                 let (mut cs, mut cs2) = ([0.0f64; 4], [0.0f64; 4]);
                 let mut bin = |d: f64| {
-                    let k = ((d - b.min) * b.inv_delta).ceil().clamp(0.0, top);
-                    // SAFETY: k is clamped to [0, bins] (NaN converts to 0) and
-                    // counts.len() == bins + 1.
-                    unsafe { *acc.counts.get_unchecked_mut(k as usize) += 1 };
+                    // SAFETY: the index is in [0, bins] and counts.len() == bins + 1.
+                    unsafe { *acc.counts.get_unchecked_mut(b.index(d)) += 1 };
                 };
                 let mut rp4 = ni.chunks_exact(4);
                 let mut g4 = col.chunks_exact(4);
@@ -436,18 +447,12 @@ fn sampled(
     if !(min.is_finite() && max.is_finite()) {
         return Err(HistogramError::NonFinite);
     }
-    let inv_delta = if max > min {
-        bins as f64 / (max - min)
-    } else {
-        0.0
-    };
-    let inv_max = if max > 0.0 { 1.0 / max } else { 0.0 };
+    let b = Binning::new(min, max, bins);
     let mut counts = vec![0u64; bins + 1];
     let (mut s, mut s2) = (0u128, 0u128);
     for &x in &d {
-        let k = ((x - min) * inv_delta).ceil();
-        counts[if k > 0.0 { (k as usize).min(bins) } else { 0 }] += 1;
-        let u = x * inv_max;
+        counts[b.index(x)] += 1;
+        let u = x * b.inv_max;
         s += (u * FIXED) as u128;
         s2 += (u * u * FIXED) as u128;
     }

@@ -59,23 +59,6 @@ pub fn matrix(
     DistanceMatrix { labels, values }
 }
 
-/// Retrieval scores of one query.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct QueryScores {
-    /// Nearest neighbour in class.
-    pub nn: f64,
-    /// First tier.
-    pub ft: f64,
-    /// Second tier.
-    pub st: f64,
-    /// E-measure (F1 of the first 32).
-    pub e: f64,
-    /// Normalised discounted cumulative gain.
-    pub dcg: f64,
-    /// Interpolated precision at the recall levels of [`RECALL`].
-    pub pr: Vec<f64>,
-}
-
 /// Recall levels of the precision–recall curve: 0.05, 0.10, ..., 1.00.
 pub const RECALL: [f64; 20] = [
     0.05, 0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40, 0.45, 0.50, 0.55, 0.60, 0.65, 0.70, 0.75, 0.80,
@@ -83,11 +66,7 @@ pub const RECALL: [f64; 20] = [
 ];
 
 /// Scores of query `q` against the ranking of every other item by `dist`.
-pub fn score_query(
-    q: usize,
-    classes: &[String],
-    dist: impl Fn(usize) -> f64,
-) -> Option<QueryScores> {
+pub fn score_query(q: usize, classes: &[String], dist: impl Fn(usize) -> f64) -> Option<Scores> {
     let n = classes.len();
     let relevant = classes
         .iter()
@@ -151,7 +130,8 @@ pub fn score_query(
                 .fold(0.0, f64::max)
         })
         .collect();
-    Some(QueryScores {
+    Some(Scores {
+        queries: 1,
         nn: if hit[0] { 1.0 } else { 0.0 },
         ft: hits_in(relevant) / r,
         st: hits_in(2 * relevant) / r,
@@ -161,7 +141,7 @@ pub fn score_query(
     })
 }
 
-/// Averages of a set of queries.
+/// Retrieval scores: of one query (`queries = 1`) or averaged over several.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct Scores {
     /// Queries averaged.
@@ -180,9 +160,9 @@ pub struct Scores {
     pub pr: Vec<f64>,
 }
 
-fn average(q: &[QueryScores]) -> Scores {
+fn average(q: &[Scores]) -> Scores {
     let n = q.len().max(1) as f64;
-    let mean = |f: fn(&QueryScores) -> f64| q.iter().map(f).sum::<f64>() / n;
+    let mean = |f: fn(&Scores) -> f64| q.iter().map(f).sum::<f64>() / n;
     Scores {
         queries: q.len(),
         nn: mean(|s| s.nn),
@@ -216,12 +196,12 @@ pub struct Evaluation {
 pub fn evaluate(d: &DistanceMatrix, classes: &[String]) -> Evaluation {
     let n = d.n();
     assert_eq!(classes.len(), n, "one class per row");
-    let per: Vec<Option<QueryScores>> = (0..n)
+    let per: Vec<Option<Scores>> = (0..n)
         .into_par_iter()
         .map(|q| score_query(q, classes, |i| d.get(q, i)))
         .collect();
-    let scored: Vec<QueryScores> = per.iter().flatten().cloned().collect();
-    let mut by_class: BTreeMap<String, Vec<QueryScores>> = BTreeMap::new();
+    let scored: Vec<Scores> = per.iter().flatten().cloned().collect();
+    let mut by_class: BTreeMap<String, Vec<Scores>> = BTreeMap::new();
     for (q, s) in per.iter().enumerate() {
         if let Some(s) = s {
             by_class
