@@ -1,9 +1,13 @@
-//! Per-stage benchmark on generated meshes: `cargo bench --bench stages [-- SIZES...]`.
+//! Per-stage benchmark on generated meshes: `cargo bench --bench stages [-- RUNS...]`.
 //!
-//! Jittered icospheres (fixed seeds) go through every stage; each size runs in a child
+//! A run is `torus:N` (a jittered torus of N vertices, 2:1 grid), `sphere:S` (a jittered
+//! icosphere of subdivision S: 5 -> 10k, 6 -> 41k, 7 -> 164k vertices), either with
+//! `:sampled` for DKW-sampled pairs (eps = alpha = 1e-3); fixed seeds. Each run is a child
 //! process so that its peak RSS (VmHWM) is its own. Prints one Markdown table: seconds per
-//! stage, peak memory, pairs per second and the histogram's effective GFLOP/s
-//! (`N^2/2 * 2 * dim` flops per pass, two passes).
+//! stage, peak memory, pairs per second, the histogram's effective GFLOP/s (`N^2/2 * 2 * dim`
+//! flops per pass, two passes), and for the tori the speed-up over the SciPy/NumPy reference
+//! timings of the speed issue (ARPACK shift-invert with CHOLMOD, 2 threads, same machine
+//! kind): eigenpairs and end to end.
 
 use std::process::Command;
 use std::time::Instant;
@@ -21,11 +25,30 @@ fn peak_rss_mib() -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
-/// Runs one size in this process and prints one table row.
-fn one(subdiv: u32, sampled: bool) {
-    let t = Instant::now();
-    let mesh = synth::jitter(&synth::icosphere(subdiv), 1e-3, 42);
-    let gen = t.elapsed().as_secs_f64();
+/// SciPy reference (vertices, eigen s, end-to-end s) from the speed issue.
+const SCIPY: [(usize, f64, f64); 3] = [
+    (5_000, 0.29, 1.2),
+    (20_000, 1.29, 5.4),
+    (51_200, 3.59, 23.6),
+];
+
+fn mesh_for(spec: &str) -> wdd::mesh::Mesh {
+    let (kind, size) = spec.split_once(':').expect("kind:size");
+    match kind {
+        "torus" => {
+            let n: usize = size.parse().unwrap();
+            let nv = ((n / 2) as f64).sqrt().round() as usize;
+            let nu = n / nv;
+            synth::jitter(&synth::torus(2.0, 0.8, nu, nv), 2e-3, 42)
+        }
+        "sphere" => synth::jitter(&synth::icosphere(size.parse().unwrap()), 1e-3, 42),
+        _ => panic!("unknown mesh kind {kind}"),
+    }
+}
+
+/// Runs one mesh in this process and prints one table row.
+fn one(spec: &str, sampled: bool) {
+    let mesh = mesh_for(spec);
     let mut cfg = Config::default();
     if sampled {
         cfg.histogram.pairs = wdd::histogram::PairMode::Sampled {
@@ -50,8 +73,18 @@ fn one(subdiv: u32, sampled: bool) {
     } else {
         2.0 * pairs * 2.0 * dim / tm.histogram / 1e9
     };
+    let reference = SCIPY
+        .iter()
+        .find(|(n, _, _)| spec.starts_with("torus") && *n == c.n_vertices && !sampled);
+    let (re, rt) = reference.map_or(("-".to_string(), "-".to_string()), |(_, e, t)| {
+        (
+            format!("{:.2}x", e / tm.eigen),
+            format!("{:.2}x", t / total),
+        )
+    });
     println!(
-        "| {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.2e} | {:.1} |",
+        "| {} {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.2e} | {:.1} | {re} | {rt} |",
+        spec.split(':').next().unwrap(),
         c.n_vertices,
         if sampled { "sampled" } else { "exact" },
         tm.operators,
@@ -63,7 +96,6 @@ fn one(subdiv: u32, sampled: bool) {
         pairs / tm.histogram,
         gflops
     );
-    let _ = gen;
 }
 
 fn main() {
@@ -72,23 +104,25 @@ fn main() {
         .filter(|a| !a.starts_with("--"))
         .collect();
     if let Ok(spec) = std::env::var("WDD_BENCH_ONE") {
-        let (s, mode) = spec.split_once(':').unwrap();
-        one(s.parse().unwrap(), mode == "sampled");
+        let sampled = spec.ends_with(":sampled");
+        one(spec.trim_end_matches(":sampled"), sampled);
         return;
     }
-    // Icosphere subdivisions: 5 -> 10k, 6 -> 41k, 7 -> 164k vertices.
-    let runs: Vec<(u32, &str)> = if args.is_empty() {
-        vec![(5, "exact"), (6, "exact"), (7, "exact"), (7, "sampled")]
+    let runs: Vec<String> = if args.is_empty() {
+        [
+            "torus:5000",
+            "torus:20000",
+            "torus:51200",
+            "torus:200000",
+            "torus:200000:sampled",
+            "sphere:5",
+            "sphere:6",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
     } else {
-        args.iter()
-            .map(|a| match a.split_once(':') {
-                Some((s, m)) => (
-                    s.parse().unwrap(),
-                    if m == "sampled" { "sampled" } else { "exact" },
-                ),
-                None => (a.parse().unwrap(), "exact"),
-            })
-            .collect()
+        args
     };
     println!(
         "machine: {} cores, {}; k = 100, wave filter, f64",
@@ -105,14 +139,14 @@ fn main() {
             )
             .unwrap_or_default()
     );
-    println!("| vertices | pairs | operators s | eigen s | embed s | histogram s | total s | peak MiB | pairs/s | hist GFLOP/s |");
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("| mesh | pairs | operators s | eigen s | embed s | histogram s | total s | peak MiB | pairs/s | hist GFLOP/s | eigen vs SciPy | total vs SciPy |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let exe = std::env::current_exe().unwrap();
-    for (s, mode) in runs {
+    for spec in runs {
         let status = Command::new(&exe)
-            .env("WDD_BENCH_ONE", format!("{s}:{mode}"))
+            .env("WDD_BENCH_ONE", &spec)
             .status()
             .expect("spawn");
-        assert!(status.success());
+        assert!(status.success(), "{spec}");
     }
 }
