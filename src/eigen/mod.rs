@@ -210,7 +210,7 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
     let b = params.block.max(1);
     let basis = ((params.basis_factor * k as f64 / b as f64).ceil() as usize * b).max(k + 2 * b);
     let nc = ops.n_components;
-    let (y, mut stats, shift) = if n <= params.dense_below || basis + b + nc > n || k <= nc {
+    let (y, mut stats) = if n <= params.dense_below || basis + b + nc > n || k <= nc {
         let (y, _) = dense_smallest(ops, &d, k)?;
         (
             y,
@@ -221,7 +221,6 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
                 applications: 0,
                 orthogonality_error: 0.0,
             },
-            0.0,
         )
     } else {
         let shift = params.shift / ops.area;
@@ -291,10 +290,8 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
                 applications: out.applications,
                 orthogonality_error: 0.0,
             },
-            shift,
         )
     };
-    let _ = shift;
     // phi = D^{-1} y; Rayleigh quotients and residuals in the original problem.
     let mut phi = Mat::<f64>::zeros(n, k);
     for c in 0..k {
