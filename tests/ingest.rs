@@ -252,7 +252,7 @@ fn a_bad_mesh_fails_alone() {
 }
 
 #[test]
-fn sigkill_leaves_a_cache_that_verifies_and_the_rerun_completes() {
+fn sigkill_at_twenty_moments_leaves_a_cache_that_verifies_and_the_rerun_completes() {
     let dir = tempfile::tempdir().unwrap();
     let input = collection(dir.path());
     let clean = ingest(
@@ -262,7 +262,8 @@ fn sigkill_leaves_a_cache_that_verifies_and_the_rerun_completes() {
         &[],
     );
     let cache = dir.path().join("cache");
-    for (trial, delay_ms) in [40u64, 120, 250, 400, 700].into_iter().enumerate() {
+    // 20 trials at delays spread over a cold run (about 0.5 s here).
+    for (trial, delay_ms) in (0..20u64).map(|t| 15 + t * 37).enumerate() {
         let mut child = Command::new(env!("CARGO_BIN_EXE_wdd"))
             .args([
                 "ingest",
