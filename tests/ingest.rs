@@ -39,6 +39,33 @@ fn collection(dir: &Path) -> PathBuf {
     root
 }
 
+/// Starts `wdd ingest INPUT --cache CACHE [--out OUT]` in the background, output discarded.
+fn spawn_ingest(input: &Path, cache: &Path, out: Option<&Path>) -> std::process::Child {
+    let mut args = vec![
+        "ingest",
+        input.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+    ];
+    if let Some(o) = out {
+        args.extend(["--out", o.to_str().unwrap()]);
+    }
+    Command::new(env!("CARGO_BIN_EXE_wdd"))
+        .args(&args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+/// Asserts that `wdd cache verify` finds nothing corrupt (an absent cache is clean too).
+fn assert_verifies(cache: &Path, what: &str) {
+    let v = wdd(&["cache", "verify", "--cache", cache.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&v.stdout);
+    let clean = text.contains(" 0 corrupt removed") || text.contains("nothing to verify");
+    assert!(v.status.success() && clean, "{what}: {text}");
+}
+
 struct Run {
     records: Vec<Value>,
     summary: Value,
@@ -203,8 +230,7 @@ fn a_flipped_byte_in_an_eigenbasis_is_detected_and_recomputed() {
         "corrupt eigenbases must be recomputed"
     );
     assert_eq!(curves(&again), curves(&cold));
-    let v = wdd(&["cache", "verify", "--cache", cache.to_str().unwrap()]);
-    assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stdout));
+    assert_verifies(&cache, "after the run");
 }
 
 #[test]
@@ -264,40 +290,15 @@ fn sigkill_at_twenty_moments_leaves_a_cache_that_verifies_and_the_rerun_complete
     let cache = dir.path().join("cache");
     // 20 trials at delays spread over a cold run (about 0.5 s here).
     for (trial, delay_ms) in (0..20u64).map(|t| 15 + t * 37).enumerate() {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_wdd"))
-            .args([
-                "ingest",
-                input.to_str().unwrap(),
-                "--cache",
-                cache.to_str().unwrap(),
-            ])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
+        let mut child = spawn_ingest(&input, &cache, None);
         std::thread::sleep(std::time::Duration::from_millis(delay_ms));
         let _ = child.kill();
         let _ = child.wait();
-        let v = wdd(&["cache", "verify", "--cache", cache.to_str().unwrap()]);
-        let text = String::from_utf8_lossy(&v.stdout);
-        assert!(
-            v.status.success() && text.contains(" 0 corrupt removed"),
-            "trial {trial}: {text}"
-        );
+        assert_verifies(&cache, &format!("SIGKILL trial {trial}"));
     }
     // SIGINT: a clean stop (exit 130 when it lands mid-run), then the same checks.
     std::fs::remove_dir_all(&cache).unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_wdd"))
-        .args([
-            "ingest",
-            input.to_str().unwrap(),
-            "--cache",
-            cache.to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_ingest(&input, &cache, None);
     std::thread::sleep(std::time::Duration::from_millis(150));
     let _ = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
@@ -307,8 +308,7 @@ fn sigkill_at_twenty_moments_leaves_a_cache_that_verifies_and_the_rerun_complete
         matches!(code, Some(130) | Some(0)),
         "SIGINT exit code {code:?}"
     );
-    let v = wdd(&["cache", "verify", "--cache", cache.to_str().unwrap()]);
-    assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stdout));
+    assert_verifies(&cache, "after the run");
     let rerun = ingest(&input, &cache, &dir.path().join("rerun.jsonl"), &[]);
     assert!(rerun.ok);
     assert_eq!(curves(&rerun), curves(&clean));
@@ -319,20 +319,7 @@ fn two_concurrent_ingests_agree() {
     let dir = tempfile::tempdir().unwrap();
     let input = collection(dir.path());
     let cache = dir.path().join("cache");
-    let spawn = |out: &Path| {
-        Command::new(env!("CARGO_BIN_EXE_wdd"))
-            .args([
-                "ingest",
-                input.to_str().unwrap(),
-                "--cache",
-                cache.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-            ])
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap()
-    };
+    let spawn = |out: &Path| spawn_ingest(&input, &cache, Some(out));
     let (a, b) = (dir.path().join("a.jsonl"), dir.path().join("b.jsonl"));
     let (mut pa, mut pb) = (spawn(&a), spawn(&b));
     assert!(pa.wait().unwrap().success() && pb.wait().unwrap().success());
@@ -352,8 +339,7 @@ fn two_concurrent_ingests_agree() {
     };
     assert_eq!(read(&a), read(&b));
     assert_eq!(read(&a).len(), 6);
-    let v = wdd(&["cache", "verify", "--cache", cache.to_str().unwrap()]);
-    assert!(v.status.success());
+    assert_verifies(&cache, "after the run");
 }
 
 #[test]
