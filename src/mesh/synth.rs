@@ -96,15 +96,10 @@ pub fn torus(big_r: f64, r: f64, nu: usize, nv: usize) -> Mesh {
             vertices.push([rr * u.cos(), rr * u.sin(), r * w.sin()]);
         }
     }
-    let id = |i: usize, j: usize| ((i % nu) * nv + (j % nv)) as u32;
-    let mut faces = Vec::with_capacity(2 * nu * nv);
-    for i in 0..nu {
-        for j in 0..nv {
-            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
-        }
+    Mesh {
+        vertices,
+        faces: ring_faces(nu, nv, nu),
     }
-    Mesh { vertices, faces }
 }
 
 /// Flat rectangular strip `[0, length] x [0, width]` in the plane z = 0, `nu x nv` quads, each
@@ -200,15 +195,10 @@ fn sweep(frames: &[([f64; 3], f64)], radius: f64, nv: usize) -> Mesh {
         }
     }
     let nu = frames.len() - 1;
-    let id = |i: usize, j: usize| (i * nv + (j % nv)) as u32;
-    let mut faces = Vec::with_capacity(2 * nu * nv);
-    for i in 0..nu {
-        for j in 0..nv {
-            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
-        }
+    Mesh {
+        vertices,
+        faces: ring_faces(nu, nv, nu + 1),
     }
-    Mesh { vertices, faces }
 }
 
 /// An articulated limb: an open tube of `radius` whose centreline is straight except at
@@ -250,6 +240,21 @@ pub fn limb(
         th += 0.5 * h * (k1 + k2);
     }
     sweep(&frames, radius, nv)
+}
+
+/// Triangles joining `nu` consecutive pairs of rings of `nv` vertices (ring `i` holds vertices
+/// `i * nv ..`), closed around each ring; ring indices wrap modulo `rings` (`nu` for a closed
+/// torus, `nu + 1` for an open tube).
+fn ring_faces(nu: usize, nv: usize, rings: usize) -> Vec<[u32; 3]> {
+    let id = |i: usize, j: usize| ((i % rings) * nv + (j % nv)) as u32;
+    let mut faces = Vec::with_capacity(2 * nu * nv);
+    for i in 0..nu {
+        for j in 0..nv {
+            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    faces
 }
 
 /// Rotation matrix for `angle` radians about `axis`.
