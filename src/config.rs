@@ -32,6 +32,9 @@ pub struct PipelineParams {
     pub threads: usize,
     /// Capacity of each bounded channel between stages (meshes in flight per edge).
     pub channel_capacity: usize,
+    /// Memory a mesh may need (`auto`: 90 % of physical or cgroup memory; `unlimited`; or a
+    /// size such as `8GiB`). A mesh whose estimated peak is larger is refused, not started.
+    pub memory_budget: crate::budget::Budget,
 }
 
 impl Default for PipelineParams {
@@ -40,6 +43,7 @@ impl Default for PipelineParams {
             cache: "cache".into(),
             threads: 0,
             channel_capacity: 2,
+            memory_budget: crate::budget::Budget::Auto,
         }
     }
 }

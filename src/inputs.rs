@@ -41,13 +41,16 @@ pub enum InputError {
     Unknown(String),
 }
 
-/// Something skipped while walking a folder (reported, not fatal).
+/// Something skipped while listing a collection (reported; the rest goes on).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Skipped {
-    /// Path.
+    /// Path (`manifest:line` for a manifest row).
     pub path: String,
     /// Why.
     pub reason: String,
+    /// A mesh the user asked for was lost (an unreadable manifest row), as opposed to a
+    /// folder entry passed over (a symbolic-link loop): the run then counts it as failed.
+    pub lost: bool,
 }
 
 /// Lists a collection.
@@ -64,6 +67,7 @@ pub fn list(input: &Path) -> Result<(Vec<Input>, Vec<Skipped>), InputError> {
         files.sort_by(|a: &(String, PathBuf), b| a.0.cmp(&b.0));
         let classes = match input.join("classes.csv") {
             p if p.is_file() => read_manifest(&p)?
+                .0
                 .into_iter()
                 .filter_map(|i| Some((i.name, i.class?)))
                 .collect(),
@@ -82,7 +86,7 @@ pub fn list(input: &Path) -> Result<(Vec<Input>, Vec<Skipped>), InputError> {
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("csv"))
     {
-        Ok((read_manifest(input)?, Vec::new()))
+        read_manifest(input)
     } else if Format::from_path(input).is_some() {
         Ok((
             vec![Input {
@@ -110,6 +114,7 @@ fn walk(
         skipped.push(Skipped {
             path: dir.display().to_string(),
             reason: "folder already visited (symbolic link loop)".into(),
+            lost: false,
         });
         return;
     }
@@ -119,6 +124,7 @@ fn walk(
             skipped.push(Skipped {
                 path: dir.display().to_string(),
                 reason: e.to_string(),
+                lost: false,
             });
             return;
         }
@@ -140,13 +146,16 @@ fn walk(
             Err(e) => skipped.push(Skipped {
                 path: path.display().to_string(),
                 reason: format!("cannot stat: {e}"),
+                lost: false,
             }),
         }
     }
 }
 
-/// Reads a manifest CSV with a `path` column and an optional `class` column.
-pub fn read_manifest(path: &Path) -> Result<Vec<Input>, InputError> {
+/// Reads a manifest CSV with a `path` column and an optional `class` column. Rows are read as
+/// bytes, so a path that is not UTF-8 still names its file (on Unix); its name in outputs is
+/// the lossy UTF-8 rendering. A row without a path is skipped and reported, not fatal.
+pub fn read_manifest(path: &Path) -> Result<(Vec<Input>, Vec<Skipped>), InputError> {
     let bad = |msg: String| InputError::Manifest {
         path: path.display().to_string(),
         msg,
@@ -154,30 +163,62 @@ pub fn read_manifest(path: &Path) -> Result<Vec<Input>, InputError> {
     let mut rdr = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .comment(Some(b'#'))
+        .flexible(true)
         .from_path(path)
         .map_err(|e| bad(e.to_string()))?;
-    let headers = rdr.headers().map_err(|e| bad(e.to_string()))?.clone();
-    let col = |name: &str| headers.iter().position(|h| h.eq_ignore_ascii_case(name));
+    let headers = rdr.byte_headers().map_err(|e| bad(e.to_string()))?.clone();
+    let col = |name: &str| {
+        headers
+            .iter()
+            .position(|h| h.eq_ignore_ascii_case(name.as_bytes()))
+    };
     let path_col = col("path").ok_or_else(|| bad("no `path` column".into()))?;
     let class_col = col("class");
     let base = path.parent().unwrap_or(Path::new("."));
-    let mut out = Vec::new();
-    for (i, row) in rdr.records().enumerate() {
-        let row = row.map_err(|e| bad(format!("row {}: {e}", i + 2)))?;
-        let name = row.get(path_col).unwrap_or("").to_string();
-        if name.is_empty() {
-            return Err(bad(format!("row {}: empty path", i + 2)));
+    let (mut out, mut skipped) = (Vec::new(), Vec::new());
+    for (i, row) in rdr.byte_records().enumerate() {
+        let line = i + 2;
+        let row = match row {
+            Ok(r) => r,
+            Err(e) => {
+                skipped.push(Skipped {
+                    path: format!("{}:{line}", path.display()),
+                    reason: format!("unreadable row: {e}"),
+                    lost: true,
+                });
+                continue;
+            }
+        };
+        let raw = row.get(path_col).unwrap_or(b"");
+        if raw.is_empty() {
+            skipped.push(Skipped {
+                path: format!("{}:{line}", path.display()),
+                reason: "row has no path".into(),
+                lost: true,
+            });
+            continue;
         }
         out.push(Input {
-            file: base.join(&name),
+            file: base.join(path_from_bytes(raw)),
             class: class_col
                 .and_then(|c| row.get(c))
                 .filter(|c| !c.is_empty())
-                .map(str::to_string),
-            name,
+                .map(|c| String::from_utf8_lossy(c).into_owned()),
+            name: String::from_utf8_lossy(raw).into_owned(),
         });
     }
-    Ok(out)
+    Ok((out, skipped))
+}
+
+#[cfg(unix)]
+fn path_from_bytes(b: &[u8]) -> PathBuf {
+    use std::os::unix::ffi::OsStrExt;
+    PathBuf::from(std::ffi::OsStr::from_bytes(b))
+}
+
+#[cfg(not(unix))]
+fn path_from_bytes(b: &[u8]) -> PathBuf {
+    PathBuf::from(String::from_utf8_lossy(b).into_owned())
 }
 
 #[cfg(test)]
@@ -199,13 +240,42 @@ mod tests {
         assert!(skipped.is_empty());
         let m = d.path().join("list.csv");
         std::fs::write(&m, "class,path\ncat,\"b/a.obj\"\n,missing.off\n").unwrap();
-        let (inputs, _) = list(&m).unwrap();
+        let (inputs, skipped) = list(&m).unwrap();
         assert_eq!(inputs.len(), 2);
+        assert!(skipped.is_empty());
         assert_eq!(inputs[0].class.as_deref(), Some("cat"));
         assert_eq!(inputs[1].class, None);
         assert_eq!(inputs[1].file, d.path().join("missing.off"));
+        std::fs::write(&m, "path,class\n,cat\nz.off\n").unwrap();
+        let (inputs, skipped) = list(&m).unwrap();
+        assert_eq!((inputs.len(), skipped.len()), (1, 1));
+        assert!(skipped[0].reason.contains("no path"), "{skipped:?}");
         std::fs::write(&m, "file\nx.off\n").unwrap();
         assert!(matches!(list(&m), Err(InputError::Manifest { .. })));
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn manifest_paths_that_are_not_utf8_still_name_their_files() {
+        use std::os::unix::ffi::OsStrExt;
+        let d = tempfile::tempdir().unwrap();
+        let raw = b"caf\xe9 mesh.off";
+        let file = d.path().join(std::ffi::OsStr::from_bytes(raw));
+        std::fs::write(&file, "x").unwrap();
+        let m = d.path().join("list.csv");
+        let mut csv = b"path,class\n".to_vec();
+        csv.extend_from_slice(raw);
+        csv.extend_from_slice(b",caf\xe9\n");
+        std::fs::write(&m, csv).unwrap();
+        let (inputs, skipped) = list(&m).unwrap();
+        assert!(skipped.is_empty());
+        assert_eq!(inputs[0].file, file);
+        assert!(inputs[0].file.is_file());
+        assert_eq!(inputs[0].name, "caf\u{fffd} mesh.off");
+        assert_eq!(inputs[0].class.as_deref(), Some("caf\u{fffd}"));
+        // The same file found by walking the folder.
+        let (found, _) = list(d.path()).unwrap();
+        assert_eq!(found[0].file, file);
     }
 
     #[cfg(unix)]

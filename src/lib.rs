@@ -36,6 +36,7 @@
 
 pub mod array;
 pub mod baselines;
+pub mod budget;
 pub mod cache;
 pub mod config;
 pub mod curve;

@@ -71,6 +71,22 @@ pub enum WddError {
     /// Pair histogram.
     #[error("histogram: {0}")]
     Histogram(#[from] histogram::HistogramError),
+    /// The mesh would need more memory than the budget allows; refused before starting.
+    #[error(
+        "needs about {} for its eigenpairs ({n} vertices, k = {k}), more than the memory budget of {} \
+         (pipeline.memory_budget / --memory-budget); raise the budget or lower eigen.k",
+        crate::budget::human(*.need), crate::budget::human(*.budget)
+    )]
+    OverBudget {
+        /// Vertices.
+        n: usize,
+        /// Eigenpairs asked for.
+        k: usize,
+        /// Estimated peak bytes.
+        need: u64,
+        /// Budget bytes.
+        budget: u64,
+    },
 }
 
 impl WddError {
@@ -79,7 +95,7 @@ impl WddError {
         match self {
             WddError::Mesh(_) => Stage::Mesh,
             WddError::Operators(_) => Stage::Operators,
-            WddError::Eigen(_) => Stage::Eigen,
+            WddError::Eigen(_) | WddError::OverBudget { .. } => Stage::Eigen,
             WddError::Embedding(_) => Stage::Embedding,
             WddError::Histogram(_) => Stage::Histogram,
         }
@@ -134,12 +150,27 @@ pub fn load(path: &Path, timings: &mut Timings) -> Result<(Mesh, MeshReport), Wd
     Ok(timed(&mut timings.mesh, || mesh::load(path))?)
 }
 
-/// Operators and eigenpairs of a mesh (stages 2 and 3).
+/// Refuses a mesh of `n` vertices whose eigen stage would need more than the budget.
+pub fn check_budget(n: usize, cfg: &Config) -> Result<(), WddError> {
+    let need = crate::budget::eigen_peak(n, &cfg.eigen, cfg.eigen.k);
+    match cfg.pipeline.memory_budget.bytes() {
+        Some(budget) if need > budget => Err(WddError::OverBudget {
+            n,
+            k: cfg.eigen.k,
+            need,
+            budget,
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// Operators and eigenpairs of a mesh (stages 2 and 3), after the memory-budget check.
 pub fn spectrum(
     mesh: &Mesh,
     cfg: &Config,
     timings: &mut Timings,
 ) -> Result<(operators::Operators, Eigenbasis), WddError> {
+    check_budget(mesh.n_vertices(), cfg)?;
     let ops = timed(&mut timings.operators, || {
         operators::build(mesh, &cfg.operators)
     })?;
@@ -342,6 +373,9 @@ pub struct Summary {
     pub ok: usize,
     /// Meshes that failed.
     pub failed: Vec<Failure>,
+    /// Entries of the input passed over while listing it (symbolic-link loops, unreadable
+    /// manifest rows); the ones that lost a mesh are also in `failed`.
+    pub skipped: Vec<Failure>,
     /// Per stage.
     pub stages: BTreeMap<Stage, StageCount>,
     /// Cache writes that failed (the run went on without caching them).
@@ -526,6 +560,7 @@ impl<'a> Ctx<'a> {
         if let Some(b) = self.cache.get::<Eigenbasis>(&k.eigen) {
             return Ok(b);
         }
+        check_budget(w.n_vertices, self.cfg)?;
         let ops = self.operators(w)?;
         let _span = tracing::info_span!("eigen", path = %w.input.name).entered();
         let b = self.timed(w, Stage::Eigen, || eigen::solve(&ops, &self.cfg.eigen))?;

@@ -3,116 +3,12 @@
 //! a corrupted eigenbasis is detected and recomputed identically, SIGKILL leaves a cache that
 //! verifies, a bad mesh does not stop the batch, and two concurrent ingests agree.
 
+mod common;
+
+use common::runs::*;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use wdd::mesh::{synth, write};
-
-fn wdd(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wdd"))
-        .args(args)
-        .output()
-        .expect("run wdd")
-}
-
-/// A small labelled collection: (name, mesh).
-fn collection(dir: &Path) -> PathBuf {
-    let root = dir.join("meshes");
-    std::fs::create_dir_all(root.join("sub")).unwrap();
-    let shapes = [
-        (
-            "torus_a.off",
-            synth::jitter(&synth::torus(2.0, 0.6, 36, 14), 0.01, 1),
-        ),
-        (
-            "torus_b.off",
-            synth::jitter(&synth::torus(2.0, 0.6, 40, 16), 0.01, 2),
-        ),
-        ("sub/tube_a.ply", synth::tube(4.0, 0.4, 40, 14, 0.0)),
-        ("sub/tube_b.obj", synth::tube(4.0, 0.4, 40, 14, 1.2)),
-        ("sphere.off", synth::icosphere(3)),
-        ("sphere_copy.obj", synth::icosphere(3)),
-    ];
-    for (name, m) in &shapes {
-        write::save(m, &root.join(name)).unwrap();
-    }
-    root
-}
-
-/// Starts `wdd ingest INPUT --cache CACHE [--out OUT]` in the background, output discarded.
-fn spawn_ingest(input: &Path, cache: &Path, out: Option<&Path>) -> std::process::Child {
-    let mut args = vec![
-        "ingest",
-        input.to_str().unwrap(),
-        "--cache",
-        cache.to_str().unwrap(),
-    ];
-    if let Some(o) = out {
-        args.extend(["--out", o.to_str().unwrap()]);
-    }
-    Command::new(env!("CARGO_BIN_EXE_wdd"))
-        .args(&args)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap()
-}
-
-/// Asserts that `wdd cache verify` finds nothing corrupt (an absent cache is clean too).
-fn assert_verifies(cache: &Path, what: &str) {
-    let v = wdd(&["cache", "verify", "--cache", cache.to_str().unwrap()]);
-    let text = String::from_utf8_lossy(&v.stdout);
-    let clean = text.contains(" 0 corrupt removed") || text.contains("nothing to verify");
-    assert!(v.status.success() && clean, "{what}: {text}");
-}
-
-struct Run {
-    records: Vec<Value>,
-    summary: Value,
-    ok: bool,
-}
-
-fn ingest(input: &Path, cache: &Path, out: &Path, extra: &[&str]) -> Run {
-    let summary = out.with_extension("summary.json");
-    let mut args = vec![
-        "ingest",
-        input.to_str().unwrap(),
-        "--cache",
-        cache.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--summary",
-        summary.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    let o = wdd(&args);
-    let text = std::fs::read_to_string(out).unwrap_or_default();
-    Run {
-        records: text
-            .lines()
-            .map(|l| serde_json::from_str(l).unwrap())
-            .collect(),
-        summary: serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap(),
-        ok: o.status.success(),
-    }
-}
-
-fn count(s: &Value, stage: &str, what: &str) -> u64 {
-    s["stages"][stage][what].as_u64().unwrap()
-}
-
-fn curves(r: &Run) -> Vec<(String, Value, Value)> {
-    r.records
-        .iter()
-        .map(|v| {
-            (
-                v["path"].as_str().unwrap().to_string(),
-                v["x"].clone(),
-                v["F"].clone(),
-            )
-        })
-        .collect()
-}
+use std::process::Command;
 
 #[test]
 fn warm_reruns_and_parameter_changes_reuse_what_they_can() {

@@ -250,7 +250,12 @@ impl Cache {
             }
         };
         let decoded = entry::verify(&blob, A::STAGE, A::SCHEMA, key)
-            .map_err(|e| e.to_string())
+            .map_err(|e| match e {
+                entry::EntryError::Version { .. } => {
+                    format!("{e}: written by another version of wdd, not read")
+                }
+                e => e.to_string(),
+            })
             .and_then(|layout| {
                 let (off, len) = layout.array;
                 let array = match &blob {
@@ -271,7 +276,7 @@ impl Cache {
                 Some(a)
             }
             Err(why) => {
-                tracing::warn!(stage = A::STAGE, key = %key, "corrupt cache entry removed ({why}); recomputing");
+                tracing::warn!(stage = A::STAGE, key = %key, "unusable cache entry removed ({why}); recomputing");
                 let _ = self.store.remove(A::STAGE, key);
                 None
             }

@@ -79,7 +79,7 @@ pub fn run(a: CacheArgs) -> Result<ExitCode> {
             }
             let r = cache::verify_all(store)?;
             for (stage, key, why) in &r.removed {
-                println!("corrupt {stage}/{key}: {why} (removed)");
+                println!("unusable {stage}/{key}: {why} (removed)");
             }
             println!(
                 "{} entries verified, {} corrupt removed, {} stale temporary files removed",

@@ -29,6 +29,7 @@ pub fn read_classes(path: &std::path::Path) -> Result<HashMap<String, String>> {
             .collect());
     }
     Ok(wdd::inputs::read_manifest(path)?
+        .0
         .into_iter()
         .filter_map(|i| Some((i.name, i.class?)))
         .collect())

@@ -122,7 +122,7 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
     });
     let mut write_error: Option<anyhow::Error> = None;
     let mut done = 0usize;
-    let summary = pipeline::ingest(inputs, &cfg, &cache, &opts, |r| {
+    let mut summary = pipeline::ingest(inputs, &cfg, &cache, &opts, |r| {
         done += 1;
         let line = match a.format {
             OutFormat::Jsonl => serde_json::to_string(r).map_err(anyhow::Error::from),
@@ -164,6 +164,17 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
         b.finish_and_clear();
     }
     drop(out);
+    for s in skipped {
+        let f = wdd::pipeline::Failure {
+            path: s.path,
+            stage: wdd::pipeline::Stage::Mesh,
+            reason: s.reason,
+        };
+        if s.lost {
+            summary.failed.push(f.clone());
+        }
+        summary.skipped.push(f);
+    }
     if let Some(e) = write_error {
         return Err(e.context("writing records"));
     }
@@ -203,6 +214,9 @@ fn print_summary(s: &Summary, cache: String) {
     }
     for f in &s.failed {
         eprintln!("failed: {} [{}]: {}", f.path, f.stage.name(), f.reason);
+    }
+    for f in s.skipped.iter().filter(|f| !s.failed.contains(f)) {
+        eprintln!("skipped: {}: {}", f.path, f.reason);
     }
     if s.cache_write_failures > 0 {
         eprintln!(

@@ -108,6 +108,10 @@ pub struct StageArgs {
     /// Sampled mode: seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Refuse meshes whose estimated peak memory exceeds this: auto, unlimited, or a size
+    /// such as 8GiB.
+    #[arg(long, value_parser = wdd::budget::Budget::parse)]
+    pub memory_budget: Option<wdd::budget::Budget>,
 }
 
 fn parse_mass(s: &str) -> Result<MassKind, String> {
@@ -162,6 +166,9 @@ impl StageArgs {
         }
         if let Some(t) = &self.heat_times {
             cfg.embedding.heat.times = t.clone();
+        }
+        if let Some(b) = self.memory_budget {
+            cfg.pipeline.memory_budget = b;
         }
         if self.sampled {
             cfg.histogram.pairs = PairMode::Sampled {

@@ -1,0 +1,328 @@
+//! Faults around the cache, driven through the binary: a full disk (a tiny tmpfs), a read-only
+//! cache (a read-only bind mount, which binds root too), entries of another schema version,
+//! and a memory budget too small for a mesh. In every case the run finishes the collection,
+//! reports what failed and why, and leaves a cache that verifies.
+//!
+//! The mount tests need `mount` (root or CAP_SYS_ADMIN); where it is refused they print why
+//! and return, so the suite still runs unprivileged.
+
+mod common;
+
+use common::runs::*;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use wdd::cache::{entry, Key};
+
+/// A mount that is undone when dropped.
+struct Mount(PathBuf);
+
+impl Mount {
+    fn new(args: &[&str], at: &Path) -> Option<Mount> {
+        std::fs::create_dir_all(at).unwrap();
+        let ok = Command::new("mount")
+            .args(args)
+            .arg(at)
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if !ok {
+            eprintln!(
+                "skipping: `mount {}` was refused (needs root)",
+                args.join(" ")
+            );
+        }
+        ok.then(|| Mount(at.to_path_buf()))
+    }
+}
+
+impl Drop for Mount {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg("-l").arg(&self.0).status();
+    }
+}
+
+/// Every file under `dir` whose name starts with `prefix`.
+fn files_named(dir: &Path, prefix: &str) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                out.push(p);
+            }
+        }
+    }
+    out
+}
+
+fn stderr_of(input: &Path, cache: &Path, out: &Path) -> (bool, String, Value) {
+    let summary = out.with_extension("summary.json");
+    let o = wdd(&[
+        "ingest",
+        input.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--summary",
+        summary.to_str().unwrap(),
+    ]);
+    let s = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+        s,
+    )
+}
+
+fn records(out: &Path) -> Vec<(String, Value, Value)> {
+    std::fs::read_to_string(out)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let v: Value = serde_json::from_str(l).unwrap();
+            (
+                v["path"].as_str().unwrap().to_string(),
+                v["x"].clone(),
+                v["F"].clone(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_full_disk_is_reported_the_run_finishes_and_no_partial_entry_is_left() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let clean = ingest(
+        &input,
+        &dir.path().join("clean"),
+        &dir.path().join("c.jsonl"),
+        &[],
+    );
+    // 192 KiB: the small records fit, eigenbases (642 x 100 doubles = 500 KiB) do not.
+    let Some(_m) = Mount::new(
+        &["-t", "tmpfs", "-o", "size=192k", "tmpfs"],
+        &dir.path().join("tiny"),
+    ) else {
+        return;
+    };
+    let cache = dir.path().join("tiny/cache");
+    let out = dir.path().join("o.jsonl");
+    let (ok, err, s) = stderr_of(&input, &cache, &out);
+    assert!(ok, "{err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(s["cache_write_failures"].as_u64().unwrap() > 0);
+    assert_eq!(s["ok"], 6);
+    assert_eq!(records(&out), curves(&clean));
+    assert!(files_named(&dir.path().join("tiny"), ".tmp-").is_empty());
+    assert!(!files_named(&cache, "").is_empty(), "nothing was cached");
+    assert_verifies(&cache, "full disk");
+    // The rerun uses what did fit and gives the same curves.
+    let (ok, err, s) = stderr_of(&input, &cache, &out);
+    assert!(ok, "{err}");
+    assert!(count(&s, "mesh", "reused") > 0, "{s}");
+    assert_eq!(records(&out), curves(&clean));
+}
+
+#[test]
+fn a_read_only_cache_is_read_reported_and_worked_around() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let clean = ingest(
+        &input,
+        &dir.path().join("clean"),
+        &dir.path().join("c.jsonl"),
+        &[],
+    );
+    // Cache one mesh, then offer that cache read-only.
+    let cache = dir.path().join("rw");
+    let one = ingest(
+        &input.join("sphere.off"),
+        &cache,
+        &dir.path().join("one.jsonl"),
+        &[],
+    );
+    assert!(one.ok);
+    let ro = dir.path().join("ro");
+    let Some(_bind) = Mount::new(&["--bind", cache.to_str().unwrap()], &ro) else {
+        return;
+    };
+    let remounted = Command::new("mount")
+        .args(["-o", "remount,bind,ro"])
+        .arg(&ro)
+        .status()
+        .is_ok_and(|s| s.success());
+    if !remounted {
+        eprintln!("skipping: cannot remount {} read-only", ro.display());
+        return;
+    }
+    let out = dir.path().join("o.jsonl");
+    let (ok, err, s) = stderr_of(&input, &ro, &out);
+    assert!(ok, "{err}");
+    assert!(err.contains("Read-only file system"), "{err}");
+    assert!(err.contains("continuing without caching"), "{err}");
+    assert!(s["cache_write_failures"].as_u64().unwrap() > 0);
+    // sphere.off and its OBJ copy come from the read-only cache.
+    assert_eq!(count(&s, "curve", "computed"), 4, "{s}");
+    assert_eq!(records(&out), curves(&clean));
+    assert!(files_named(&cache, ".tmp-").is_empty());
+}
+
+/// Rewrites an entry as if a build with another schema version of its stage had written it:
+/// a well-formed, correctly hashed entry that this build must not read.
+fn rewrite_with_schema(path: &Path, schema: u32) {
+    let bytes = std::fs::read(path).unwrap();
+    let layout_meta_len = u64::from_le_bytes(bytes[72..80].try_into().unwrap()) as usize;
+    let n_array = u64::from_le_bytes(bytes[80..88].try_into().unwrap()) as usize;
+    let stage_end = bytes[16..32].iter().position(|&b| b == 0).unwrap_or(16);
+    let stage = std::str::from_utf8(&bytes[16..16 + stage_end]).unwrap();
+    let key = Key(bytes[32..64].try_into().unwrap());
+    let meta = &bytes[entry::HEADER..entry::HEADER + layout_meta_len];
+    let array: Vec<f64> = bytes[bytes.len() - n_array * 8..]
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    let (header, padding) = entry::encode_header(stage, schema, &key, meta, &array);
+    let mut out = header;
+    out.extend_from_slice(meta);
+    out.extend_from_slice(&padding);
+    out.extend_from_slice(entry::array_bytes(&array));
+    std::fs::write(path, out).unwrap();
+}
+
+#[test]
+fn entries_of_another_schema_version_are_recognised_ignored_and_replaced() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let cache = dir.path().join("cache");
+    let first = ingest(&input, &cache, &dir.path().join("a.jsonl"), &[]);
+    assert!(first.ok);
+    let stage_dir = |s: &str| cache.join(s);
+    let curves_now = files_named(&stage_dir("curve"), "");
+    let eigens = files_named(&stage_dir("eigen"), "");
+    assert_eq!((curves_now.len(), eigens.len()), (5, 5));
+    for (i, p) in curves_now.iter().chain(&eigens).enumerate() {
+        // Older (0) and newer (2) versions alike.
+        rewrite_with_schema(p, if i % 2 == 0 { 0 } else { 2 });
+    }
+    // Without embeddings and histograms the curves need the eigenbases again.
+    std::fs::remove_dir_all(stage_dir("embedding")).unwrap();
+    std::fs::remove_dir_all(stage_dir("histogram")).unwrap();
+    let out = dir.path().join("b.jsonl");
+    let (ok, err, s) = stderr_of(&input, &cache, &out);
+    assert!(ok, "{err}");
+    assert!(err.contains("written by another version of wdd"), "{err}");
+    assert_eq!(count(&s, "curve", "computed"), 5, "{s}");
+    assert_eq!(count(&s, "eigen", "computed"), 5, "{s}");
+    // Operators were still good: the eigenbases were recomputed from them.
+    assert_eq!(count(&s, "operators", "computed"), 0, "{s}");
+    assert_eq!(records(&out), curves(&first));
+    assert_verifies(&cache, "after replacing");
+    // `cache verify` names the version mismatch too.
+    rewrite_with_schema(&files_named(&stage_dir("curve"), "")[0], 7);
+    let v = wdd(&["cache", "verify", "--cache", cache.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&v.stdout);
+    assert!(text.contains("schema 7, expected 1 / 1"), "{text}");
+}
+
+#[test]
+fn a_mesh_over_the_memory_budget_is_refused_with_what_it_needs() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let big = wdd::mesh::synth::torus(2.0, 0.6, 200, 100);
+    wdd::mesh::write::save(&big, &input.join("big.off")).unwrap();
+    let out = dir.path().join("o.jsonl");
+    let summary = dir.path().join("s.json");
+    let o = wdd(&[
+        "ingest",
+        input.to_str().unwrap(),
+        "--cache",
+        dir.path().join("cache").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--summary",
+        summary.to_str().unwrap(),
+        "--memory-budget",
+        "160MiB",
+    ]);
+    assert!(!o.status.success());
+    let s: Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(s["ok"], 6, "{s}");
+    let failed = s["failed"].as_array().unwrap();
+    assert_eq!(failed.len(), 1, "{s}");
+    assert_eq!(failed[0]["path"], "big.off");
+    assert_eq!(failed[0]["stage"], "eigen");
+    let why = failed[0]["reason"].as_str().unwrap();
+    assert!(
+        why.contains("needs about 291.4 MiB")
+            && why.contains("20000 vertices")
+            && why.contains("160.0 MiB"),
+        "{why}"
+    );
+    // The same budget from pipeline.toml, and `unlimited` lets it through.
+    let cfg = dir.path().join("p.toml");
+    std::fs::write(&cfg, "[pipeline]\nmemory_budget = \"unlimited\"\n").unwrap();
+    let o = wdd(&[
+        "curve",
+        input.join("big.off").to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+        "--sampled",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::write(&cfg, "[pipeline]\nmemory_budget = \"100 MiB\"\n").unwrap();
+    let o = wdd(&[
+        "curve",
+        input.join("big.off").to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("memory budget of 100.0 MiB"));
+}
+
+#[cfg(unix)]
+#[test]
+fn manifest_rows_with_spaces_non_utf8_missing_files_or_no_path_are_handled() {
+    use std::os::unix::ffi::OsStrExt;
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let odd = b"caf\xe9 torus.off";
+    std::fs::copy(
+        input.join("torus_a.off"),
+        input.join(std::ffi::OsStr::from_bytes(odd)),
+    )
+    .unwrap();
+    let manifest = input.join("list.csv");
+    let mut csv = b"path,class\nsub/tube_a.ply,tube\n".to_vec();
+    csv.extend_from_slice(odd);
+    csv.extend_from_slice(
+        b",torus\nmissing file.off,x\n,nothing\n\"with space/../sphere.off\",ball\n",
+    );
+    std::fs::write(&manifest, csv).unwrap();
+    std::fs::create_dir_all(input.join("with space")).unwrap();
+    let out = dir.path().join("o.jsonl");
+    let (ok, err, s) = stderr_of(&manifest, &dir.path().join("cache"), &out);
+    assert!(!ok, "a lost row must fail the run");
+    assert_eq!(s["ok"], 3, "{s}");
+    let failed: Vec<String> = s["failed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| format!("{} {}", f["path"], f["reason"]))
+        .collect();
+    assert_eq!(failed.len(), 2, "{failed:?}");
+    assert!(failed[0].contains("missing file.off"), "{failed:?}");
+    assert!(
+        failed[1].contains("list.csv:5") && failed[1].contains("no path"),
+        "{failed:?}"
+    );
+    assert!(err.contains("list.csv:5"), "{err}");
+    let recs = records(&out);
+    assert_eq!(recs[1].0, "caf\u{fffd} torus.off");
+    assert!(recs[1].2.is_array(), "the non-UTF-8 file was read");
+}
