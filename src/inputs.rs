@@ -156,6 +156,16 @@ fn walk(
 /// bytes, so a path that is not UTF-8 still names its file (on Unix); its name in outputs is
 /// the lossy UTF-8 rendering. A row without a path is skipped and reported, not fatal.
 pub fn read_manifest(path: &Path) -> Result<(Vec<Input>, Vec<Skipped>), InputError> {
+    let bytes = std::fs::read(path).map_err(|source| InputError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    parse_manifest(&bytes, path)
+}
+
+/// [`read_manifest`] on the manifest's bytes; `path` names it and its folder is the base of
+/// relative paths.
+pub fn parse_manifest(bytes: &[u8], path: &Path) -> Result<(Vec<Input>, Vec<Skipped>), InputError> {
     let bad = |msg: String| InputError::Manifest {
         path: path.display().to_string(),
         msg,
@@ -164,8 +174,7 @@ pub fn read_manifest(path: &Path) -> Result<(Vec<Input>, Vec<Skipped>), InputErr
         .trim(csv::Trim::All)
         .comment(Some(b'#'))
         .flexible(true)
-        .from_path(path)
-        .map_err(|e| bad(e.to_string()))?;
+        .from_reader(bytes);
     let headers = rdr.byte_headers().map_err(|e| bad(e.to_string()))?.clone();
     let col = |name: &str| {
         headers

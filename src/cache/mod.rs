@@ -44,13 +44,27 @@ fn to_bincode(v: &impl Serialize) -> Vec<u8> {
     bincode::serde::encode_to_vec(v, bincode::config::standard()).expect("bincode encode")
 }
 
+/// Decodes a record, allowing the decoder to claim at most 16 times the record's own size (at
+/// least 16 MiB): a length prefix in a damaged or forged record cannot make it allocate more
+/// than a bound derived from the entry's size (found by fuzzing the decoders).
 fn from_bincode<T: DeserializeOwned>(b: &[u8]) -> Result<T, String> {
-    let (v, used) = bincode::serde::decode_from_slice(b, bincode::config::standard())
-        .map_err(|e| e.to_string())?;
-    if used != b.len() {
-        return Err("trailing bytes in record".into());
+    fn decode<T: DeserializeOwned, C: bincode::config::Config>(
+        b: &[u8],
+        c: C,
+    ) -> Result<T, String> {
+        let (v, used) = bincode::serde::decode_from_slice(b, c).map_err(|e| e.to_string())?;
+        if used != b.len() {
+            return Err("trailing bytes in record".into());
+        }
+        Ok(v)
     }
-    Ok(v)
+    let c = bincode::config::standard();
+    match b.len() {
+        0..=0xF_FFFF => decode(b, c.with_limit::<{ 1 << 24 }>()),
+        0x10_0000..=0xFF_FFFF => decode(b, c.with_limit::<{ 1 << 28 }>()),
+        0x100_0000..=0xFFF_FFFF => decode(b, c.with_limit::<{ 1 << 32 }>()),
+        _ => decode(b, c.with_limit::<{ 1 << 36 }>()),
+    }
 }
 
 macro_rules! record_artifact {

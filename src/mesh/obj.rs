@@ -6,15 +6,30 @@ use std::io::BufReader;
 pub(crate) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
     // tobj splits a file into models at `o`, `g` and `usemtl` lines and renumbers vertices per
     // model, which would cut one surface into several components. Those lines carry nothing
-    // geometric, so drop them (and material libraries) before parsing.
+    // geometric, so drop them (and material libraries) before parsing. Texture coordinates and
+    // normals are dropped too, with the `/vt/vn` parts of face corners: wdd needs positions
+    // only, and tobj panics on some mixes of corners with and without them (found by fuzzing).
     let mut filtered = Vec::with_capacity(bytes.len());
     let mut file_vertices = 0usize;
     for line in bytes.split(|&b| b == b'\n') {
         let t = line.trim_ascii_start();
         let keyword = t.split(|b| b.is_ascii_whitespace()).next().unwrap_or(b"");
         match keyword {
-            b"o" | b"g" | b"usemtl" | b"mtllib" | b"s" => continue,
+            b"o" | b"g" | b"usemtl" | b"mtllib" | b"s" | b"vt" | b"vn" | b"vp" => continue,
             b"v" => file_vertices += 1,
+            b"f" => {
+                filtered.push(b'f');
+                for corner in t[1..]
+                    .split(|b| b.is_ascii_whitespace())
+                    .filter(|c| !c.is_empty())
+                {
+                    let position = corner.split(|&b| b == b'/').next().unwrap_or(b"");
+                    filtered.push(b' ');
+                    filtered.extend_from_slice(position);
+                }
+                filtered.push(b'\n');
+                continue;
+            }
             _ => {}
         }
         filtered.extend_from_slice(line);
@@ -26,10 +41,17 @@ pub(crate) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
         ignore_points: true,
         ignore_lines: true,
     };
-    let (models, _) = tobj::load_obj_buf(&mut BufReader::new(&filtered[..]), &opts, |_| {
-        Err(tobj::LoadError::OpenFileFailed)
+    // A panic inside tobj on input it does not expect becomes a parse error, not a crash.
+    let loaded = std::panic::catch_unwind(|| {
+        tobj::load_obj_buf(&mut BufReader::new(&filtered[..]), &opts, |_| {
+            Err(tobj::LoadError::OpenFileFailed)
+        })
     })
-    .map_err(|e| MeshErrorKind::Parse {
+    .map_err(|_| MeshErrorKind::Parse {
+        line: 0,
+        msg: "OBJ: the parser failed on this input".into(),
+    })?;
+    let (models, _) = loaded.map_err(|e| MeshErrorKind::Parse {
         line: 0,
         msg: format!("OBJ: {e}"),
     })?;
