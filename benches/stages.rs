@@ -5,7 +5,8 @@
 //! `:sampled` for DKW-sampled pairs (eps = alpha = 1e-3); fixed seeds. Each run is a child
 //! process so that its peak RSS (VmHWM) is its own. Prints one Markdown table: seconds per
 //! stage, peak memory, pairs per second, the histogram's effective GFLOP/s (`N^2/2 * 2 * dim`
-//! flops per pass, two passes), and for the tori the speed-up over the SciPy/NumPy reference
+//! flops: one pass over all pairs, the cost floor; a second pass, when the provisional bracket
+//! misses, shows as half the rate), and for the tori the speed-up over the SciPy/NumPy reference
 //! timings of the speed issue (ARPACK shift-invert with CHOLMOD, 2 threads, same machine
 //! kind): eigenpairs and end to end.
 
@@ -71,7 +72,7 @@ fn one(spec: &str, sampled: bool) {
     let gflops = if sampled {
         f64::NAN
     } else {
-        2.0 * pairs * 2.0 * dim / tm.histogram / 1e9
+        pairs * 2.0 * dim / tm.histogram / 1e9
     };
     let reference = SCIPY
         .iter()
@@ -99,6 +100,12 @@ fn one(spec: &str, sampled: bool) {
 }
 
 fn main() {
+    if let Ok(filter) = tracing_subscriber::EnvFilter::try_from_env("WDD_LOG") {
+        tracing_subscriber::fmt()
+            .with_env_filter(filter)
+            .with_writer(std::io::stderr)
+            .init();
+    }
     let args: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| !a.starts_with("--"))

@@ -3,9 +3,15 @@
 //! Exact mode visits every unordered pair `p < q` once, in square tiles of the upper triangle:
 //! a tile's squared distances come from the Gram trick `|x_p|^2 + |x_q|^2 - 2 X_I X_J^T` (one
 //! faer matmul per tile), tiles run in parallel on rayon, and memory is a few tiles per thread,
-//! independent of `N^2`. A first pass finds the extreme distances, a second bins every distance
-//! into `bins` equal bins on `[min, max]` and accumulates the moments in fixed point, so the
-//! result does not depend on the order in which threads finish.
+//! independent of `N^2`. The bins lie on `[min, max]` of all pairs, which are known only at the
+//! end, so the pass bins on a provisional bracket `[a, b]` (the extremes of the diagonal tiles
+//! and of the points farthest out, against all points) and sets aside, with their distances,
+//! the few pairs within a guard band of `1e-8 (b - a)` of a provisional edge. If the pass's own
+//! extremes are within a quarter of the guard of `a` and `b`, no pair outside the band can
+//! change bin, and the set-aside pairs are binned on the true bracket: the result is that of
+//! two passes, at the cost of one. Otherwise (a guess missed) a second pass bins on the true
+//! bracket. Moments are accumulated in fixed point, so nothing depends on the order in which
+//! threads finish.
 //!
 //! Sampled mode draws `ceil(ln(2/alpha) / (2 eps^2))` pairs uniformly with replacement; by the
 //! Dvoretzky–Kiefer–Wolfowitz–Massart inequality the empirical CDF of their distances is then
@@ -157,6 +163,12 @@ pub enum HistogramError {
 /// Fixed-point scale of the moment accumulators.
 const FIXED: f64 = (1u64 << 40) as f64;
 
+/// Distances set aside per accumulator before giving up on the one-pass result.
+const SIDE_CAP: usize = 1 << 22;
+
+/// Guard band around provisional edges, relative to the provisional range.
+const GUARD: f64 = 1e-8;
+
 #[derive(Clone)]
 struct Acc {
     counts: Vec<u64>,
@@ -164,6 +176,10 @@ struct Acc {
     sum_sq: u128,
     min2: f64,
     max2: f64,
+    /// Distances within the guard band of a provisional edge (not in `counts`).
+    side: Vec<f64>,
+    /// `side` reached [`SIDE_CAP`]: the one-pass result is void.
+    side_full: bool,
 }
 
 impl Acc {
@@ -174,28 +190,45 @@ impl Acc {
             sum_sq: 0,
             min2: f64::INFINITY,
             max2: f64::NEG_INFINITY,
+            side: Vec::new(),
+            side_full: false,
         }
     }
-    fn merge(mut self, o: Acc) -> Acc {
+    fn merge(mut self, mut o: Acc) -> Acc {
         self.counts
             .iter_mut()
             .zip(&o.counts)
             .for_each(|(a, b)| *a += b);
         self.sum += o.sum;
         self.sum_sq += o.sum_sq;
-        self.min2 = self.min2.min(o.min2);
-        self.max2 = self.max2.max(o.max2);
+        // NaN-propagating: a NaN distance anywhere must reach the finiteness check.
+        let nan = self.min2.is_nan() || o.min2.is_nan();
+        self.min2 = if nan { f64::NAN } else { self.min2.min(o.min2) };
+        let nan = self.max2.is_nan() || o.max2.is_nan();
+        self.max2 = if nan { f64::NAN } else { self.max2.max(o.max2) };
+        self.side_full |= o.side_full || self.side.len() + o.side.len() > SIDE_CAP;
+        if !self.side_full {
+            self.side.append(&mut o.side);
+        }
         self
     }
 }
 
-/// The binning of a pass: edges on `[min, max]`, moments scaled by `1 / max`.
+/// Equal bins on `[min, max]`.
 #[derive(Clone, Copy)]
 struct Binning {
     min: f64,
     inv_delta: f64,
-    inv_max: f64,
     bins: usize,
+}
+
+/// What a binning pass does with each pair: bin it, or set it aside when it lies within
+/// `guard` bins of an edge; moments are scaled by `scale`.
+#[derive(Clone, Copy)]
+struct Pass {
+    bin: Binning,
+    guard: f64,
+    scale: f64,
 }
 
 impl Binning {
@@ -207,7 +240,6 @@ impl Binning {
             } else {
                 0.0
             },
-            inv_max: if max > 0.0 { 1.0 / max } else { 0.0 },
             bins,
         }
     }
@@ -235,7 +267,7 @@ pub fn histogram(
         ));
     }
     match &params.pairs {
-        PairMode::Exact => exact(emb, params),
+        PairMode::Exact => exact(emb, params, true).map(|(h, _)| h),
         PairMode::Sampled { eps, alpha, seed } => {
             if !(*eps > 0.0 && *eps < 1.0 && *alpha > 0.0 && *alpha < 1.0) {
                 return Err(HistogramError::BadParameter(format!(
@@ -247,7 +279,12 @@ pub fn histogram(
     }
 }
 
-fn exact(emb: &Embedding, params: &HistogramParams) -> Result<PairHistogram, HistogramError> {
+/// The exact histogram, and whether one pass sufficed (`one_pass = false` forces two).
+fn exact(
+    emb: &Embedding,
+    params: &HistogramParams,
+    one_pass: bool,
+) -> Result<(PairHistogram, bool), HistogramError> {
     let n = emb.n;
     let x = MatRef::from_row_major_slice(&emb.data, n, emb.dim);
     let norms: Vec<f64> = (0..n)
@@ -255,32 +292,48 @@ fn exact(emb: &Embedding, params: &HistogramParams) -> Result<PairHistogram, His
         .collect();
     let t = params.tile.max(16);
     let nt = n.div_ceil(t);
-    let tiles: Vec<(usize, usize)> = (0..nt).flat_map(|i| (i..nt).map(move |j| (i, j))).collect();
+    let block = |i0: usize, j0: usize| Block {
+        i0,
+        ni: t.min(n - i0),
+        j0,
+        nj: t.min(n - j0),
+    };
+    let tiles: Vec<Block> = (0..nt)
+        .flat_map(|i| (i..nt).map(move |j| (i, j)))
+        .map(|(i, j)| block(i * t, j * t))
+        .collect();
+    // Every pair of the diagonal tiles, and of diagonal tiles shifted by half a tile (pairs
+    // across tile borders): the closest pairs are mostly among vertices close in mesh order.
+    let near: Vec<Block> = (0..nt)
+        .map(|i| block(i * t, i * t))
+        .chain((0..nt).filter_map(|i| {
+            let at = i * t + t / 2;
+            (at + 1 < n && nt > 1).then(|| block(at, at))
+        }))
+        .collect();
     let bins = params.bins;
-    let run = |binning: Option<Binning>| -> Acc {
+    let run = |tiles: &[Block], pass: Option<Pass>| -> Acc {
         tiles
             .par_iter()
             .fold(
                 || (Acc::new(bins), Mat::<f64>::zeros(t, t)),
-                |(mut acc, mut g), &(bi, bj)| {
-                    let (i0, j0) = (bi * t, bj * t);
-                    let (ni, nj) = (t.min(n - i0), t.min(n - j0));
-                    let mut gv = g.as_mut().submatrix_mut(0, 0, ni, nj);
+                |(mut acc, mut g), b| {
+                    let mut gv = g.as_mut().submatrix_mut(0, 0, b.ni, b.nj);
                     matmul(
                         gv.as_mut(),
                         Accum::Replace,
-                        x.subrows(i0, ni),
-                        x.subrows(j0, nj).transpose(),
+                        x.subrows(b.i0, b.ni),
+                        x.subrows(b.j0, b.nj).transpose(),
                         1.0,
                         Par::Seq,
                     );
                     tile(
                         &mut acc,
                         gv.as_ref(),
-                        &norms[i0..i0 + ni],
-                        &norms[j0..j0 + nj],
-                        bi == bj,
-                        binning,
+                        &norms[b.i0..b.i0 + b.ni],
+                        &norms[b.j0..b.j0 + b.nj],
+                        b.i0 == b.j0,
+                        pass,
                     );
                     (acc, g)
                 },
@@ -288,20 +341,141 @@ fn exact(emb: &Embedding, params: &HistogramParams) -> Result<PairHistogram, His
             .map(|(acc, _)| acc)
             .reduce(|| Acc::new(bins), Acc::merge)
     };
-    let first = run(None);
-    if !(first.min2.is_finite() && first.max2.is_finite()) {
+    // The provisional bracket: the near pairs above, and the points farthest out against all.
+    let guess = run(&near, None);
+    let far2 = farthest_pairs_probe(x, &norms);
+    let (lo2, hi2) = (guess.min2, guess.max2.max(far2));
+    if !(lo2.is_finite() && hi2.is_finite()) {
         return Err(HistogramError::NonFinite);
     }
-    let (min, max) = (first.min2.max(0.0).sqrt(), first.max2.max(0.0).sqrt());
-    let binning = Binning::new(min, max, bins);
-    let acc = run(Some(binning));
+    let (a, b) = (lo2.max(0.0).sqrt(), hi2.max(0.0).sqrt());
+    let guard = GUARD * (b - a);
+    let scale = if b > 0.0 { 1.0 / b } else { 0.0 };
+    let first = Pass {
+        bin: Binning::new(a, b, bins),
+        guard: if b > a { GUARD * bins as f64 } else { 0.0 },
+        scale,
+    };
+    let acc = run(&tiles, Some(first));
+    if !(acc.min2.is_finite() && acc.max2.is_finite()) {
+        return Err(HistogramError::NonFinite);
+    }
+    let (min, max) = (acc.min2.max(0.0).sqrt(), acc.max2.max(0.0).sqrt());
+    let exact_bracket = Binning::new(min, max, bins);
+    let held = if b > a {
+        (min - a).abs() <= guard / 4.0 && (max - b).abs() <= guard / 4.0
+    } else {
+        min == a && max == b
+    };
+    let single = held && !acc.side_full && one_pass;
+    let counts = if single {
+        let mut counts = acc.counts;
+        for &d in &acc.side {
+            counts[exact_bracket.index(d)] += 1;
+        }
+        tracing::debug!(set_aside = acc.side.len(), "pair histogram in one pass");
+        counts
+    } else {
+        tracing::debug!(
+            guess_min = a,
+            guess_max = b,
+            min,
+            max,
+            "provisional bracket missed; second pass"
+        );
+        let second = Pass {
+            bin: exact_bracket,
+            guard: 0.0,
+            scale,
+        };
+        run(&tiles, Some(second)).counts
+    };
     let n_pairs = (n as u64) * (n as u64 - 1) / 2;
-    Ok(finish(
-        acc.counts, acc.sum, acc.sum_sq, n_pairs, min, max, None,
-    ))
+    let h = finish(counts, acc.sum, acc.sum_sq, scale, n_pairs, min, max, None);
+    Ok((h, single))
 }
 
-/// One tile: squared distances from the Gram block, then extremes (pass 1) or bins (pass 2).
+/// Largest squared distance between the points most likely to hold the diameter and all
+/// points, computed as the tiles compute it (Gram products): the 128 points farthest from the
+/// centroid, and farthest-point chains of 3 steps from the 8 farthest of them.
+fn farthest_pairs_probe(x: MatRef<'_, f64>, norms: &[f64]) -> f64 {
+    let (n, dim) = (x.nrows(), x.ncols());
+    let row = |p: usize| (0..dim).map(move |c| x[(p, c)]);
+    let mut centroid = vec![0.0; dim];
+    for p in 0..n {
+        for (c, v) in centroid.iter_mut().zip(row(p)) {
+            *c += v / n as f64;
+        }
+    }
+    let dist2 =
+        |p: usize, q: &[f64]| -> f64 { row(p).zip(q).map(|(a, b)| (a - b) * (a - b)).sum() };
+    let from_centroid: Vec<f64> = (0..n)
+        .into_par_iter()
+        .map(|p| dist2(p, &centroid))
+        .collect();
+    let mut order: Vec<usize> = (0..n).collect();
+    let top = 1024.min(n);
+    let farther = |&p: &usize, &q: &usize| from_centroid[q].total_cmp(&from_centroid[p]);
+    order.select_nth_unstable_by(top - 1, farther);
+    let mut probe: Vec<usize> = order[..top].to_vec();
+    probe.sort_unstable_by(farther);
+    for start in probe.clone().into_iter().take(16) {
+        let mut p = start;
+        for _ in 0..3 {
+            let here: Vec<f64> = row(p).collect();
+            p = (0..n)
+                .into_par_iter()
+                .map(|q| (dist2(q, &here), q))
+                .max_by(|a, b| a.0.total_cmp(&b.0))
+                .expect("at least one point")
+                .1;
+            probe.push(p);
+        }
+    }
+    probe.sort_unstable();
+    probe.dedup();
+    let mut rows = Mat::<f64>::zeros(probe.len(), dim);
+    for (r, &p) in probe.iter().enumerate() {
+        for c in 0..dim {
+            rows[(r, c)] = x[(p, c)];
+        }
+    }
+    // Column blocks of the probe's Gram rows, so memory stays a few MiB at any `n`.
+    const COLS: usize = 2048;
+    (0..n.div_ceil(COLS))
+        .into_par_iter()
+        .map(|blk| {
+            let (j0, nj) = (blk * COLS, COLS.min(n - blk * COLS));
+            let mut g = Mat::<f64>::zeros(probe.len(), nj);
+            matmul(
+                g.as_mut(),
+                Accum::Replace,
+                rows.as_ref(),
+                x.subrows(j0, nj).transpose(),
+                1.0,
+                Par::Seq,
+            );
+            let mut best = f64::NEG_INFINITY;
+            for q in 0..nj {
+                let col = g.col(q);
+                for (r, &p) in probe.iter().enumerate() {
+                    best = best.max(norms[p] + norms[j0 + q] - 2.0 * col[r]);
+                }
+            }
+            best
+        })
+        .reduce(|| f64::NEG_INFINITY, f64::max)
+}
+
+/// Rows `i0..i0 + ni` against rows `j0..j0 + nj` (upper triangle only when `i0 == j0`).
+struct Block {
+    i0: usize,
+    ni: usize,
+    j0: usize,
+    nj: usize,
+}
+
+/// One tile: squared distances from the Gram block, then extremes (no pass) or bins.
 /// Dispatches to an AVX2 build of the same code where the processor has it (vector sqrt,
 /// min/max and rounding instead of a libm `ceil` call per pair).
 fn tile(
@@ -310,18 +484,18 @@ fn tile(
     ni: &[f64],
     nj: &[f64],
     diagonal: bool,
-    binning: Option<Binning>,
+    pass: Option<Pass>,
 ) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
             // SAFETY: the features were just detected.
-            unsafe { tile_avx2(acc, g, ni, nj, diagonal, binning) };
+            unsafe { tile_avx2(acc, g, ni, nj, diagonal, pass) };
             return;
         }
     }
-    tile_body(acc, g, ni, nj, diagonal, binning)
+    tile_body(acc, g, ni, nj, diagonal, pass, false)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -332,9 +506,9 @@ unsafe fn tile_avx2(
     ni: &[f64],
     nj: &[f64],
     diagonal: bool,
-    binning: Option<Binning>,
+    pass: Option<Pass>,
 ) {
-    tile_body(acc, g, ni, nj, diagonal, binning)
+    tile_body(acc, g, ni, nj, diagonal, pass, true)
 }
 
 #[inline(always)]
@@ -344,10 +518,16 @@ fn tile_body(
     ni: &[f64],
     nj: &[f64],
     diagonal: bool,
-    binning: Option<Binning>,
+    pass: Option<Pass>,
+    simd: bool,
 ) {
     let (mut lo, mut hi) = (acc.min2, acc.max2);
     let (mut s, mut s2) = (0.0f64, 0.0f64);
+    // Four interleaved copies of the counts (lane l of a chunk counts into copy l % 4), so
+    // that runs of pairs in one bin do not wait on each other's increments; slot `bins + 1`
+    // of each copy takes the pairs set aside.
+    let stride = acc.counts.len() + 1;
+    let mut lanes = vec![0u64; if pass.is_some() { 4 * stride } else { 0 }];
     for (c, &rq) in nj.iter().enumerate() {
         let rows = if diagonal { c } else { ni.len() };
         let col = &g
@@ -356,59 +536,234 @@ fn tile_body(
             .expect("contiguous tile")
             .as_slice()[..rows];
         let ni = &ni[..rows];
-        match binning {
+        match pass {
             None => {
+                let mut nan = false;
                 for (&rp, &gpq) in ni.iter().zip(col) {
                     let d2 = rp + rq - 2.0 * gpq;
+                    nan |= d2.is_nan();
                     lo = lo.min(d2);
                     hi = hi.max(d2);
                 }
+                if nan {
+                    (lo, hi) = (f64::NAN, f64::NAN);
+                }
             }
-            Some(b) => {
-                // Four independent accumulators so the sums vectorise (still a fixed order).
-                let (mut cs, mut cs2) = ([0.0f64; 4], [0.0f64; 4]);
-                let mut bin = |d: f64| {
-                    // SAFETY: the index is in [0, bins] and counts.len() == bins + 1.
-                    unsafe { *acc.counts.get_unchecked_mut(b.index(d)) += 1 };
+            Some(p) => {
+                #[cfg(target_arch = "x86_64")]
+                let (ds, ds2) = if simd {
+                    // SAFETY: `simd` is set only by `tile_avx2`, after detecting AVX2 and FMA.
+                    unsafe {
+                        bin_column_avx2(acc, &mut lanes, stride, ni, col, rq, p, &mut lo, &mut hi)
+                    }
+                } else {
+                    bin_column(acc, &mut lanes, stride, ni, col, rq, p, &mut lo, &mut hi)
                 };
-                let mut rp4 = ni.chunks_exact(4);
-                let mut g4 = col.chunks_exact(4);
-                for (rp, gpq) in (&mut rp4).zip(&mut g4) {
-                    let mut d = [0.0f64; 4];
-                    for l in 0..4 {
-                        d[l] = (rp[l] + rq - 2.0 * gpq[l]).max(0.0).sqrt();
-                        cs[l] += d[l];
-                        cs2[l] += d[l] * d[l];
-                    }
-                    for dl in d {
-                        bin(dl);
-                    }
-                }
-                for (&rp, &gpq) in rp4.remainder().iter().zip(g4.remainder()) {
-                    let d = (rp + rq - 2.0 * gpq).max(0.0).sqrt();
-                    bin(d);
-                    cs[0] += d;
-                    cs2[0] += d * d;
-                }
-                let (cs, cs2) = (cs.iter().sum::<f64>(), cs2.iter().sum::<f64>());
-                s += cs;
-                s2 += cs2;
+                #[cfg(not(target_arch = "x86_64"))]
+                let (ds, ds2) = {
+                    let _ = simd;
+                    bin_column(acc, &mut lanes, stride, ni, col, rq, p, &mut lo, &mut hi)
+                };
+                s += ds;
+                s2 += ds2;
             }
+        }
+    }
+    if pass.is_some() {
+        for (i, c) in acc.counts.iter_mut().enumerate() {
+            *c += (0..4).map(|l| lanes[l * stride + i]).sum::<u64>();
         }
     }
     acc.min2 = lo;
     acc.max2 = hi;
-    if let Some(b) = binning {
+    if let Some(p) = pass {
         // Per-tile sums are deterministic; their fixed-point images add up in any order.
-        acc.sum += (s * b.inv_max * FIXED) as u128;
-        acc.sum_sq += (s2 * b.inv_max * b.inv_max * FIXED) as u128;
+        acc.sum += (s * p.scale * FIXED) as u128;
+        acc.sum_sq += (s2 * p.scale * p.scale * FIXED) as u128;
     }
 }
 
+/// Bins one column of a tile (pairs `(p, q)` for the rows `p` of `ni`/`col` and one `q`),
+/// returning the sums of `d` and `d^2` and updating the extremes of `d^2`. Written as chunks of
+/// eight independent lanes so that it vectorises; a chunk with a pair near an edge is redone
+/// pair by pair to set those pairs aside.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn bin_column(
+    acc: &mut Acc,
+    lanes: &mut [u64],
+    stride: usize,
+    ni: &[f64],
+    col: &[f64],
+    rq: f64,
+    p: Pass,
+    lo: &mut f64,
+    hi: &mut f64,
+) -> (f64, f64) {
+    const L: usize = 8;
+    let b = p.bin;
+    let top = b.bins as f64;
+    let skip = (b.bins + 1) as u32;
+    let (mut cs, mut cs2) = ([0.0f64; L], [0.0f64; L]);
+    let (mut lo8, mut hi8) = ([*lo; L], [*hi; L]);
+    let mut idx = [0u32; L];
+    let mut dv = [0.0f64; L];
+    let near_edge = |d: f64| {
+        let t = (d - b.min) * b.inv_delta;
+        (t - t.round_ties_even()).abs() < p.guard
+    };
+    let mut count = |acc: &mut Acc, idx: &mut [u32], dv: &[f64], near: bool| {
+        if near {
+            for (i, &d) in idx.iter_mut().zip(dv) {
+                if near_edge(d) {
+                    if acc.side.len() < SIDE_CAP {
+                        acc.side.push(d);
+                    } else {
+                        acc.side_full = true;
+                    }
+                    *i = skip;
+                }
+            }
+        }
+        for (l, &i) in idx.iter().enumerate() {
+            // SAFETY: i <= bins + 1 < stride, and (l % 4) * stride + i < 4 * stride.
+            unsafe { *lanes.get_unchecked_mut((l & 3) * stride + i as usize) += 1 };
+        }
+    };
+    let rows = ni.len();
+    let full = rows / L * L;
+    let mut nan = lo.is_nan() || hi.is_nan();
+    for k in (0..full).step_by(L) {
+        let mut near = false;
+        for l in 0..L {
+            let d2 = ni[k + l] + rq - 2.0 * col[k + l];
+            nan |= d2.is_nan();
+            lo8[l] = lo8[l].min(d2);
+            hi8[l] = hi8[l].max(d2);
+            let d = d2.max(0.0).sqrt();
+            cs[l] += d;
+            cs2[l] += d * d;
+            let t = (d - b.min) * b.inv_delta;
+            near |= (t - t.round_ties_even()).abs() < p.guard;
+            idx[l] = t.ceil().clamp(0.0, top) as u32;
+            dv[l] = d;
+        }
+        count(acc, &mut idx, &dv, near);
+    }
+    for k in full..rows {
+        let d2 = ni[k] + rq - 2.0 * col[k];
+        nan |= d2.is_nan();
+        lo8[0] = lo8[0].min(d2);
+        hi8[0] = hi8[0].max(d2);
+        let d = d2.max(0.0).sqrt();
+        cs[0] += d;
+        cs2[0] += d * d;
+        let t = (d - b.min) * b.inv_delta;
+        let mut i = [t.ceil().clamp(0.0, top) as u32];
+        count(acc, &mut i, &[d], near_edge(d));
+    }
+    *lo = lo8.iter().fold(*lo, |a, &b| a.min(b));
+    *hi = hi8.iter().fold(*hi, |a, &b| a.max(b));
+    if nan {
+        (*lo, *hi) = (f64::NAN, f64::NAN);
+    }
+    (cs.iter().sum(), cs2.iter().sum())
+}
+
+/// [`bin_column`] in AVX2 intrinsics: four pairs per step, the same arithmetic (the fused
+/// `c - 2 g` rounds as the two scalar operations do, `2 g` being exact), so bins and extremes
+/// are identical; a NaN anywhere makes the extremes NaN.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn bin_column_avx2(
+    acc: &mut Acc,
+    lanes: &mut [u64],
+    stride: usize,
+    ni: &[f64],
+    col: &[f64],
+    rq: f64,
+    p: Pass,
+    lo: &mut f64,
+    hi: &mut f64,
+) -> (f64, f64) {
+    use std::arch::x86_64::*;
+    let b = p.bin;
+    let rows = ni.len();
+    let full = rows / 4 * 4;
+    let (vrq, two, zero) = (_mm256_set1_pd(rq), _mm256_set1_pd(2.0), _mm256_setzero_pd());
+    let (vmin, vinv) = (_mm256_set1_pd(b.min), _mm256_set1_pd(b.inv_delta));
+    let (vtop, vguard, sign) = (
+        _mm256_set1_pd(b.bins as f64),
+        _mm256_set1_pd(p.guard),
+        _mm256_set1_pd(-0.0),
+    );
+    let was_nan = lo.is_nan() || hi.is_nan();
+    let (mut vlo, mut vhi) = (_mm256_set1_pd(*lo), _mm256_set1_pd(*hi));
+    let (mut vs, mut vs2, mut vnan) = (zero, zero, zero);
+    let skip = (b.bins + 1) as i32;
+    let mut idx = [0i32; 4];
+    let mut dv = [0.0f64; 4];
+    for k in (0..full).step_by(4) {
+        let rp = _mm256_loadu_pd(ni.as_ptr().add(k));
+        let g = _mm256_loadu_pd(col.as_ptr().add(k));
+        let d2 = _mm256_fnmadd_pd(two, g, _mm256_add_pd(rp, vrq));
+        vnan = _mm256_or_pd(vnan, _mm256_cmp_pd::<_CMP_UNORD_Q>(d2, d2));
+        vlo = _mm256_min_pd(vlo, d2);
+        vhi = _mm256_max_pd(vhi, d2);
+        let d = _mm256_sqrt_pd(_mm256_max_pd(d2, zero));
+        vs = _mm256_add_pd(vs, d);
+        vs2 = _mm256_add_pd(vs2, _mm256_mul_pd(d, d));
+        let t = _mm256_mul_pd(_mm256_sub_pd(d, vmin), vinv);
+        let r = _mm256_round_pd::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
+        let off = _mm256_andnot_pd(sign, _mm256_sub_pd(t, r));
+        let near = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(off, vguard));
+        let c = _mm256_min_pd(_mm256_max_pd(_mm256_ceil_pd(t), zero), vtop);
+        _mm_storeu_si128(idx.as_mut_ptr() as *mut __m128i, _mm256_cvttpd_epi32(c));
+        if near != 0 {
+            _mm256_storeu_pd(dv.as_mut_ptr(), d);
+            for l in 0..4 {
+                if near & (1 << l) != 0 {
+                    if acc.side.len() < SIDE_CAP {
+                        acc.side.push(dv[l]);
+                    } else {
+                        acc.side_full = true;
+                    }
+                    idx[l] = skip;
+                }
+            }
+        }
+        for (l, &i) in idx.iter().enumerate() {
+            // SAFETY: 0 <= i <= bins + 1 < stride.
+            *lanes.get_unchecked_mut(l * stride + i as usize) += 1;
+        }
+    }
+    let mut out = [0.0f64; 4];
+    _mm256_storeu_pd(out.as_mut_ptr(), vlo);
+    let mut l = out.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+    _mm256_storeu_pd(out.as_mut_ptr(), vhi);
+    let mut h = out.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b));
+    if was_nan || _mm256_movemask_pd(vnan) != 0 {
+        (l, h) = (f64::NAN, f64::NAN);
+    }
+    _mm256_storeu_pd(out.as_mut_ptr(), vs);
+    let s: f64 = out.iter().sum();
+    _mm256_storeu_pd(out.as_mut_ptr(), vs2);
+    let s2: f64 = out.iter().sum();
+    *lo = l;
+    *hi = h;
+    // The last rows % 4 pairs as the portable code does them.
+    let (rs, rs2) = bin_column(acc, lanes, stride, &ni[full..], &col[full..], rq, p, lo, hi);
+    (s + rs, s2 + rs2)
+}
+
+/// The histogram from counts and fixed-point moments of `d * scale`.
+#[allow(clippy::too_many_arguments)]
 fn finish(
     counts: Vec<u64>,
     sum: u128,
     sum_sq: u128,
+    scale: f64,
     n_pairs: u64,
     min: f64,
     max: f64,
@@ -423,8 +778,12 @@ fn finish(
             n_pairs,
             min,
             max,
-            mean: mean_u * max,
-            std: var_u.sqrt() * max,
+            mean: if scale > 0.0 { mean_u / scale } else { 0.0 },
+            std: if scale > 0.0 {
+                var_u.sqrt() / scale
+            } else {
+                0.0
+            },
         },
         sample,
     }
@@ -448,11 +807,12 @@ fn sampled(
         return Err(HistogramError::NonFinite);
     }
     let b = Binning::new(min, max, bins);
+    let scale = if max > 0.0 { 1.0 / max } else { 0.0 };
     let mut counts = vec![0u64; bins + 1];
     let (mut s, mut s2) = (0u128, 0u128);
     for &x in &d {
         counts[b.index(x)] += 1;
-        let u = x * b.inv_max;
+        let u = x * scale;
         s += (u * FIXED) as u128;
         s2 += (u * u * FIXED) as u128;
     }
@@ -460,6 +820,7 @@ fn sampled(
         counts,
         s,
         s2,
+        scale,
         total,
         min,
         max,
@@ -566,12 +927,98 @@ mod tests {
         let h2 = histogram(
             &emb,
             &HistogramParams {
-                tile: 512,
+                tile: 16,
                 ..Default::default()
             },
         )
         .unwrap();
         assert_eq!(h2.counts, h.counts);
+    }
+
+    fn lattice(n: usize) -> Embedding {
+        Embedding {
+            n,
+            dim: 1,
+            data: (0..n).map(|i| i as f64).collect::<Vec<_>>().into(),
+            weights: vec![1.0],
+        }
+    }
+
+    /// One pass gives exactly the counts of two, where the guess holds, where it misses, and
+    /// where every pair sits on an edge.
+    #[test]
+    fn one_pass_equals_two_passes() {
+        let cases = [
+            (random_embedding(700, 5, 1), 64, 99),
+            (random_embedding(1000, 12, 2), 512, 99),
+            (random_embedding(333, 3, 3), 16, 7),
+            // Integer distances 1..=N-1 on bins of width 1: every pair lies on an edge.
+            (lattice(300), 32, 298),
+            (lattice(300), 512, 298),
+        ];
+        let mut one_pass_seen = 0;
+        for (emb, tile, bins) in cases {
+            let params = HistogramParams {
+                tile,
+                bins,
+                ..Default::default()
+            };
+            let (one, single) = exact(&emb, &params, true).unwrap();
+            let (two, forced) = exact(&emb, &params, false).unwrap();
+            assert!(!forced);
+            assert_eq!(one, two, "tile {tile}, bins {bins}");
+            one_pass_seen += single as usize;
+        }
+        assert!(
+            one_pass_seen >= 3,
+            "the one-pass path was taken {one_pass_seen} times"
+        );
+    }
+
+    /// The guess misses when the closest pair is in no diagonal tile: two points placed
+    /// together in different tiles of a spread-out cloud.
+    #[test]
+    fn a_missed_guess_falls_back_to_the_exact_bracket() {
+        let mut emb = random_embedding(400, 4, 9);
+        let mut data = emb.data.to_vec();
+        for c in 0..4 {
+            data[350 * 4 + c] = data[3 * 4 + c] + 1e-4;
+        }
+        emb.data = data.into();
+        let params = HistogramParams {
+            tile: 64,
+            ..Default::default()
+        };
+        let (h, single) = exact(&emb, &params, true).unwrap();
+        assert!(!single, "the provisional bracket cannot have held");
+        assert!(h.stats.min < 1e-3);
+        let d = all_distances(&emb);
+        let delta = (h.stats.max - h.stats.min) / 99.0;
+        let f = h.cdf();
+        for (i, fi) in f.iter().enumerate() {
+            let edge = h.stats.min + i as f64 * delta;
+            let direct = d.iter().filter(|&&x| x <= edge).count() as f64 / d.len() as f64;
+            assert!((fi - direct).abs() <= 2.0 / d.len() as f64, "F_{i}");
+        }
+    }
+
+    #[test]
+    fn a_nan_anywhere_is_an_error() {
+        for at in [0, 5, 333, 699] {
+            let mut emb = random_embedding(700, 5, 4);
+            let mut data = emb.data.to_vec();
+            data[at * 5 + 2] = f64::NAN;
+            emb.data = data.into();
+            let params = HistogramParams {
+                tile: 64,
+                ..Default::default()
+            };
+            assert_eq!(
+                histogram(&emb, &params),
+                Err(HistogramError::NonFinite),
+                "{at}"
+            );
+        }
     }
 
     #[test]
