@@ -74,6 +74,36 @@ fn degenerate_but_usable_meshes_give_finite_curves() {
     fin.vertices.push([0.0, 0.0, 5.0]);
     fin.faces.push([a, b, fin.vertices.len() as u32 - 1]);
     assert!(finite(&run(&fin).unwrap()));
+    // Non-manifold vertex: two spheres that share one vertex (a bowtie), one component.
+    let ball = synth::icosphere(2);
+    let mut other = synth::transform(
+        &ball,
+        synth::rotation([0.0, 0.0, 1.0], 0.0),
+        1.0,
+        [2.0, 0.0, 0.0],
+    );
+    let nb = ball.vertices.len() as u32;
+    // Move the second sphere so that its vertex 0 lands on the first sphere's vertex 0.
+    let shift = [
+        ball.vertices[0][0] - other.vertices[0][0],
+        ball.vertices[0][1] - other.vertices[0][1] + 1e-9,
+        ball.vertices[0][2] - other.vertices[0][2],
+    ];
+    for v in &mut other.vertices {
+        for c in 0..3 {
+            v[c] += shift[c];
+        }
+    }
+    let mut bowtie = synth::union(&[ball.clone(), other]);
+    for f in &mut bowtie.faces {
+        for i in f.iter_mut() {
+            if *i == nb {
+                *i = 0;
+            }
+        }
+    }
+    let c = run(&bowtie).unwrap_or_else(|e| panic!("bowtie: {e}"));
+    assert!(finite(&c));
     // Open boundary and several components.
     let strip = synth::strip(2.0, 1.0, 20, 10);
     assert!(finite(&run(&strip).unwrap()));

@@ -463,11 +463,36 @@ mod tests {
             .join("embedding")
             .join(&key.hex()[..2])
             .join(format!("{}.wdd", key.hex()));
-        let mut bytes = std::fs::read(&path).unwrap();
-        let last = bytes.len() - 3;
-        bytes[last] ^= 1;
-        std::fs::write(&path, &bytes).unwrap();
-        assert!(cache.get::<Embedding>(&key).is_none());
-        assert!(!path.exists(), "corrupt entry must be removed");
+        let good = std::fs::read(&path).unwrap();
+        // Any flipped byte.
+        for at in 0..good.len() {
+            let mut bytes = good.clone();
+            bytes[at] ^= 0x10;
+            std::fs::write(&path, &bytes).unwrap();
+            assert!(cache.get::<Embedding>(&key).is_none(), "flip at {at}");
+            assert!(!path.exists(), "corrupt entry must be removed");
+        }
+        // Any truncation.
+        for len in [0, 1, 64, 127, 128, good.len() / 2, good.len() - 1] {
+            std::fs::write(&path, &good[..len]).unwrap();
+            assert!(cache.get::<Embedding>(&key).is_none(), "cut at {len}");
+            assert!(!path.exists());
+        }
+        // Another entry's (valid) bytes under this key.
+        let other = Key([2; 32]);
+        cache.put(&other, &emb).unwrap();
+        let other_path = path
+            .parent()
+            .unwrap()
+            .parent()
+            .unwrap()
+            .join(&other.hex()[..2])
+            .join(format!("{}.wdd", other.hex()));
+        std::fs::write(&path, std::fs::read(&other_path).unwrap()).unwrap();
+        assert!(cache.get::<Embedding>(&key).is_none(), "foreign entry");
+        assert!(cache.get::<Embedding>(&other).is_some());
+        // And the intact entry still reads.
+        std::fs::write(&path, &good).unwrap();
+        assert_eq!(cache.get::<Embedding>(&key).unwrap().weights, emb.weights);
     }
 }
