@@ -2,7 +2,8 @@
 //!
 //! A run is `torus:N` (a jittered torus of N vertices, 2:1 grid), `sphere:S` (a jittered
 //! icosphere of subdivision S: 5 -> 10k, 6 -> 41k, 7 -> 164k vertices), either with
-//! `:sampled` for DKW-sampled pairs (eps = alpha = 1e-3); fixed seeds. Each run is a child
+//! `:sampled` for DKW-sampled pairs (eps = alpha = 1e-3) or `:f32` for the single-precision
+//! exact pass; fixed seeds. Each run is a child
 //! process so that its peak RSS (VmHWM) is its own. Prints one Markdown table: seconds per
 //! stage, peak memory, pairs per second, the histogram's effective GFLOP/s (`N^2/2 * 2 * dim`
 //! flops: one pass over all pairs, the cost floor; a second pass, when the provisional bracket
@@ -48,9 +49,12 @@ fn mesh_for(spec: &str) -> wdd::mesh::Mesh {
 }
 
 /// Runs one mesh in this process and prints one table row.
-fn one(spec: &str, sampled: bool) {
+fn one(spec: &str, sampled: bool, f32: bool) {
     let mesh = mesh_for(spec);
     let mut cfg = Config::default();
+    if f32 {
+        cfg.histogram.precision = wdd::histogram::Precision::F32;
+    }
     if sampled {
         cfg.histogram.pairs = wdd::histogram::PairMode::Sampled {
             eps: 1e-3,
@@ -87,7 +91,11 @@ fn one(spec: &str, sampled: bool) {
         "| {} {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.2e} | {:.1} | {re} | {rt} |",
         spec.split(':').next().unwrap(),
         c.n_vertices,
-        if sampled { "sampled" } else { "exact" },
+        match (sampled, f32) {
+            (true, _) => "sampled",
+            (false, true) => "exact f32",
+            (false, false) => "exact",
+        },
         tm.operators,
         tm.eigen,
         tm.embedding,
@@ -112,7 +120,12 @@ fn main() {
         .collect();
     if let Ok(spec) = std::env::var("WDD_BENCH_ONE") {
         let sampled = spec.ends_with(":sampled");
-        one(spec.trim_end_matches(":sampled"), sampled);
+        let f32 = spec.ends_with(":f32");
+        one(
+            spec.trim_end_matches(":sampled").trim_end_matches(":f32"),
+            sampled,
+            f32,
+        );
         return;
     }
     let runs: Vec<String> = if args.is_empty() {
@@ -120,7 +133,9 @@ fn main() {
             "torus:5000",
             "torus:20000",
             "torus:51200",
+            "torus:51200:f32",
             "torus:200000",
+            "torus:200000:f32",
             "torus:200000:sampled",
             "sphere:5",
             "sphere:6",
@@ -132,7 +147,7 @@ fn main() {
         args
     };
     println!(
-        "machine: {} cores, {}; k = 100, wave filter, f64",
+        "machine: {} cores, {}; k = 100, wave filter, f64 unless marked f32",
         std::thread::available_parallelism().map_or(0, |n| n.get()),
         std::fs::read_to_string("/proc/cpuinfo")
             .ok()

@@ -42,6 +42,18 @@ pub enum PairMode {
     },
 }
 
+/// Arithmetic of the exact pass's Gram products and distances.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// Double precision (the reference).
+    #[default]
+    F64,
+    /// Single precision: about twice as fast; every `F_i` within 1e-4 of f64 on the
+    /// benchmark meshes (docs/benchmarks.md).
+    F32,
+}
+
 /// Parameters of the histogram stage.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -52,6 +64,8 @@ pub struct HistogramParams {
     pub pairs: PairMode,
     /// Tile edge (rows) of the exact pass.
     pub tile: usize,
+    /// Arithmetic of the exact pass.
+    pub precision: Precision,
 }
 
 impl Default for HistogramParams {
@@ -60,14 +74,20 @@ impl Default for HistogramParams {
             bins: 99,
             pairs: PairMode::Exact,
             tile: 512,
+            precision: Precision::F64,
         }
     }
 }
 
 impl HistogramParams {
-    /// Parameters that change the result (the tile size does not).
+    /// Parameters that change the result (the tile size does not; f64, the default, is left
+    /// out so that its keys are those of earlier versions).
     pub fn effective(&self) -> serde_json::Value {
-        serde_json::json!({"bins": self.bins, "pairs": self.pairs})
+        let mut v = serde_json::json!({"bins": self.bins, "pairs": self.pairs});
+        if self.precision == Precision::F32 && self.pairs == PairMode::Exact {
+            v["precision"] = serde_json::json!("f32");
+        }
+        v
     }
 }
 
@@ -163,11 +183,8 @@ pub enum HistogramError {
 /// Fixed-point scale of the moment accumulators.
 const FIXED: f64 = (1u64 << 40) as f64;
 
-/// Distances set aside per accumulator before giving up on the one-pass result.
-const SIDE_CAP: usize = 1 << 22;
-
-/// Guard band around provisional edges, relative to the provisional range.
-const GUARD: f64 = 1e-8;
+/// Distances set aside (in all) before giving up on the one-pass result.
+const SIDE_CAP: usize = 1 << 24;
 
 #[derive(Clone)]
 struct Acc {
@@ -285,10 +302,25 @@ fn exact(
     params: &HistogramParams,
     one_pass: bool,
 ) -> Result<(PairHistogram, bool), HistogramError> {
+    match params.precision {
+        Precision::F64 => exact_in::<f64>(emb, &emb.data, params, one_pass),
+        Precision::F32 => {
+            let data: Vec<f32> = emb.data.iter().map(|&v| v as f32).collect();
+            exact_in::<f32>(emb, &data, params, one_pass)
+        }
+    }
+}
+
+fn exact_in<T: Real>(
+    emb: &Embedding,
+    data: &[T],
+    params: &HistogramParams,
+    one_pass: bool,
+) -> Result<(PairHistogram, bool), HistogramError> {
     let n = emb.n;
-    let x = MatRef::from_row_major_slice(&emb.data, n, emb.dim);
-    let norms: Vec<f64> = (0..n)
-        .map(|p| emb.row(p).iter().map(|v| v * v).sum())
+    let x = MatRef::from_row_major_slice(data, n, emb.dim);
+    let norms: Vec<T> = (0..n)
+        .map(|p| T::of(emb.row(p).iter().map(|v| v * v).sum()))
         .collect();
     let t = params.tile.max(16);
     let nt = n.div_ceil(t);
@@ -316,7 +348,7 @@ fn exact(
         tiles
             .par_iter()
             .fold(
-                || (Acc::new(bins), Mat::<f64>::zeros(t, t)),
+                || (Acc::new(bins), Mat::<T>::zeros(t, t)),
                 |(mut acc, mut g), b| {
                     let mut gv = g.as_mut().submatrix_mut(0, 0, b.ni, b.nj);
                     matmul(
@@ -324,11 +356,18 @@ fn exact(
                         Accum::Replace,
                         x.subrows(b.i0, b.ni),
                         x.subrows(b.j0, b.nj).transpose(),
-                        1.0,
+                        T::of(1.0),
                         Par::Seq,
                     );
+                    let ex = Exact {
+                        data: &emb.data,
+                        dim: emb.dim,
+                        i0: b.i0,
+                        j0: b.j0,
+                    };
                     tile(
                         &mut acc,
+                        ex,
                         gv.as_ref(),
                         &norms[b.i0..b.i0 + b.ni],
                         &norms[b.j0..b.j0 + b.nj],
@@ -349,11 +388,11 @@ fn exact(
         return Err(HistogramError::NonFinite);
     }
     let (a, b) = (lo2.max(0.0).sqrt(), hi2.max(0.0).sqrt());
-    let guard = GUARD * (b - a);
+    let guard = T::GUARD_BINS / bins as f64 * (b - a);
     let scale = if b > 0.0 { 1.0 / b } else { 0.0 };
     let first = Pass {
         bin: Binning::new(a, b, bins),
-        guard: if b > a { GUARD * bins as f64 } else { 0.0 },
+        guard: if b > a { T::GUARD_BINS } else { 0.0 },
         scale,
     };
     let acc = run(&tiles, Some(first));
@@ -398,9 +437,9 @@ fn exact(
 /// Largest squared distance between the points most likely to hold the diameter and all
 /// points, computed as the tiles compute it (Gram products): the 128 points farthest from the
 /// centroid, and farthest-point chains of 3 steps from the 8 farthest of them.
-fn farthest_pairs_probe(x: MatRef<'_, f64>, norms: &[f64]) -> f64 {
+fn farthest_pairs_probe<T: Real>(x: MatRef<'_, T>, norms: &[T]) -> f64 {
     let (n, dim) = (x.nrows(), x.ncols());
-    let row = |p: usize| (0..dim).map(move |c| x[(p, c)]);
+    let row = |p: usize| (0..dim).map(move |c| x[(p, c)].wide());
     let mut centroid = vec![0.0; dim];
     for p in 0..n {
         for (c, v) in centroid.iter_mut().zip(row(p)) {
@@ -434,7 +473,7 @@ fn farthest_pairs_probe(x: MatRef<'_, f64>, norms: &[f64]) -> f64 {
     }
     probe.sort_unstable();
     probe.dedup();
-    let mut rows = Mat::<f64>::zeros(probe.len(), dim);
+    let mut rows = Mat::<T>::zeros(probe.len(), dim);
     for (r, &p) in probe.iter().enumerate() {
         for c in 0..dim {
             rows[(r, c)] = x[(p, c)];
@@ -446,26 +485,51 @@ fn farthest_pairs_probe(x: MatRef<'_, f64>, norms: &[f64]) -> f64 {
         .into_par_iter()
         .map(|blk| {
             let (j0, nj) = (blk * COLS, COLS.min(n - blk * COLS));
-            let mut g = Mat::<f64>::zeros(probe.len(), nj);
+            let mut g = Mat::<T>::zeros(probe.len(), nj);
             matmul(
                 g.as_mut(),
                 Accum::Replace,
                 rows.as_ref(),
                 x.subrows(j0, nj).transpose(),
-                1.0,
+                T::of(1.0),
                 Par::Seq,
             );
             let mut best = f64::NEG_INFINITY;
             for q in 0..nj {
                 let col = g.col(q);
                 for (r, &p) in probe.iter().enumerate() {
-                    best = best.max(norms[p] + norms[j0 + q] - 2.0 * col[r]);
+                    best = best.max(T::d2(norms[p], norms[j0 + q], col[r]));
                 }
             }
             best
         })
         .reduce(|| f64::NEG_INFINITY, f64::max)
 }
+
+/// The embedding in double precision and where a tile starts, so that single-precision
+/// passes can recompute in `f64` the pairs whose Gram distance cancels (close pairs).
+#[derive(Clone, Copy)]
+struct Exact<'a> {
+    data: &'a [f64],
+    dim: usize,
+    i0: usize,
+    j0: usize,
+}
+
+impl Exact<'_> {
+    /// `|x_p - x_q|^2`, directly.
+    fn d2(&self, p: usize, q: usize) -> f64 {
+        let (a, b) = (
+            &self.data[p * self.dim..(p + 1) * self.dim],
+            &self.data[q * self.dim..(q + 1) * self.dim],
+        );
+        a.iter().zip(b).map(|(u, v)| (u - v) * (u - v)).sum()
+    }
+}
+
+/// A single-precision Gram distance below this fraction of `|x_p|^2 + |x_q|^2` has lost most
+/// of its digits to cancellation and is recomputed in `f64`.
+const CLOSE: f32 = 1e-3;
 
 /// Rows `i0..i0 + ni` against rows `j0..j0 + nj` (upper triangle only when `i0 == j0`).
 struct Block {
@@ -478,11 +542,12 @@ struct Block {
 /// One tile: squared distances from the Gram block, then extremes (no pass) or bins.
 /// Dispatches to an AVX2 build of the same code where the processor has it (vector sqrt,
 /// min/max and rounding instead of a libm `ceil` call per pair).
-fn tile(
+fn tile<T: Real>(
     acc: &mut Acc,
-    g: MatRef<'_, f64>,
-    ni: &[f64],
-    nj: &[f64],
+    ex: Exact<'_>,
+    g: MatRef<'_, T>,
+    ni: &[T],
+    nj: &[T],
     diagonal: bool,
     pass: Option<Pass>,
 ) {
@@ -491,32 +556,35 @@ fn tile(
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
             // SAFETY: the features were just detected.
-            unsafe { tile_avx2(acc, g, ni, nj, diagonal, pass) };
+            unsafe { tile_avx2(acc, ex, g, ni, nj, diagonal, pass) };
             return;
         }
     }
-    tile_body(acc, g, ni, nj, diagonal, pass, false)
+    tile_body(acc, ex, g, ni, nj, diagonal, pass, false)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn tile_avx2(
+unsafe fn tile_avx2<T: Real>(
     acc: &mut Acc,
-    g: MatRef<'_, f64>,
-    ni: &[f64],
-    nj: &[f64],
+    ex: Exact<'_>,
+    g: MatRef<'_, T>,
+    ni: &[T],
+    nj: &[T],
     diagonal: bool,
     pass: Option<Pass>,
 ) {
-    tile_body(acc, g, ni, nj, diagonal, pass, true)
+    tile_body(acc, ex, g, ni, nj, diagonal, pass, true)
 }
 
 #[inline(always)]
-fn tile_body(
+#[allow(clippy::too_many_arguments)]
+fn tile_body<T: Real>(
     acc: &mut Acc,
-    g: MatRef<'_, f64>,
-    ni: &[f64],
-    nj: &[f64],
+    ex: Exact<'_>,
+    g: MatRef<'_, T>,
+    ni: &[T],
+    nj: &[T],
     diagonal: bool,
     pass: Option<Pass>,
     simd: bool,
@@ -539,8 +607,8 @@ fn tile_body(
         match pass {
             None => {
                 let mut nan = false;
-                for (&rp, &gpq) in ni.iter().zip(col) {
-                    let d2 = rp + rq - 2.0 * gpq;
+                for (r, (&rp, &gpq)) in ni.iter().zip(col).enumerate() {
+                    let d2 = T::d2_checked(rp, rq, gpq, &ex, ex.i0 + r, ex.j0 + c);
                     nan |= d2.is_nan();
                     lo = lo.min(d2);
                     hi = hi.max(d2);
@@ -550,20 +618,20 @@ fn tile_body(
                 }
             }
             Some(p) => {
-                #[cfg(target_arch = "x86_64")]
-                let (ds, ds2) = if simd {
-                    // SAFETY: `simd` is set only by `tile_avx2`, after detecting AVX2 and FMA.
-                    unsafe {
-                        bin_column_avx2(acc, &mut lanes, stride, ni, col, rq, p, &mut lo, &mut hi)
-                    }
-                } else {
-                    bin_column(acc, &mut lanes, stride, ni, col, rq, p, &mut lo, &mut hi)
-                };
-                #[cfg(not(target_arch = "x86_64"))]
-                let (ds, ds2) = {
-                    let _ = simd;
-                    bin_column(acc, &mut lanes, stride, ni, col, rq, p, &mut lo, &mut hi)
-                };
+                let (ds, ds2) = T::bin_column(
+                    acc,
+                    &mut lanes,
+                    stride,
+                    ni,
+                    col,
+                    rq,
+                    p,
+                    &mut lo,
+                    &mut hi,
+                    simd,
+                    &ex,
+                    ex.j0 + c,
+                );
                 s += ds;
                 s2 += ds2;
             }
@@ -755,6 +823,336 @@ unsafe fn bin_column_avx2(
     // The last rows % 4 pairs as the portable code does them.
     let (rs, rs2) = bin_column(acc, lanes, stride, &ni[full..], &col[full..], rq, p, lo, hi);
     (s + rs, s2 + rs2)
+}
+
+/// The arithmetic of an exact pass: `f64` (the reference) or `f32`.
+trait Real: faer::traits::ComplexField + Copy + Send + Sync + 'static {
+    /// Guard band around provisional edges, in bins: well above the rounding of `t`.
+    const GUARD_BINS: f64;
+    /// Rounds an `f64`.
+    fn of(v: f64) -> Self;
+    /// Widens to `f64`.
+    fn wide(self) -> f64;
+    /// `rp + rq - 2 g` in this arithmetic, widened.
+    fn d2(rp: Self, rq: Self, g: Self) -> f64;
+    /// [`Real::d2`] of rows `p` and `q`, recomputed in `f64` where it cancelled.
+    fn d2_checked(rp: Self, rq: Self, g: Self, ex: &Exact<'_>, p: usize, q: usize) -> f64;
+    /// Bins one column (column `q`) of a tile (see [`bin_column`]).
+    #[allow(clippy::too_many_arguments)]
+    fn bin_column(
+        acc: &mut Acc,
+        lanes: &mut [u64],
+        stride: usize,
+        ni: &[Self],
+        col: &[Self],
+        rq: Self,
+        p: Pass,
+        lo: &mut f64,
+        hi: &mut f64,
+        simd: bool,
+        ex: &Exact<'_>,
+        q: usize,
+    ) -> (f64, f64);
+}
+
+impl Real for f64 {
+    const GUARD_BINS: f64 = 1e-6;
+    fn of(v: f64) -> Self {
+        v
+    }
+    fn wide(self) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn d2(rp: f64, rq: f64, g: f64) -> f64 {
+        rp + rq - 2.0 * g
+    }
+    #[inline(always)]
+    fn d2_checked(rp: f64, rq: f64, g: f64, _: &Exact<'_>, _: usize, _: usize) -> f64 {
+        rp + rq - 2.0 * g
+    }
+    #[inline(always)]
+    fn bin_column(
+        acc: &mut Acc,
+        lanes: &mut [u64],
+        stride: usize,
+        ni: &[f64],
+        col: &[f64],
+        rq: f64,
+        p: Pass,
+        lo: &mut f64,
+        hi: &mut f64,
+        simd: bool,
+        _: &Exact<'_>,
+        _: usize,
+    ) -> (f64, f64) {
+        #[cfg(target_arch = "x86_64")]
+        if simd {
+            // SAFETY: `simd` is set only by `tile_avx2`, after detecting AVX2 and FMA.
+            return unsafe { bin_column_avx2(acc, lanes, stride, ni, col, rq, p, lo, hi) };
+        }
+        let _ = simd;
+        bin_column(acc, lanes, stride, ni, col, rq, p, lo, hi)
+    }
+}
+
+impl Real for f32 {
+    // t <= bins is accurate to a few f32 ulps (1e-5 bins at t = 99).
+    const GUARD_BINS: f64 = 1e-4;
+    fn of(v: f64) -> Self {
+        v as f32
+    }
+    fn wide(self) -> f64 {
+        self as f64
+    }
+    #[inline(always)]
+    fn d2(rp: f32, rq: f32, g: f32) -> f64 {
+        (rp + rq - 2.0 * g) as f64
+    }
+    #[inline(always)]
+    fn d2_checked(rp: f32, rq: f32, g: f32, ex: &Exact<'_>, p: usize, q: usize) -> f64 {
+        let v = rp + rq - 2.0 * g;
+        if v < CLOSE * (rp + rq) {
+            ex.d2(p, q)
+        } else {
+            v as f64
+        }
+    }
+    #[inline(always)]
+    fn bin_column(
+        acc: &mut Acc,
+        lanes: &mut [u64],
+        stride: usize,
+        ni: &[f32],
+        col: &[f32],
+        rq: f32,
+        p: Pass,
+        lo: &mut f64,
+        hi: &mut f64,
+        simd: bool,
+        ex: &Exact<'_>,
+        q: usize,
+    ) -> (f64, f64) {
+        #[cfg(target_arch = "x86_64")]
+        if simd {
+            // SAFETY: `simd` is set only by `tile_avx2`, after detecting AVX2 and FMA.
+            return unsafe {
+                bin_column_avx2_f32(acc, lanes, stride, ni, col, rq, p, lo, hi, ex, q)
+            };
+        }
+        let _ = simd;
+        bin_column_f32(acc, lanes, stride, ni, col, rq, p, lo, hi, ex, ex.i0, q)
+    }
+}
+
+/// Sets a pair aside (or marks the side buffer full).
+#[inline(always)]
+fn set_aside(acc: &mut Acc, d: f64) {
+    if acc.side.len() < SIDE_CAP {
+        acc.side.push(d);
+    } else {
+        acc.side_full = true;
+    }
+}
+
+/// [`bin_column`] in `f32` arithmetic (distances, bins and guard tests in single precision;
+/// sums in double), pair by pair.
+#[allow(clippy::too_many_arguments)]
+fn bin_column_f32(
+    acc: &mut Acc,
+    lanes: &mut [u64],
+    stride: usize,
+    ni: &[f32],
+    col: &[f32],
+    rq: f32,
+    p: Pass,
+    lo: &mut f64,
+    hi: &mut f64,
+    ex: &Exact<'_>,
+    p0: usize,
+    q: usize,
+) -> (f64, f64) {
+    let b = p.bin;
+    let (min, inv, top, guard) = (
+        b.min as f32,
+        b.inv_delta as f32,
+        b.bins as f32,
+        p.guard as f32,
+    );
+    let (mut s, mut s2) = (0.0f64, 0.0f64);
+    let mut nan = lo.is_nan() || hi.is_nan();
+    for (k, (&rp, &g)) in ni.iter().zip(col).enumerate() {
+        let d2 = rp + rq - 2.0 * g;
+        nan |= d2.is_nan();
+        if d2 < CLOSE * (rp + rq) {
+            // Cancelled: the pair in double precision, binned in double precision.
+            let d2 = ex.d2(p0 + k, q);
+            nan |= d2.is_nan();
+            *lo = lo.min(d2);
+            *hi = hi.max(d2);
+            let d = d2.max(0.0).sqrt();
+            s += d;
+            s2 += d * d;
+            let t = (d - b.min) * b.inv_delta;
+            if (t - t.round_ties_even()).abs() < p.guard {
+                set_aside(acc, d);
+                lanes[b.bins + 1] += 1;
+            } else {
+                lanes[t.ceil().clamp(0.0, b.bins as f64) as usize] += 1;
+            }
+            continue;
+        }
+        *lo = lo.min(d2 as f64);
+        *hi = hi.max(d2 as f64);
+        let d = d2.max(0.0).sqrt();
+        s += d as f64;
+        s2 += (d as f64) * (d as f64);
+        let t = (d - min) * inv;
+        if (t - t.round_ties_even()).abs() < guard {
+            set_aside(acc, d as f64);
+            lanes[b.bins + 1] += 1;
+        } else {
+            lanes[t.ceil().clamp(0.0, top) as usize] += 1;
+        }
+    }
+    if nan {
+        (*lo, *hi) = (f64::NAN, f64::NAN);
+    }
+    let _ = stride;
+    (s, s2)
+}
+
+/// [`bin_column_f32`] in AVX2 intrinsics, eight pairs per step, the same arithmetic.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn bin_column_avx2_f32(
+    acc: &mut Acc,
+    lanes: &mut [u64],
+    stride: usize,
+    ni: &[f32],
+    col: &[f32],
+    rq: f32,
+    p: Pass,
+    lo: &mut f64,
+    hi: &mut f64,
+    ex: &Exact<'_>,
+    q: usize,
+) -> (f64, f64) {
+    use std::arch::x86_64::*;
+    let b = p.bin;
+    let rows = ni.len();
+    let full = rows / 8 * 8;
+    let close = _mm256_set1_ps(CLOSE);
+    let (mut cs, mut cs2) = (0.0f64, 0.0f64);
+    let (vrq, two, zero) = (_mm256_set1_ps(rq), _mm256_set1_ps(2.0), _mm256_setzero_ps());
+    let (vmin, vinv) = (
+        _mm256_set1_ps(b.min as f32),
+        _mm256_set1_ps(b.inv_delta as f32),
+    );
+    let (vtop, vguard, sign) = (
+        _mm256_set1_ps(b.bins as f32),
+        _mm256_set1_ps(p.guard as f32),
+        _mm256_set1_ps(-0.0),
+    );
+    let was_nan = lo.is_nan() || hi.is_nan();
+    let (mut vlo, mut vhi) = (
+        _mm256_set1_ps(f32::INFINITY),
+        _mm256_set1_ps(f32::NEG_INFINITY),
+    );
+    let (mut vs, mut vs2) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    let mut vnan = zero;
+    let skip = (b.bins + 1) as i32;
+    let mut idx = [0i32; 8];
+    let mut dv = [0.0f32; 8];
+    for k in (0..full).step_by(8) {
+        let rp = _mm256_loadu_ps(ni.as_ptr().add(k));
+        let g = _mm256_loadu_ps(col.as_ptr().add(k));
+        let sum = _mm256_add_ps(rp, vrq);
+        let d2 = _mm256_fnmadd_ps(two, g, sum);
+        if _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(d2, _mm256_mul_ps(close, sum))) != 0 {
+            // A cancelled pair among these eight: do them one by one.
+            let (a, b2) = bin_column_f32(
+                acc,
+                lanes,
+                stride,
+                &ni[k..k + 8],
+                &col[k..k + 8],
+                rq,
+                p,
+                lo,
+                hi,
+                ex,
+                ex.i0 + k,
+                q,
+            );
+            cs += a;
+            cs2 += b2;
+            continue;
+        }
+        vnan = _mm256_or_ps(vnan, _mm256_cmp_ps::<_CMP_UNORD_Q>(d2, d2));
+        vlo = _mm256_min_ps(vlo, d2);
+        vhi = _mm256_max_ps(vhi, d2);
+        let d = _mm256_sqrt_ps(_mm256_max_ps(d2, zero));
+        // Sums in double: the low and high four lanes widened.
+        let dl = _mm256_cvtps_pd(_mm256_castps256_ps128(d));
+        let dh = _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(d));
+        vs = _mm256_add_pd(vs, _mm256_add_pd(dl, dh));
+        vs2 = _mm256_add_pd(
+            vs2,
+            _mm256_add_pd(_mm256_mul_pd(dl, dl), _mm256_mul_pd(dh, dh)),
+        );
+        let t = _mm256_mul_ps(_mm256_sub_ps(d, vmin), vinv);
+        let r = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
+        let off = _mm256_andnot_ps(sign, _mm256_sub_ps(t, r));
+        let near = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(off, vguard));
+        let c = _mm256_min_ps(_mm256_max_ps(_mm256_ceil_ps(t), zero), vtop);
+        _mm256_storeu_si256(idx.as_mut_ptr() as *mut __m256i, _mm256_cvttps_epi32(c));
+        if near != 0 {
+            _mm256_storeu_ps(dv.as_mut_ptr(), d);
+            for l in 0..8 {
+                if near & (1 << l) != 0 {
+                    set_aside(acc, dv[l] as f64);
+                    idx[l] = skip;
+                }
+            }
+        }
+        for (l, &i) in idx.iter().enumerate() {
+            // SAFETY: 0 <= i <= bins + 1 < stride, and (l % 4) * stride + i < 4 * stride.
+            *lanes.get_unchecked_mut((l & 3) * stride + i as usize) += 1;
+        }
+    }
+    let was_nan = was_nan || lo.is_nan() || hi.is_nan();
+    let mut out = [0.0f32; 8];
+    _mm256_storeu_ps(out.as_mut_ptr(), vlo);
+    let l = out.iter().fold(*lo, |a, &b| a.min(b as f64));
+    _mm256_storeu_ps(out.as_mut_ptr(), vhi);
+    let h = out.iter().fold(*hi, |a, &b| a.max(b as f64));
+    let mut sums = [0.0f64; 4];
+    _mm256_storeu_pd(sums.as_mut_ptr(), vs);
+    let s: f64 = sums.iter().sum();
+    _mm256_storeu_pd(sums.as_mut_ptr(), vs2);
+    let s2: f64 = sums.iter().sum();
+    *lo = l;
+    *hi = h;
+    if was_nan || _mm256_movemask_ps(vnan) != 0 {
+        (*lo, *hi) = (f64::NAN, f64::NAN);
+    }
+    let (rs, rs2) = bin_column_f32(
+        acc,
+        lanes,
+        stride,
+        &ni[full..],
+        &col[full..],
+        rq,
+        p,
+        lo,
+        hi,
+        ex,
+        ex.i0 + full,
+        q,
+    );
+    (s + cs + rs, s2 + cs2 + rs2)
 }
 
 /// The histogram from counts and fixed-point moments of `d * scale`.
@@ -1019,6 +1417,61 @@ mod tests {
                 "{at}"
             );
         }
+    }
+
+    /// Single precision stays within 1e-4 of double everywhere, including clouds with very
+    /// close pairs (where the Gram trick cancels and pairs are recomputed in f64), and a NaN
+    /// is still an error.
+    #[test]
+    fn f32_curves_are_within_1e4_of_f64() {
+        let mut close = random_embedding(900, 20, 5);
+        let mut data = close.data.to_vec();
+        for p in (0..900).step_by(3) {
+            for c in 0..20 {
+                data[(p + 1) * 20 + c] = data[p * 20 + c] + 1e-6 * c as f64;
+            }
+        }
+        close.data = data.into();
+        for (emb, tile) in [(random_embedding(1000, 30, 6), 128), (close, 100)] {
+            let p64 = HistogramParams {
+                tile,
+                ..Default::default()
+            };
+            let p32 = HistogramParams {
+                precision: Precision::F32,
+                ..p64.clone()
+            };
+            let (a, b) = (
+                histogram(&emb, &p64).unwrap(),
+                histogram(&emb, &p32).unwrap(),
+            );
+            let worst = a
+                .cdf()
+                .iter()
+                .zip(b.cdf())
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max);
+            assert!(worst <= 1e-4, "F differs by {worst}");
+            assert!((a.stats.min - b.stats.min).abs() <= 1e-5 * a.stats.max);
+            assert!((a.stats.max - b.stats.max).abs() <= 1e-6 * a.stats.max);
+            assert!((a.stats.mean - b.stats.mean).abs() <= 1e-6 * a.stats.mean);
+        }
+        let mut bad = random_embedding(300, 4, 7);
+        let mut data = bad.data.to_vec();
+        data[77] = f64::NAN;
+        bad.data = data.into();
+        let p32 = HistogramParams {
+            precision: Precision::F32,
+            tile: 64,
+            ..Default::default()
+        };
+        assert_eq!(histogram(&bad, &p32), Err(HistogramError::NonFinite));
+        // The default's cache key parameters are those of earlier versions.
+        assert_eq!(
+            HistogramParams::default().effective(),
+            serde_json::json!({"bins": 99, "pairs": {"mode": "exact"}})
+        );
+        assert_ne!(p32.effective(), HistogramParams::default().effective());
     }
 
     #[test]

@@ -108,6 +108,9 @@ pub struct StageArgs {
     /// Sampled mode: seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Arithmetic of the exact all-pairs pass: f64 (reference) or f32 (about twice as fast).
+    #[arg(long, value_parser = parse_precision)]
+    pub precision: Option<wdd::histogram::Precision>,
     /// Refuse meshes whose estimated peak memory exceeds this: auto, unlimited, or a size
     /// such as 8GiB.
     #[arg(long, value_parser = wdd::budget::Budget::parse)]
@@ -119,6 +122,14 @@ fn parse_mass(s: &str) -> Result<MassKind, String> {
         "barycentric" => Ok(MassKind::Barycentric),
         "voronoi" => Ok(MassKind::Voronoi),
         _ => Err(format!("unknown mass {s:?} (barycentric, voronoi)")),
+    }
+}
+
+fn parse_precision(s: &str) -> Result<wdd::histogram::Precision, String> {
+    match s {
+        "f64" => Ok(wdd::histogram::Precision::F64),
+        "f32" => Ok(wdd::histogram::Precision::F32),
+        _ => Err(format!("unknown precision {s:?} (f64, f32)")),
     }
 }
 
@@ -166,6 +177,9 @@ impl StageArgs {
         }
         if let Some(t) = &self.heat_times {
             cfg.embedding.heat.times = t.clone();
+        }
+        if let Some(p) = self.precision {
+            cfg.histogram.precision = p;
         }
         if let Some(b) = self.memory_budget {
             cfg.pipeline.memory_budget = b;
