@@ -58,41 +58,6 @@ fn files_named(dir: &Path, prefix: &str) -> Vec<PathBuf> {
     out
 }
 
-fn stderr_of(input: &Path, cache: &Path, out: &Path) -> (bool, String, Value) {
-    let summary = out.with_extension("summary.json");
-    let o = wdd(&[
-        "ingest",
-        input.to_str().unwrap(),
-        "--cache",
-        cache.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--summary",
-        summary.to_str().unwrap(),
-    ]);
-    let s = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
-    (
-        o.status.success(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-        s,
-    )
-}
-
-fn records(out: &Path) -> Vec<(String, Value, Value)> {
-    std::fs::read_to_string(out)
-        .unwrap()
-        .lines()
-        .map(|l| {
-            let v: Value = serde_json::from_str(l).unwrap();
-            (
-                v["path"].as_str().unwrap().to_string(),
-                v["x"].clone(),
-                v["F"].clone(),
-            )
-        })
-        .collect()
-}
-
 #[test]
 fn a_full_disk_is_reported_the_run_finishes_and_no_partial_entry_is_left() {
     let dir = tempfile::tempdir().unwrap();
@@ -112,20 +77,22 @@ fn a_full_disk_is_reported_the_run_finishes_and_no_partial_entry_is_left() {
     };
     let cache = dir.path().join("tiny/cache");
     let out = dir.path().join("o.jsonl");
-    let (ok, err, s) = stderr_of(&input, &cache, &out);
+    let r = ingest(&input, &cache, &out, &[]);
+    let (ok, err, s) = (r.ok, &r.stderr, &r.summary);
     assert!(ok, "{err}");
     assert!(err.contains("No space left on device"), "{err}");
     assert!(s["cache_write_failures"].as_u64().unwrap() > 0);
     assert_eq!(s["ok"], 6);
-    assert_eq!(records(&out), curves(&clean));
+    assert_eq!(curves(&r), curves(&clean));
     assert!(files_named(&dir.path().join("tiny"), ".tmp-").is_empty());
     assert!(!files_named(&cache, "").is_empty(), "nothing was cached");
     assert_verifies(&cache, "full disk");
     // The rerun uses what did fit and gives the same curves.
-    let (ok, err, s) = stderr_of(&input, &cache, &out);
+    let r = ingest(&input, &cache, &out, &[]);
+    let (ok, err, s) = (r.ok, &r.stderr, &r.summary);
     assert!(ok, "{err}");
     assert!(count(&s, "mesh", "reused") > 0, "{s}");
-    assert_eq!(records(&out), curves(&clean));
+    assert_eq!(curves(&r), curves(&clean));
 }
 
 #[test]
@@ -161,14 +128,15 @@ fn a_read_only_cache_is_read_reported_and_worked_around() {
         return;
     }
     let out = dir.path().join("o.jsonl");
-    let (ok, err, s) = stderr_of(&input, &ro, &out);
+    let r = ingest(&input, &ro, &out, &[]);
+    let (ok, err, s) = (r.ok, &r.stderr, &r.summary);
     assert!(ok, "{err}");
     assert!(err.contains("Read-only file system"), "{err}");
     assert!(err.contains("continuing without caching"), "{err}");
     assert!(s["cache_write_failures"].as_u64().unwrap() > 0);
     // sphere.off and its OBJ copy come from the read-only cache.
     assert_eq!(count(&s, "curve", "computed"), 4, "{s}");
-    assert_eq!(records(&out), curves(&clean));
+    assert_eq!(curves(&r), curves(&clean));
     assert!(files_named(&cache, ".tmp-").is_empty());
 }
 
@@ -213,14 +181,15 @@ fn entries_of_another_schema_version_are_recognised_ignored_and_replaced() {
     std::fs::remove_dir_all(stage_dir("embedding")).unwrap();
     std::fs::remove_dir_all(stage_dir("histogram")).unwrap();
     let out = dir.path().join("b.jsonl");
-    let (ok, err, s) = stderr_of(&input, &cache, &out);
+    let r = ingest(&input, &cache, &out, &[]);
+    let (ok, err, s) = (r.ok, &r.stderr, &r.summary);
     assert!(ok, "{err}");
     assert!(err.contains("written by another version of wdd"), "{err}");
     assert_eq!(count(&s, "curve", "computed"), 5, "{s}");
     assert_eq!(count(&s, "eigen", "computed"), 5, "{s}");
     // Operators were still good: the eigenbases were recomputed from them.
     assert_eq!(count(&s, "operators", "computed"), 0, "{s}");
-    assert_eq!(records(&out), curves(&first));
+    assert_eq!(curves(&r), curves(&first));
     assert_verifies(&cache, "after replacing");
     // `cache verify` names the version mismatch too.
     rewrite_with_schema(&files_named(&stage_dir("curve"), "")[0], 7);
@@ -306,7 +275,8 @@ fn manifest_rows_with_spaces_non_utf8_missing_files_or_no_path_are_handled() {
     std::fs::write(&manifest, csv).unwrap();
     std::fs::create_dir_all(input.join("with space")).unwrap();
     let out = dir.path().join("o.jsonl");
-    let (ok, err, s) = stderr_of(&manifest, &dir.path().join("cache"), &out);
+    let r = ingest(&manifest, &dir.path().join("cache"), &out, &[]);
+    let (ok, err, s) = (r.ok, &r.stderr, &r.summary);
     assert!(!ok, "a lost row must fail the run");
     assert_eq!(s["ok"], 3, "{s}");
     let failed: Vec<String> = s["failed"]
@@ -322,7 +292,7 @@ fn manifest_rows_with_spaces_non_utf8_missing_files_or_no_path_are_handled() {
         "{failed:?}"
     );
     assert!(err.contains("list.csv:5"), "{err}");
-    let recs = records(&out);
+    let recs = curves(&r);
     assert_eq!(recs[1].0, "caf\u{fffd} torus.off");
     assert!(recs[1].2.is_array(), "the non-UTF-8 file was read");
 }

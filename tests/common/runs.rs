@@ -68,6 +68,7 @@ pub struct Run {
     pub records: Vec<Value>,
     pub summary: Value,
     pub ok: bool,
+    pub stderr: String,
 }
 
 pub fn ingest(input: &Path, cache: &Path, out: &Path, extra: &[&str]) -> Run {
@@ -92,6 +93,7 @@ pub fn ingest(input: &Path, cache: &Path, out: &Path, extra: &[&str]) -> Run {
             .collect(),
         summary: serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap(),
         ok: o.status.success(),
+        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
     }
 }
 
