@@ -91,7 +91,7 @@ fn a_full_disk_is_reported_the_run_finishes_and_no_partial_entry_is_left() {
     let r = ingest(&input, &cache, &out, &[]);
     let (ok, err, s) = (r.ok, &r.stderr, &r.summary);
     assert!(ok, "{err}");
-    assert!(count(&s, "mesh", "reused") > 0, "{s}");
+    assert!(count(s, "mesh", "reused") > 0, "{s}");
     assert_eq!(curves(&r), curves(&clean));
 }
 
@@ -135,7 +135,7 @@ fn a_read_only_cache_is_read_reported_and_worked_around() {
     assert!(err.contains("continuing without caching"), "{err}");
     assert!(s["cache_write_failures"].as_u64().unwrap() > 0);
     // sphere.off and its OBJ copy come from the read-only cache.
-    assert_eq!(count(&s, "curve", "computed"), 4, "{s}");
+    assert_eq!(count(s, "curve", "computed"), 4, "{s}");
     assert_eq!(curves(&r), curves(&clean));
     assert!(files_named(&cache, ".tmp-").is_empty());
 }
@@ -185,10 +185,10 @@ fn entries_of_another_schema_version_are_recognised_ignored_and_replaced() {
     let (ok, err, s) = (r.ok, &r.stderr, &r.summary);
     assert!(ok, "{err}");
     assert!(err.contains("written by another version of wdd"), "{err}");
-    assert_eq!(count(&s, "curve", "computed"), 5, "{s}");
-    assert_eq!(count(&s, "eigen", "computed"), 5, "{s}");
+    assert_eq!(count(s, "curve", "computed"), 5, "{s}");
+    assert_eq!(count(s, "eigen", "computed"), 5, "{s}");
     // Operators were still good: the eigenbases were recomputed from them.
-    assert_eq!(count(&s, "operators", "computed"), 0, "{s}");
+    assert_eq!(count(s, "operators", "computed"), 0, "{s}");
     assert_eq!(curves(&r), curves(&first));
     assert_verifies(&cache, "after replacing");
     // `cache verify` names the version mismatch too.
