@@ -25,6 +25,11 @@ pub enum Budget {
 }
 
 impl Budget {
+    /// Whether this is the default, `auto`.
+    pub fn is_auto(&self) -> bool {
+        *self == Budget::Auto
+    }
+
     /// The budget in bytes (`None`: unlimited, or memory size unknown).
     pub fn bytes(self) -> Option<u64> {
         match self {

@@ -34,6 +34,8 @@ pub struct PipelineParams {
     pub channel_capacity: usize,
     /// Memory a mesh may need (`auto`: 90 % of physical or cgroup memory; `unlimited`; or a
     /// size such as `8GiB`). A mesh whose estimated peak is larger is refused, not started.
+    /// (Left out of serialisations when `auto`, so parameter hashes of earlier versions hold.)
+    #[serde(skip_serializing_if = "crate::budget::Budget::is_auto")]
     pub memory_budget: crate::budget::Budget,
 }
 
@@ -280,6 +282,18 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Defaults added later (memory budget, histogram precision) stay out of the hash: the
+    /// default configuration's hash is the one records written by earlier versions carry.
+    #[test]
+    fn the_default_parameter_hash_is_stable_across_versions() {
+        assert_eq!(Config::default().params_hash(), "e65d0d722baff07c");
+        let mut c = Config::default();
+        c.pipeline.memory_budget = crate::budget::Budget::Bytes(1 << 30);
+        assert_eq!(c.params_hash(), "e65d0d722baff07c");
+        c.histogram.precision = crate::histogram::Precision::F32;
+        assert_ne!(c.params_hash(), "e65d0d722baff07c");
+    }
 
     #[test]
     fn shipped_pipeline_toml_is_the_default() {

@@ -54,6 +54,13 @@ pub enum Precision {
     F32,
 }
 
+impl Precision {
+    /// Whether this is the default, double precision.
+    pub fn is_f64(&self) -> bool {
+        *self == Precision::F64
+    }
+}
+
 /// Parameters of the histogram stage.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -64,7 +71,9 @@ pub struct HistogramParams {
     pub pairs: PairMode,
     /// Tile edge (rows) of the exact pass.
     pub tile: usize,
-    /// Arithmetic of the exact pass.
+    /// Arithmetic of the exact pass (left out when f64, so that parameter hashes of earlier
+    /// versions stay valid).
+    #[serde(skip_serializing_if = "Precision::is_f64")]
     pub precision: Precision,
 }
 
