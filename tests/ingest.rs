@@ -245,46 +245,20 @@ fn an_unwritable_cache_is_reported_and_the_run_goes_on() {
     // A regular file where the cache folder should be: every write fails (also as root).
     let cache = dir.path().join("not-a-dir");
     std::fs::write(&cache, "x").unwrap();
-    let out = dir.path().join("o.jsonl");
-    let summary = dir.path().join("s.json");
-    let o = wdd(&[
-        "ingest",
-        input.to_str().unwrap(),
-        "--cache",
-        cache.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--summary",
-        summary.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let err = String::from_utf8_lossy(&o.stderr);
+    let run = ingest(&input, &cache, &dir.path().join("o.jsonl"), &[]);
+    assert!(run.ok, "{}", run.stderr);
     assert!(
-        err.contains("cannot write") && err.contains("continuing without caching"),
-        "{err}"
+        run.stderr.contains("cannot write") && run.stderr.contains("continuing without caching"),
+        "{}",
+        run.stderr
     );
-    let s: Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
-    assert!(s["cache_write_failures"].as_u64().unwrap() > 0);
-    assert_eq!(s["ok"], 6);
+    assert!(run.summary["cache_write_failures"].as_u64().unwrap() > 0);
+    assert_eq!(run.summary["ok"], 6);
     let clean = ingest(
         &input,
         &dir.path().join("cache"),
         &dir.path().join("c.jsonl"),
         &[],
     );
-    let text = std::fs::read_to_string(&out).unwrap();
-    let records: Vec<Value> = text
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
-    let got: Vec<_> = records
-        .iter()
-        .map(|v| (v["path"].clone(), v["F"].clone()))
-        .collect();
-    let want: Vec<_> = clean
-        .records
-        .iter()
-        .map(|v| (v["path"].clone(), v["F"].clone()))
-        .collect();
-    assert_eq!(got, want);
+    assert_eq!(curves(&run), curves(&clean));
 }
