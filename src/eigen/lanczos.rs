@@ -88,11 +88,15 @@ fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
 }
 
 /// Makes the columns of `z` orthonormal and orthogonal to `v` and `locked` (both orthonormal).
-/// Columns that vanish (relative to `reference` norms) are replaced by random directions.
+/// With `z_is_outside_v`, `z` has already been projected out of `span v` twice (the Lanczos
+/// step does it) and a third pass over the basis, the costliest part of a step, is skipped.
+/// Columns that vanish (relative to `reference` norms) are replaced by random directions,
+/// which are projected out of both.
 fn orthonormalize(
     locked: MatRef<'_, f64>,
     v: MatRef<'_, f64>,
     z: &mut Mat<f64>,
+    z_is_outside_v: bool,
     reference: &[f64],
     rng: &mut ChaCha8Rng,
     par: Par,
@@ -100,7 +104,9 @@ fn orthonormalize(
     for _ in 0..2 {
         project_out(locked, z.as_mut(), par);
     }
-    project_out(v, z.as_mut(), par);
+    if !z_is_outside_v {
+        project_out(v, z.as_mut(), par);
+    }
     let b = z.ncols();
     for c in 0..b {
         let mut tries = 0;
@@ -181,6 +187,7 @@ where
         locked,
         v.as_ref().subcols(0, 0),
         &mut start,
+        false,
         &vec![1.0; b],
         &mut rng,
         par,
@@ -213,6 +220,7 @@ where
                 locked,
                 v.as_ref().subcols(0, j),
                 &mut z,
+                true,
                 &reference,
                 &mut rng,
                 par,
@@ -318,10 +326,12 @@ where
             h[(k, k)] = vals[i];
         }
         let mut z = w.clone();
+        // `z` is outside the old basis, so outside the kept Ritz vectors (in its span) too.
         orthonormalize(
             locked,
             v.as_ref().subcols(0, keep),
             &mut z,
+            true,
             &reference,
             &mut rng,
             par,

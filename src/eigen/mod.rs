@@ -224,8 +224,13 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
         )
     } else {
         let shift = params.shift / ops.area;
+        let clock = std::time::Instant::now();
         let analysis = factor::Analysis::new(ops)?;
         let chol = analysis.cholesky(ops, shift)?;
+        tracing::debug!(
+            seconds = clock.elapsed().as_secs_f64(),
+            "eigen: ordering and Cholesky"
+        );
         let threads = rayon::current_num_threads().max(1);
         let chunk = b.div_ceil(threads);
         let lp = lanczos::LanczosParams {
@@ -264,16 +269,26 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
                 }
             }
         };
+        let clock = std::time::Instant::now();
         let out = lanczos::largest(n, &lp, locked.as_ref(), op)?;
-        // Refine until the residuals of the original problem are well inside the bound (one
-        // step suffices on clean meshes; slivers with huge cotangents may need more).
-        let mut refined = refine(ops, &d, locked.as_ref(), out.vectors.as_ref(), op);
-        for _ in 0..3 {
+        tracing::debug!(
+            seconds = clock.elapsed().as_secs_f64(),
+            applications = out.applications,
+            "eigen: Lanczos"
+        );
+        let clock = std::time::Instant::now();
+        // Refine while the residuals of the original problem are not well inside the bound:
+        // Lanczos alone usually leaves them at 1e-11 (then nothing is done, saving an
+        // application of the operator to all k vectors); slivers with huge cotangents may
+        // need up to four steps.
+        let mut refined = out.vectors.clone();
+        for _ in 0..4 {
             if worst_residual(ops, &d, refined.as_ref()) <= 0.1 * params.max_residual {
                 break;
             }
             refined = refine(ops, &d, locked.as_ref(), refined.as_ref(), op);
         }
+        tracing::debug!(seconds = clock.elapsed().as_secs_f64(), "eigen: refinement");
         let out = lanczos::LanczosOutput {
             vectors: refined,
             ..out
@@ -361,7 +376,12 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
         }
     }
     if params.certify && basis.stats.method == "lanczos" {
+        let clock = std::time::Instant::now();
         basis.certificate = Some(certify(ops, &basis.eigenvalues)?);
+        tracing::debug!(
+            seconds = clock.elapsed().as_secs_f64(),
+            "eigen: certificate"
+        );
     }
     Ok(basis)
 }
