@@ -235,9 +235,9 @@ use crate::embed::Embedding;
 use crate::histogram::PairHistogram;
 use crate::inputs::Input;
 use crate::operators::Operators;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashSet};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Condvar, Mutex, RwLock};
 
 /// The content addresses of one mesh's artifacts.
 #[derive(Clone, Copy, Debug)]
@@ -390,6 +390,8 @@ pub struct Summary {
 
 /// One mesh on its way through the stage threads.
 struct Work {
+    /// Position in the collection (records are emitted in this order).
+    index: usize,
     input: Input,
     keys: Option<Keys>,
     mesh: Option<Mesh>,
@@ -404,8 +406,9 @@ struct Work {
 }
 
 impl Work {
-    fn new(input: Input) -> Work {
+    fn new(index: usize, input: Input) -> Work {
         Work {
+            index,
             input,
             keys: None,
             mesh: None,
@@ -426,7 +429,30 @@ struct Ctx<'a> {
     cfg: &'a Config,
     seconds: Mutex<BTreeMap<Stage, f64>>,
     write_failures: AtomicUsize,
+    /// Eigenbasis keys being computed by a spectrum worker: a second worker with the same key
+    /// (an OBJ and an OFF copy of one mesh) waits and then reads the cache.
+    in_flight: Mutex<HashSet<Key>>,
+    landed: Condvar,
+    /// Held shared by workers solving small meshes side by side on one thread each, and
+    /// exclusively by a worker solving a large mesh on every thread.
+    exclusive: RwLock<()>,
 }
+
+/// An eigenbasis key claimed by one worker until dropped.
+struct Claim<'c, 'a> {
+    ctx: &'c Ctx<'a>,
+    key: Key,
+}
+
+impl Drop for Claim<'_, '_> {
+    fn drop(&mut self) {
+        self.ctx.in_flight.lock().unwrap().remove(&self.key);
+        self.ctx.landed.notify_all();
+    }
+}
+
+/// Meshes below this many vertices are solved side by side, one thread each.
+const SIDE_BY_SIDE_BELOW: usize = 60_000;
 
 impl<'a> Ctx<'a> {
     fn new(cache: &'a Cache, cfg: &'a Config) -> Self {
@@ -435,7 +461,20 @@ impl<'a> Ctx<'a> {
             cfg,
             seconds: Mutex::new(BTreeMap::new()),
             write_failures: AtomicUsize::new(0),
+            in_flight: Mutex::new(HashSet::new()),
+            landed: Condvar::new(),
+            exclusive: RwLock::new(()),
         }
+    }
+
+    /// Claims `key` for computing, waiting while another worker holds it.
+    fn claim(&self, key: Key) -> Claim<'_, 'a> {
+        let mut set = self.in_flight.lock().unwrap();
+        while set.contains(&key) {
+            set = self.landed.wait(set).unwrap();
+        }
+        set.insert(key);
+        Claim { ctx: self, key }
     }
 
     fn put<A: crate::cache::Artifact>(&self, key: &Key, a: &A) {
@@ -561,6 +600,11 @@ impl<'a> Ctx<'a> {
             return Ok(b);
         }
         check_budget(w.n_vertices, self.cfg)?;
+        let _claim = self.claim(k.eigen);
+        // Another worker may have computed it while this one waited.
+        if let Some(b) = self.cache.get::<Eigenbasis>(&k.eigen) {
+            return Ok(b);
+        }
         let ops = self.operators(w)?;
         let _span = tracing::info_span!("eigen", path = %w.input.name).entered();
         let b = self.timed(w, Stage::Eigen, || eigen::solve(&ops, &self.cfg.eigen))?;
@@ -622,11 +666,12 @@ pub struct IngestOptions {
     pub stop: Arc<AtomicBool>,
 }
 
-/// Runs a collection through every stage: a loader thread (stage 1 and the keys), a spectrum
-/// thread (operators and eigenpairs), a curve thread (embedding, histogram, curve) and the
-/// calling thread collecting records in input order, connected by bounded channels of
-/// `cfg.pipeline.channel_capacity`. Heavy work inside stages runs on the global rayon pool,
-/// so the stage threads never add compute threads of their own. Each artifact is taken from
+/// Runs a collection through every stage: a loader thread (stage 1 and the keys), spectrum
+/// workers (operators and eigenpairs; one per compute thread, meshes under 60k vertices side
+/// by side on one thread each when the memory budget allows, larger ones alone on the global
+/// pool), a curve thread (embedding, histogram, curve) and the calling thread collecting
+/// records in input order, connected by bounded channels of `cfg.pipeline.channel_capacity`.
+/// Two workers never compute the same eigenbasis at once (the second waits and reads it). Each artifact is taken from
 /// `cache` when present and stored when computed. `on_record` sees every mesh, in order, as
 /// soon as it is done.
 pub fn ingest(
@@ -652,11 +697,11 @@ pub fn ingest(
     let ctx = &ctx;
     std::thread::scope(|s| {
         s.spawn(move || {
-            for input in inputs {
+            for (index, input) in inputs.into_iter().enumerate() {
                 if opts.stop.load(Ordering::Relaxed) {
                     break;
                 }
-                let mut w = Work::new(input);
+                let mut w = Work::new(index, input);
                 let _span = tracing::info_span!("mesh", path = %w.input.name).entered();
                 if let Err(e) = ctx.locate(&mut w) {
                     Ctx::fail(&mut w, e);
@@ -666,27 +711,52 @@ pub fn ingest(
                 }
             }
         });
-        s.spawn(move || {
-            for mut w in from_loader {
-                if w.failure.is_none() {
-                    let k = Ctx::keys(&w);
-                    let needed = !cache.contains::<Curve>(&k.curve)
-                        && !cache.contains::<PairHistogram>(&k.histogram)
-                        && !cache.contains::<Embedding>(&k.embedding);
-                    if needed {
-                        match ctx.eigen(&mut w) {
-                            Ok(b) => w.basis = Some(b),
-                            Err(e) => Ctx::fail(&mut w, e),
+        // Spectrum workers, one per compute thread: small meshes are solved side by side on a
+        // private one-thread pool each (the solver's own parallelism is memory-bound and
+        // gains less than a second mesh does), a large one alone on every thread.
+        let workers = rayon::current_num_threads().max(1);
+        let budget = cfg.pipeline.memory_budget.bytes();
+        for _ in 0..workers {
+            let (from_loader, to_curve) = (from_loader.clone(), to_curve.clone());
+            s.spawn(move || {
+                let local = rayon::ThreadPoolBuilder::new().num_threads(1).build().ok();
+                for mut w in from_loader {
+                    if w.failure.is_none() {
+                        let k = Ctx::keys(&w);
+                        let needed = !cache.contains::<Curve>(&k.curve)
+                            && !cache.contains::<PairHistogram>(&k.histogram)
+                            && !cache.contains::<Embedding>(&k.embedding);
+                        if needed {
+                            let need =
+                                crate::budget::eigen_peak(w.n_vertices, &cfg.eigen, cfg.eigen.k);
+                            let beside = workers > 1
+                                && w.n_vertices < SIDE_BY_SIDE_BELOW
+                                && budget.is_none_or(|b| need.saturating_mul(workers as u64) <= b);
+                            let result = match (&local, beside) {
+                                (Some(pool), true) => {
+                                    let _shared = ctx.exclusive.read().unwrap();
+                                    pool.install(|| ctx.eigen(&mut w))
+                                }
+                                _ => {
+                                    let _alone = ctx.exclusive.write().unwrap();
+                                    ctx.eigen(&mut w)
+                                }
+                            };
+                            match result {
+                                Ok(b) => w.basis = Some(b),
+                                Err(e) => Ctx::fail(&mut w, e),
+                            }
                         }
+                        w.mesh = None;
+                        w.ops = None;
                     }
-                    w.mesh = None;
-                    w.ops = None;
+                    if to_curve.send(w).is_err() {
+                        break;
+                    }
                 }
-                if to_curve.send(w).is_err() {
-                    break;
-                }
-            }
-        });
+            });
+        }
+        drop((from_loader, to_curve));
         s.spawn(move || {
             for mut w in from_spectrum {
                 if w.failure.is_none() {
@@ -701,9 +771,16 @@ pub fn ingest(
                 }
             }
         });
+        // Workers finish out of order; records go out in input order.
+        let mut waiting = BTreeMap::new();
+        let mut next = 0;
         for w in done {
-            let record = finish(&mut summary, cfg, w);
-            on_record(&record);
+            waiting.insert(w.index, w);
+            while let Some(w) = waiting.remove(&next) {
+                let record = finish(&mut summary, cfg, w);
+                on_record(&record);
+                next += 1;
+            }
         }
     });
     let seconds = ctx.seconds.lock().unwrap();
@@ -794,7 +871,7 @@ pub fn shape_artifacts(
     cache: &Cache,
 ) -> Result<ShapeArtifacts, WddError> {
     let ctx = Ctx::new(cache, cfg);
-    let mut w = Work::new(input.clone());
+    let mut w = Work::new(0, input.clone());
     ctx.locate(&mut w)?;
     let basis = ctx.eigen(&mut w)?;
     let ops = ctx.operators(&mut w)?;

@@ -262,3 +262,34 @@ fn an_unwritable_cache_is_reported_and_the_run_goes_on() {
     );
     assert_eq!(curves(&run), curves(&clean));
 }
+
+/// Spectrum workers run side by side; copies of one mesh in every format still compute its
+/// eigenbasis once (the second worker waits for the first), and records keep input order.
+#[test]
+fn copies_in_flight_at_once_compute_one_eigenbasis_and_records_keep_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("copies");
+    std::fs::create_dir_all(&root).unwrap();
+    let m = wdd::mesh::synth::jitter(&wdd::mesh::synth::torus(2.0, 0.6, 60, 24), 0.01, 3);
+    let names = ["a.off", "b.obj", "c.ply", "d.off", "e.obj", "f.ply"];
+    for n in names {
+        wdd::mesh::write::save(&m, &root.join(n)).unwrap();
+    }
+    let run = ingest(
+        &root,
+        &dir.path().join("cache"),
+        &dir.path().join("o.jsonl"),
+        &[],
+    );
+    assert!(run.ok, "{}", run.stderr);
+    assert_eq!(
+        count(&run.summary, "eigen", "computed"),
+        1,
+        "{}",
+        run.summary
+    );
+    let paths: Vec<_> = curves(&run).into_iter().map(|(p, _, _)| p).collect();
+    assert_eq!(paths, names);
+    let first = &curves(&run)[0];
+    assert!(curves(&run).iter().all(|c| c.2 == first.2));
+}
