@@ -26,8 +26,14 @@ pub struct CurveParams {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PipelineParams {
-    /// Cache folder.
+    /// Cache: a folder, or an object-store URL (`s3://bucket/prefix`, `gs://`, `az://`,
+    /// `file://`).
     pub cache: String,
+    /// Where entries fetched from an object-store cache are kept and memory-mapped.
+    /// (Left out of serialisations at its default, so parameter hashes of earlier versions
+    /// hold.)
+    #[serde(skip_serializing_if = "is_default_local_cache")]
+    pub local_cache: String,
     /// Worker threads of the compute pool (0 = one per core).
     pub threads: usize,
     /// Capacity of each bounded channel between stages (meshes in flight per edge).
@@ -43,11 +49,16 @@ impl Default for PipelineParams {
     fn default() -> Self {
         PipelineParams {
             cache: "cache".into(),
+            local_cache: "cache".into(),
             threads: 0,
             channel_capacity: 2,
             memory_budget: crate::budget::Budget::Auto,
         }
     }
+}
+
+fn is_default_local_cache(s: &str) -> bool {
+    s == "cache"
 }
 
 /// Every parameter of the pipeline (the sections of `pipeline.toml`).
@@ -221,7 +232,16 @@ impl Config {
             )?;
         }
         let p = &self.pipeline;
-        range("pipeline.cache", !p.cache.is_empty(), "must name a folder")?;
+        range(
+            "pipeline.cache",
+            !p.cache.is_empty(),
+            "must name a folder or a URL",
+        )?;
+        range(
+            "pipeline.local_cache",
+            !p.local_cache.is_empty(),
+            "must name a folder",
+        )?;
         range(
             "pipeline.threads",
             p.threads <= 1024,

@@ -50,3 +50,5 @@ pub mod pipeline;
 pub mod plot;
 pub mod record;
 pub mod retrieval;
+pub mod run;
+pub mod shard;

@@ -234,6 +234,12 @@ pub fn read_jsonl(path: &Path) -> Result<(Vec<LabelledCurve>, usize), RecordErro
         path: p.clone(),
         source,
     })?;
+    parse_jsonl(&text, &p)
+}
+
+/// [`read_jsonl`] on text already read; `name` labels errors.
+pub fn parse_jsonl(text: &str, name: &str) -> Result<(Vec<LabelledCurve>, usize), RecordError> {
+    let p = name.to_string();
     #[derive(Deserialize)]
     struct Line {
         path: String,

@@ -40,7 +40,20 @@ pub fn matrix(
     g: GroundMetric,
 ) -> DistanceMatrix {
     let n = curves.len();
-    let rows: Vec<Vec<f64>> = (0..n)
+    let upper = upper_rows(curves, 0..n, kind, g);
+    assemble(labels, &[(0..n, upper)]).expect("the whole upper triangle")
+}
+
+/// The upper-triangle entries `d(i, j)`, `j > i`, of rows `rows`, row after row (what one
+/// shard of a distributed matrix computes; [`assemble`] puts blocks together).
+pub fn upper_rows(
+    curves: &[Curve],
+    rows: std::ops::Range<usize>,
+    kind: DistanceKind,
+    g: GroundMetric,
+) -> Vec<f64> {
+    let n = curves.len();
+    let per_row: Vec<Vec<f64>> = rows
         .into_par_iter()
         .map(|i| {
             (i + 1..n)
@@ -48,15 +61,43 @@ pub fn matrix(
                 .collect()
         })
         .collect();
+    per_row.concat()
+}
+
+/// The symmetric matrix from blocks of [`upper_rows`]; `Err` names the first row no block
+/// covers, or a block whose length does not fit its rows.
+pub fn assemble(
+    labels: Vec<String>,
+    blocks: &[(std::ops::Range<usize>, Vec<f64>)],
+) -> Result<DistanceMatrix, String> {
+    let n = labels.len();
     let mut values = vec![0.0; n * n];
-    for (i, row) in rows.iter().enumerate() {
-        for (o, &d) in row.iter().enumerate() {
-            let j = i + 1 + o;
-            values[i * n + j] = d;
-            values[j * n + i] = d;
+    let mut covered = vec![false; n];
+    for (rows, upper) in blocks {
+        let want: usize = rows.clone().map(|i| n.saturating_sub(i + 1)).sum();
+        if rows.end > n || upper.len() != want {
+            return Err(format!(
+                "block of rows {}..{} has {} values, expected {want} (n = {n})",
+                rows.start,
+                rows.end,
+                upper.len()
+            ));
+        }
+        let mut at = 0;
+        for i in rows.clone() {
+            covered[i] = true;
+            for j in i + 1..n {
+                let d = upper[at];
+                at += 1;
+                values[i * n + j] = d;
+                values[j * n + i] = d;
+            }
         }
     }
-    DistanceMatrix { labels, values }
+    if let Some(i) = covered.iter().position(|c| !c) {
+        return Err(format!("row {i} ({}) is in no block", labels[i]));
+    }
+    Ok(DistanceMatrix { labels, values })
 }
 
 /// Recall levels of the precision–recall curve: 0.05, 0.10, ..., 1.00.

@@ -47,6 +47,15 @@ impl Store for MemStore {
     fn location(&self) -> String {
         "memory".into()
     }
+    fn put_object(&self, _: &str, _: &[u8]) -> io::Result<()> {
+        Ok(())
+    }
+    fn get_object(&self, _: &str) -> io::Result<Option<Vec<u8>>> {
+        Ok(None)
+    }
+    fn list_objects(&self, _: &str) -> io::Result<Vec<String>> {
+        Ok(Vec::new())
+    }
 }
 
 const KEY: Key = Key([7; 32]);

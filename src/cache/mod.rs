@@ -2,7 +2,8 @@
 //!
 //! Every artifact of the pipeline (the source index, mesh, operators, eigenbasis, embedding,
 //! histogram, curve) is stored once under its [`Key`] ([`keys`]), in the entry format of
-//! [`entry`], through a [`Store`] ([`store`]; [`FileStore`] on local disk). Small records are
+//! [`entry`], through a [`Store`] ([`store`]: [`FileStore`] on local disk; [`remote`]:
+//! [`RemoteStore`] on S3, GCS or Azure with a local read-through copy). Small records are
 //! bincode; eigenvectors and embeddings are raw 64-aligned `f64` arrays that are read back as
 //! memory-mapped views ([`F64Array`]). Every read re-hashes the entry; a corrupt, truncated,
 //! foreign or older-schema entry is logged, removed and reported as a miss, so the caller
@@ -11,9 +12,11 @@
 
 pub mod entry;
 pub mod keys;
+pub mod remote;
 pub mod store;
 
 pub use keys::Key;
+pub use remote::{OpenError, RemoteStore};
 pub use store::{FileStore, Store};
 
 use crate::array::F64Array;
@@ -238,6 +241,13 @@ impl Cache {
         Self::new(Arc::new(FileStore::new(dir)))
     }
 
+    /// The cache at `location`: a folder, `file:///folder`, or an object-store URL
+    /// (`s3://`, `gs://`, `az://`, `abfs://`, `memory://`) whose fetched entries are kept in
+    /// the folder `local` (see [`remote`]).
+    pub fn at(location: &str, local: &str) -> Result<Self, OpenError> {
+        Ok(Self::new(open_store(location, local)?))
+    }
+
     /// The store underneath.
     pub fn store(&self) -> &dyn Store {
         &*self.store
@@ -320,6 +330,35 @@ impl Cache {
     }
 }
 
+/// The store behind a cache location (see [`Cache::at`]).
+pub fn open_store(location: &str, local: &str) -> Result<Arc<dyn Store>, OpenError> {
+    if let Some(path) = location.strip_prefix("file://") {
+        let url = url::Url::parse(location).map_err(|e| OpenError::Url {
+            url: location.to_string(),
+            reason: e.to_string(),
+        })?;
+        let dir = url.to_file_path().map_err(|()| OpenError::Url {
+            url: location.to_string(),
+            reason: format!("{path:?} is not an absolute local path"),
+        })?;
+        return Ok(Arc::new(FileStore::new(dir)));
+    }
+    if is_url(location) {
+        return Ok(Arc::new(RemoteStore::open(location, local)?));
+    }
+    Ok(Arc::new(FileStore::new(location)))
+}
+
+/// Whether a cache location is a URL (`scheme://...`) rather than a folder.
+pub fn is_url(location: &str) -> bool {
+    location.split_once("://").is_some_and(|(scheme, _)| {
+        !scheme.is_empty()
+            && scheme
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b"+-.".contains(&b))
+    })
+}
+
 /// Entries and bytes of one stage.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct StageUsage {
@@ -360,7 +399,7 @@ pub fn verify_all(store: &dyn Store) -> std::io::Result<VerifyReport> {
         ..Default::default()
     };
     for e in store.list()? {
-        let why = match (store.get(&e.stage, &e.key), schema_of(&e.stage)) {
+        let why = match (store.get_origin(&e.stage, &e.key), schema_of(&e.stage)) {
             (_, None) => Some("unknown stage folder".to_string()),
             (Err(err), _) => Some(err.to_string()),
             (Ok(None), _) => continue,

@@ -65,6 +65,40 @@ pub trait Store: Send + Sync {
     fn clean_temporaries(&self, age: std::time::Duration) -> io::Result<usize>;
     /// A human-readable location.
     fn location(&self) -> String;
+    /// The entry as the backing store holds it, bypassing any local copy (what `verify`
+    /// checks). The same as [`Store::get`] for stores without a local copy.
+    fn get_origin(&self, stage: &str, key: &Key) -> io::Result<Option<Blob>> {
+        self.get(stage, key)
+    }
+    /// Stores a named object beside the entries (run plans and records), replacing any
+    /// object of that name atomically. `name` is a `/`-separated relative path.
+    fn put_object(&self, name: &str, bytes: &[u8]) -> io::Result<()>;
+    /// A named object, if present.
+    fn get_object(&self, name: &str) -> io::Result<Option<Vec<u8>>>;
+    /// Names of the objects under `prefix` (a folder name, `/`-separated), sorted.
+    fn list_objects(&self, prefix: &str) -> io::Result<Vec<String>>;
+}
+
+/// Checks an object name: `/`-separated components of letters, digits, `.`, `_`, `-`, none
+/// empty, `.` or `..`, none starting with `.tmp-`.
+pub fn check_object_name(name: &str) -> io::Result<()> {
+    let ok = !name.is_empty()
+        && name.split('/').all(|c| {
+            !c.is_empty()
+                && c != "."
+                && c != ".."
+                && !c.starts_with(".tmp-")
+                && c.bytes()
+                    .all(|b| b.is_ascii_alphanumeric() || b"._-".contains(&b))
+        });
+    if ok {
+        Ok(())
+    } else {
+        Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!("not a valid object name: {name:?}"),
+        ))
+    }
 }
 
 /// Entries as files under a root folder.
@@ -73,6 +107,24 @@ pub struct FileStore {
 }
 
 static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// The folder of named objects (run plans and records); never an entry stage.
+pub const OBJECTS: &str = "runs";
+
+/// A fresh temporary file name in `dir` (`.tmp-<tag>-<pid>-<n>`).
+fn temporary(dir: &Path, tag: &str) -> PathBuf {
+    dir.join(format!(
+        ".tmp-{tag}-{}-{}",
+        std::process::id(),
+        TMP_COUNTER.fetch_add(1, Ordering::Relaxed)
+    ))
+}
+
+fn sync_dir(dir: &Path) {
+    if let Ok(d) = File::open(dir) {
+        let _ = d.sync_all();
+    }
+}
 
 impl FileStore {
     /// A store rooted at `root` (created on first write).
@@ -88,6 +140,40 @@ impl FileStore {
             .join(format!("{hex}.wdd"))
     }
 
+    /// Like [`Store::put_if_absent`], with the bytes written by `write` (streamed, so a
+    /// large entry fetched from elsewhere never has to be in memory whole).
+    pub fn put_with(
+        &self,
+        stage: &str,
+        key: &Key,
+        write: impl FnOnce(&mut File) -> io::Result<()>,
+    ) -> io::Result<bool> {
+        let path = self.path(stage, key);
+        if path.exists() {
+            return Ok(false);
+        }
+        let dir = path.parent().expect("entry has a folder");
+        fs::create_dir_all(dir)?;
+        let tmp = temporary(dir, &key.hex());
+        let result = (|| {
+            let mut f = File::create(&tmp)?;
+            write(&mut f)?;
+            f.sync_all()?;
+            drop(f);
+            match fs::hard_link(&tmp, &path) {
+                Ok(()) => Ok(true),
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => Ok(false),
+                // Filesystems without hard links: rename (replacing an equal entry is harmless).
+                Err(_) => fs::rename(&tmp, &path).map(|_| true),
+            }
+        })();
+        let _ = fs::remove_file(&tmp);
+        if result.is_ok() {
+            sync_dir(dir);
+        }
+        result
+    }
+
     fn walk(&self, mut f: impl FnMut(&str, &Path, &fs::Metadata)) -> io::Result<()> {
         let stages = match fs::read_dir(&self.root) {
             Ok(d) => d,
@@ -95,7 +181,7 @@ impl FileStore {
             Err(e) => return Err(e),
         };
         for stage in stages.flatten() {
-            if !stage.file_type().is_ok_and(|t| t.is_dir()) {
+            if !stage.file_type().is_ok_and(|t| t.is_dir()) || stage.file_name() == OBJECTS {
                 continue;
             }
             let name = stage.file_name().to_string_lossy().into_owned();
@@ -140,39 +226,12 @@ impl Store for FileStore {
     }
 
     fn put_if_absent(&self, stage: &str, key: &Key, parts: &[&[u8]]) -> io::Result<bool> {
-        let path = self.path(stage, key);
-        if path.exists() {
-            return Ok(false);
-        }
-        let dir = path.parent().expect("entry has a folder");
-        fs::create_dir_all(dir)?;
-        let tmp = dir.join(format!(
-            ".tmp-{}-{}-{}",
-            key.hex(),
-            std::process::id(),
-            TMP_COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        let result = (|| {
-            let mut f = File::create(&tmp)?;
+        self.put_with(stage, key, |f| {
             for p in parts {
                 f.write_all(p)?;
             }
-            f.sync_all()?;
-            drop(f);
-            match fs::hard_link(&tmp, &path) {
-                Ok(()) => Ok(true),
-                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => Ok(false),
-                // Filesystems without hard links: rename (replacing an equal entry is harmless).
-                Err(_) => fs::rename(&tmp, &path).map(|_| true),
-            }
-        })();
-        let _ = fs::remove_file(&tmp);
-        if result.is_ok() {
-            if let Ok(d) = File::open(dir) {
-                let _ = d.sync_all();
-            }
-        }
-        result
+            Ok(())
+        })
     }
 
     fn list(&self) -> io::Result<Vec<Listed>> {
@@ -233,6 +292,63 @@ impl Store for FileStore {
     fn location(&self) -> String {
         self.root.display().to_string()
     }
+
+    fn put_object(&self, name: &str, bytes: &[u8]) -> io::Result<()> {
+        check_object_name(name)?;
+        let path = self.root.join(name);
+        let dir = path.parent().expect("object has a folder");
+        fs::create_dir_all(dir)?;
+        let tmp = temporary(dir, "object");
+        let result = (|| {
+            let mut f = File::create(&tmp)?;
+            f.write_all(bytes)?;
+            f.sync_all()?;
+            fs::rename(&tmp, &path)
+        })();
+        if result.is_err() {
+            let _ = fs::remove_file(&tmp);
+        } else {
+            sync_dir(dir);
+        }
+        result
+    }
+
+    fn get_object(&self, name: &str) -> io::Result<Option<Vec<u8>>> {
+        check_object_name(name)?;
+        match fs::read(self.root.join(name)) {
+            Ok(b) => Ok(Some(b)),
+            Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(e),
+        }
+    }
+
+    fn list_objects(&self, prefix: &str) -> io::Result<Vec<String>> {
+        check_object_name(prefix)?;
+        fn walk(dir: &Path, name: &str, out: &mut Vec<String>) -> io::Result<()> {
+            let entries = match fs::read_dir(dir) {
+                Ok(d) => d,
+                Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+                Err(e) => return Err(e),
+            };
+            for e in entries.flatten() {
+                let file = e.file_name().to_string_lossy().into_owned();
+                if file.starts_with(".tmp-") {
+                    continue;
+                }
+                let full = format!("{name}/{file}");
+                match e.file_type() {
+                    Ok(t) if t.is_dir() => walk(&e.path(), &full, out)?,
+                    Ok(t) if t.is_file() => out.push(full),
+                    _ => {}
+                }
+            }
+            Ok(())
+        }
+        let mut out = Vec::new();
+        walk(&self.root.join(prefix), prefix, &mut out)?;
+        out.sort();
+        Ok(out)
+    }
 }
 
 #[cfg(test)]
@@ -251,6 +367,20 @@ mod tests {
         let l = s.list().unwrap();
         assert_eq!(l.len(), 1);
         assert_eq!((l[0].stage.as_str(), l[0].key, l[0].bytes), ("eigen", k, 6));
+        s.put_object("runs/a/x.json", b"1").unwrap();
+        s.put_object("runs/a/x.json", b"22").unwrap();
+        s.put_object("runs/a/b/y.json", b"3").unwrap();
+        assert_eq!(s.get_object("runs/a/x.json").unwrap().unwrap(), b"22");
+        assert_eq!(s.get_object("runs/a/z.json").unwrap(), None);
+        assert_eq!(
+            s.list_objects("runs/a").unwrap(),
+            ["runs/a/b/y.json", "runs/a/x.json"]
+        );
+        assert!(s.list_objects("runs/none").unwrap().is_empty());
+        for bad in ["", "/x", "a//b", "a/../b", "a/.tmp-x", "a b"] {
+            assert!(s.put_object(bad, b"").is_err(), "{bad:?}");
+        }
+        assert_eq!(s.list().unwrap().len(), 1, "objects are not entries");
         s.remove("eigen", &k).unwrap();
         assert!(!s.contains("eigen", &k));
         assert_eq!(s.clean_temporaries(std::time::Duration::ZERO).unwrap(), 0);

@@ -12,7 +12,6 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use wdd::baselines;
-use wdd::cache::Cache;
 use wdd::curve::{Axis, Curve, DistanceKind};
 use wdd::embed::FilterKind;
 use wdd::pipeline::{self, IngestOptions};
@@ -86,7 +85,7 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
     if let Some(c) = &a.cache {
         cfg.pipeline.cache = c.display().to_string();
     }
-    let cache = Cache::open(&cfg.pipeline.cache);
+    let cache = super::open_cache(&cfg.pipeline)?;
     let (inputs, _) = wdd::inputs::list(&a.input)?;
     let class_map: HashMap<String, String> = match &a.classes {
         Some(p) => super::eval::read_classes(p)?,

@@ -2,15 +2,17 @@
 
 use anyhow::Result;
 use clap::{Args, Subcommand};
-use std::path::PathBuf;
 use std::process::ExitCode;
-use wdd::cache::{self, Cache};
+use wdd::cache;
 
 #[derive(Args, Debug)]
 pub struct CacheArgs {
-    /// Cache folder.
+    /// Cache: a folder or an object-store URL (s3://bucket/prefix, gs://, az://, file://).
     #[arg(long, global = true, default_value = "cache")]
-    pub cache: PathBuf,
+    pub cache: String,
+    /// With an object-store cache: the folder of local copies.
+    #[arg(long, global = true, default_value = "cache", value_name = "DIR")]
+    pub local_cache: String,
     #[command(subcommand)]
     pub command: CacheCommand,
 }
@@ -49,7 +51,11 @@ fn parse_bytes(s: &str) -> Result<u64, String> {
 }
 
 pub fn run(a: CacheArgs) -> Result<ExitCode> {
-    let c = Cache::open(&a.cache);
+    let c = super::open_cache(&wdd::config::PipelineParams {
+        cache: a.cache.clone(),
+        local_cache: a.local_cache.clone(),
+        ..Default::default()
+    })?;
     let store = c.store();
     match a.command {
         CacheCommand::Stats { json } => {
@@ -73,8 +79,8 @@ pub fn run(a: CacheArgs) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         CacheCommand::Verify => {
-            if !a.cache.exists() {
-                println!("no cache at {} (nothing to verify)", a.cache.display());
+            if !cache::is_url(&a.cache) && !std::path::Path::new(&a.cache).exists() {
+                println!("no cache at {} (nothing to verify)", a.cache);
                 return Ok(ExitCode::SUCCESS);
             }
             let r = cache::verify_all(store)?;

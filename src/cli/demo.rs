@@ -8,7 +8,6 @@ use clap::Args;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use wdd::cache::Cache;
 use wdd::curve::Curve;
 use wdd::mesh::{synth, write, Mesh};
 use wdd::pipeline::{self, IngestOptions};
@@ -117,7 +116,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
     std::fs::write(meshes.join("classes.csv"), classes)?;
     // The main job: ingest the collection through the cached pipeline.
     let (inputs, _) = wdd::inputs::list(&meshes)?;
-    let cache = Cache::open(&cfg.pipeline.cache);
+    let cache = super::open_cache(&cfg.pipeline)?;
     let jsonl = a.out.join("curves.jsonl");
     let mut out = std::io::BufWriter::new(std::fs::File::create(&jsonl)?);
     let mut records = Vec::new();

@@ -1,13 +1,13 @@
-//! `wdd ingest INPUT`: a whole collection through the streaming pipeline and the cache.
+//! `wdd ingest INPUT`: a whole collection (or one shard of it) through the streaming
+//! pipeline and the cache; with `--run`, the shard's plan and records go to the cache's store.
 
-use super::StageArgs;
+use super::{ShardArgs, StageArgs, StoreArgs};
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
-use wdd::cache::Cache;
 use wdd::pipeline::{self, IngestOptions, MeshRecord, Summary};
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -22,7 +22,7 @@ pub enum OutFormat {
 pub struct IngestArgs {
     /// A folder (searched recursively), a manifest CSV (`path[,class]`) or one mesh file.
     pub input: PathBuf,
-    /// Records file (default: stdout).
+    /// Records file (default: stdout, or none with --run).
     #[arg(long, short)]
     pub out: Option<PathBuf>,
     /// Records format.
@@ -31,9 +31,10 @@ pub struct IngestArgs {
     /// Writes the run summary as JSON.
     #[arg(long, value_name = "FILE.json")]
     pub summary: Option<PathBuf>,
-    /// Cache folder (default from the config: `cache`).
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    #[command(flatten)]
+    pub store: StoreArgs,
+    #[command(flatten)]
+    pub shard: ShardArgs,
     #[command(flatten)]
     pub stages: StageArgs,
 }
@@ -74,20 +75,42 @@ fn csv_row(r: &MeshRecord, bins: usize) -> Result<String> {
 
 pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
     let mut cfg = a.stages.config()?;
-    if let Some(c) = &a.cache {
-        cfg.pipeline.cache = c.display().to_string();
-    }
+    a.store.apply(&mut cfg.pipeline);
+    let shard = a.shard.resolve()?;
     if !threads_given && cfg.pipeline.threads > 0 {
         let _ = rayon::ThreadPoolBuilder::new()
             .num_threads(cfg.pipeline.threads)
             .build_global();
     }
-    let (inputs, skipped) = wdd::inputs::list(&a.input)?;
+    let (listing, mut skipped) = wdd::inputs::list(&a.input)?;
+    let cache = super::open_cache(&cfg.pipeline)?;
+    let run = a.shard.run.as_deref();
+    skipped.retain(|s| shard.owns(&s.path));
+    if let Some(run) = run {
+        let mut plan = wdd::run::Plan::new(run, shard, &listing, cfg.params_hash());
+        plan.lost = skipped
+            .iter()
+            .filter(|s| s.lost)
+            .map(|s| (s.path.clone(), s.reason.clone()))
+            .collect();
+        wdd::run::put_plan(cache.store(), &plan)
+            .with_context(|| format!("storing the plan of shard {shard} of run {run}"))?;
+    }
+    let inputs: Vec<_> = listing
+        .into_iter()
+        .filter(|m| shard.owns(&m.name))
+        .collect();
+    if shard.count > 1 {
+        eprintln!(
+            "wdd: shard {shard}: {} meshes{}",
+            inputs.len(),
+            run.map(|r| format!(" of run {r}")).unwrap_or_default()
+        );
+    }
     for s in &skipped {
         eprintln!("wdd: skipped {}: {}", s.path, s.reason);
     }
     let total = inputs.len();
-    let cache = Cache::open(&cfg.pipeline.cache);
     let opts = IngestOptions::default();
     {
         let stop = opts.stop.clone();
@@ -104,8 +127,10 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
         Some(p) => Box::new(std::io::BufWriter::new(
             std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
         )),
+        None if run.is_some() => Box::new(std::io::sink()),
         None => Box::new(std::io::stdout().lock()),
     };
+    let mut lines: Vec<String> = Vec::new();
     let bins = cfg.histogram.bins;
     if let OutFormat::Csv = a.format {
         writeln!(out, "{}", csv_header(bins))?;
@@ -131,6 +156,12 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
         let res = line.and_then(|l| {
             writeln!(out, "{l}")?;
             out.flush()?;
+            if run.is_some() {
+                lines.push(match a.format {
+                    OutFormat::Jsonl => l,
+                    OutFormat::Csv => serde_json::to_string(r)?,
+                });
+            }
             Ok(())
         });
         if let Err(e) = res {
@@ -179,6 +210,14 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
         return Err(e.context("writing records"));
     }
     print_summary(&summary, cache.store().location());
+    if let (Some(run), false) = (run, summary.interrupted) {
+        wdd::run::put_records(cache.store(), run, shard, &lines)
+            .with_context(|| format!("storing the records of shard {shard} of run {run}"))?;
+        eprintln!(
+            "records of shard {shard} stored in run {run} ({})",
+            cache.store().location()
+        );
+    }
     if let Some(p) = &a.summary {
         std::fs::write(p, serde_json::to_string_pretty(&summary)? + "\n")
             .with_context(|| format!("writing {}", p.display()))?;

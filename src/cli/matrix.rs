@@ -1,6 +1,7 @@
-//! `wdd matrix CURVES.jsonl`: the all-pairs distance matrix of a collection (CSV or .npy).
+//! `wdd matrix CURVES.jsonl`: the all-pairs distance matrix of a collection (CSV or .npy), or,
+//! with `--run NAME --shard I/N`, one shard's block of rows, stored for `wdd collect`.
 
-use super::DistanceArg;
+use super::{DistanceArg, ShardArgs, StoreArgs};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -10,14 +11,18 @@ use wdd::retrieval::{self, DistanceMatrix};
 
 #[derive(Args, Debug)]
 pub struct MatrixArgs {
-    /// Records of `wdd ingest` (JSON lines).
-    pub curves: PathBuf,
+    /// Records of `wdd ingest` (JSON lines); with --run and no file, the run's merged records.
+    pub curves: Option<PathBuf>,
     /// frechet, hausdorff, l1, linf, correlation, cosine, or all (one file per distance).
     #[arg(long, default_value = "frechet")]
     pub distance: String,
     /// Output: .csv (labelled) or .npy (with a .paths.txt beside it); default CSV on stdout.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub shard: ShardArgs,
+    #[command(flatten)]
+    pub store: StoreArgs,
 }
 
 /// Writes a matrix as CSV or .npy by extension.
@@ -34,17 +39,53 @@ pub fn save(d: &DistanceMatrix, path: &Path) -> Result<()> {
     Ok(())
 }
 
-pub fn run(a: MatrixArgs) -> Result<ExitCode> {
-    let (curves, errors) = wdd::record::read_jsonl(&a.curves)?;
+/// The labelled curves: from the file, or from the run's merged records.
+fn curves(a: &MatrixArgs) -> Result<(Vec<wdd::record::LabelledCurve>, String)> {
+    let (curves, errors, name) = match (&a.curves, &a.shard.run) {
+        (Some(path), _) => {
+            let (c, e) = wdd::record::read_jsonl(path)?;
+            (c, e, path.display().to_string())
+        }
+        (None, Some(run)) => {
+            let c = wdd::run::collect(open_store(a)?.store(), run, None)?;
+            if !c.complete() {
+                bail!(
+                    "run {run} is not complete ({} failed, {} shards unfinished, {} not started): \
+                     `wdd collect {run}` says what is missing",
+                    c.failed.len(),
+                    c.unfinished.len(),
+                    c.not_started.len()
+                );
+            }
+            let (curves, e) = wdd::record::parse_jsonl(&c.records.join("\n"), run)?;
+            (curves, e, format!("run {run}"))
+        }
+        (None, None) => bail!("give a records file, or --run NAME"),
+    };
     if errors > 0 {
         eprintln!("wdd: {errors} records without a curve left out");
     }
     if curves.len() < 2 {
-        bail!("{}: need at least two curves", a.curves.display());
+        bail!("{name}: need at least two curves");
     }
     if curves.iter().any(|c| c.curve.axis != curves[0].curve.axis) {
         bail!("the curves use different x-axes");
     }
+    Ok((curves, name))
+}
+
+fn open_store(a: &MatrixArgs) -> Result<wdd::cache::Cache> {
+    let mut p = wdd::config::PipelineParams::default();
+    a.store.apply(&mut p);
+    super::open_cache(&p)
+}
+
+pub fn run(a: MatrixArgs) -> Result<ExitCode> {
+    let shard = a.shard.resolve()?;
+    if shard.count > 1 && a.shard.run.is_none() {
+        bail!("--shard needs --run NAME: the rows are stored for `wdd collect NAME --matrix`");
+    }
+    let (curves, _) = curves(&a)?;
     let kinds: Vec<DistanceKind> = if a.distance == "all" {
         DistanceKind::ALL.to_vec()
     } else {
@@ -57,6 +98,41 @@ pub fn run(a: MatrixArgs) -> Result<ExitCode> {
     };
     let labels: Vec<String> = curves.iter().map(|c| c.path.clone()).collect();
     let cs: Vec<_> = curves.into_iter().map(|c| c.curve).collect();
+    if let Some(run) = &a.shard.run {
+        let cache = open_store(&a)?;
+        let rows = shard.rows(cs.len());
+        let hash = wdd::run::inputs_hash(&labels, &cs);
+        for kind in &kinds {
+            let t = std::time::Instant::now();
+            let values = retrieval::upper_rows(&cs, rows.clone(), *kind, GroundMetric::default());
+            let block = wdd::run::MatrixBlock {
+                distance: kind.name().to_string(),
+                shard: shard.index,
+                shards: shard.count,
+                n: cs.len(),
+                start: rows.start,
+                end: rows.end,
+                inputs_hash: hash.clone(),
+                labels: if shard.index == 0 {
+                    labels.clone()
+                } else {
+                    Vec::new()
+                },
+                values,
+            };
+            wdd::run::put_matrix_block(cache.store(), run, &block)
+                .with_context(|| format!("storing rows of shard {shard} of run {run}"))?;
+            eprintln!(
+                "{}: rows {}..{} of {} (shard {shard}) in {:.2}s, stored in run {run}",
+                kind.name(),
+                rows.start,
+                rows.end,
+                cs.len(),
+                t.elapsed().as_secs_f64()
+            );
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
     for kind in &kinds {
         let t = std::time::Instant::now();
         let d = retrieval::matrix(labels.clone(), &cs, *kind, GroundMetric::default());

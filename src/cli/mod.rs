@@ -3,6 +3,7 @@
 
 mod bench_retrieval;
 mod cache;
+mod collect;
 mod compare;
 mod curve;
 mod demo;
@@ -45,8 +46,10 @@ enum Command {
     Spectrum(spectrum::SpectrumArgs),
     /// A whole collection through the cached streaming pipeline (records as JSON lines).
     Ingest(ingest::IngestArgs),
-    /// The all-pairs distance matrix of ingested curves (CSV or .npy).
+    /// The all-pairs distance matrix of ingested curves (CSV or .npy), or one shard's rows.
     Matrix(matrix::MatrixArgs),
+    /// Merges the shards of a run: records (and matrix), with what is missing or failed.
+    Collect(collect::CollectArgs),
     /// Retrieval scores (NN, FT, ST, E, DCG), Dunn index and precision-recall of a matrix.
     Eval(eval::EvalArgs),
     /// Figures: curves by class, the distance heat map, precision-recall (SVG or PNG).
@@ -57,6 +60,93 @@ enum Command {
     Cache(cache::CacheArgs),
     /// Builds a small synthetic collection and compares its shapes (no input needed).
     Demo(demo::DemoArgs),
+}
+
+/// Where the cache is (overriding `pipeline.toml`).
+#[derive(Args, Debug, Clone, Default)]
+pub struct StoreArgs {
+    /// Cache: a folder, or an object-store URL (s3://bucket/prefix, gs://..., az://...,
+    /// file:///folder); default from the config: `cache`.
+    #[arg(long)]
+    pub cache: Option<String>,
+    /// With an object-store cache: the folder where fetched entries are kept (default
+    /// `cache`).
+    #[arg(long, value_name = "DIR")]
+    pub local_cache: Option<String>,
+}
+
+impl StoreArgs {
+    /// Applies the flags to the pipeline parameters.
+    pub fn apply(&self, p: &mut wdd::config::PipelineParams) {
+        if let Some(c) = &self.cache {
+            p.cache = c.clone();
+        }
+        if let Some(l) = &self.local_cache {
+            p.local_cache = l.clone();
+        }
+    }
+}
+
+/// Opens the cache the parameters name.
+pub fn open_cache(p: &wdd::config::PipelineParams) -> Result<wdd::cache::Cache> {
+    wdd::cache::Cache::at(&p.cache, &p.local_cache).context("opening the cache")
+}
+
+/// Which share of a collection this process takes, and the run it belongs to.
+#[derive(Args, Debug, Clone, Default)]
+pub struct ShardArgs {
+    /// Stores this process's plan, records or matrix rows in the cache's store under a run
+    /// name, for `wdd collect NAME`.
+    #[arg(long, value_name = "NAME")]
+    pub run: Option<String>,
+    /// This process's shard, I/N (0 <= I < N). With --run and no --shard, taken from the
+    /// scheduler: SLURM_ARRAY_TASK_ID/COUNT, or JOB_COMPLETION_INDEX with --shards N.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<wdd::shard::Shard>,
+    /// The number of shards when the scheduler gives only the index (default: $WDD_SHARDS).
+    #[arg(long, value_name = "N")]
+    pub shards: Option<u32>,
+}
+
+impl ShardArgs {
+    /// The shard: given, from the scheduler's variables (only with --run), or the whole.
+    pub fn resolve(&self) -> Result<wdd::shard::Shard> {
+        if let Some(r) = &self.run {
+            wdd::run::check_name(r)?;
+        }
+        if let Some(s) = self.shard {
+            if self.shards.is_some_and(|n| n != s.count) {
+                anyhow::bail!("--shard {s} and --shards {} disagree", self.shards.unwrap());
+            }
+            return Ok(s);
+        }
+        let count = match self.shards {
+            Some(n) => Some(n),
+            None => match std::env::var("WDD_SHARDS") {
+                Ok(v) => Some(
+                    v.trim()
+                        .parse()
+                        .with_context(|| format!("WDD_SHARDS={v:?} is not a count"))?,
+                ),
+                Err(_) => None,
+            },
+        };
+        if count == Some(0) {
+            anyhow::bail!("the number of shards must be at least 1");
+        }
+        if self.run.is_some() {
+            if let Some(s) = wdd::shard::Shard::from_env(|k| std::env::var(k).ok(), count)? {
+                return Ok(s);
+            }
+        }
+        match count {
+            Some(n) if n > 1 => anyhow::bail!(
+                "{n} shards but no index: give --shard I/{n}, or run under a scheduler that sets \
+                 JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID (with --run)"
+            ),
+            _ => Ok(wdd::shard::Shard::default()),
+        }
+    }
 }
 
 /// Flags that override `pipeline.toml` for the stages.
@@ -228,6 +318,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Ingest(a) => ingest::run(a, threads_given),
         Command::Cache(a) => cache::run(a),
         Command::Matrix(a) => matrix::run(a),
+        Command::Collect(a) => collect::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Plot(a) => plot::run(a),
         Command::BenchRetrieval(a) => bench_retrieval::run(a),

@@ -1,0 +1,402 @@
+//! The cache on an object store (`s3://`, `gs://`, `az://`, `memory://`) through the
+//! `object_store` crate, with a local read-through copy.
+//!
+//! Entries keep the file store's layout under the URL's prefix
+//! (`<prefix>/<stage>/<2 hex>/<key>.wdd`) and stay write-once: a put is `PutMode::Create`
+//! (S3 `If-None-Match: *`), and a put that finds the key taken is a successful no-op, so
+//! shards racing on one key all succeed and the entry is whichever complete upload landed
+//! first. Reads go through a local [`FileStore`]: an entry fetched once is streamed into it and
+//! memory-mapped from there, so large arrays are viewed in place as with a local cache, and a
+//! second read costs no request. Every read is still verified by the [`Cache`](super::Cache)
+//! above; an entry found unusable is removed from both places. The object store's own retries
+//! (exponential back-off on 5xx and timeouts) apply to every request.
+//!
+//! The interface is synchronous (the pipeline's workers are plain threads): every call blocks
+//! on a small Tokio runtime owned by the store.
+
+use super::keys::Key;
+use super::store::{check_object_name, Blob, FileStore, Listed, Store};
+use futures::{StreamExt, TryStreamExt};
+use object_store::path::Path as ObjectPath;
+use object_store::{ObjectStore, ObjectStoreExt, PutMode, PutOptions, PutPayload};
+use std::io::{self, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// Why an object-store cache could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    /// Not a URL this build understands.
+    #[error("{url}: {reason}")]
+    Url {
+        /// The location given.
+        url: String,
+        /// Why.
+        reason: String,
+    },
+    /// The store's client could not be built (missing region, bad credentials format, ...).
+    #[error("{url}: {source}")]
+    Store {
+        /// The location given.
+        url: String,
+        /// The client's error.
+        source: object_store::Error,
+    },
+    /// The runtime behind the client could not start.
+    #[error("starting the object-store client: {0}")]
+    Runtime(#[from] io::Error),
+}
+
+/// Entries in an object store, read through a local folder.
+pub struct RemoteStore {
+    store: Arc<dyn ObjectStore>,
+    prefix: ObjectPath,
+    url: String,
+    local: FileStore,
+    runtime: tokio::runtime::Runtime,
+    /// Set once the store has refused a conditional put (then: check, then overwrite).
+    no_conditional_put: AtomicBool,
+}
+
+fn to_io(e: object_store::Error) -> io::Error {
+    let kind = match &e {
+        object_store::Error::NotFound { .. } => io::ErrorKind::NotFound,
+        object_store::Error::PermissionDenied { .. } => io::ErrorKind::PermissionDenied,
+        object_store::Error::Unauthenticated { .. } => io::ErrorKind::PermissionDenied,
+        _ => io::ErrorKind::Other,
+    };
+    io::Error::new(kind, e)
+}
+
+impl RemoteStore {
+    /// Opens `url` (`s3://bucket/prefix`, `gs://bucket/prefix`, `az://container/prefix`,
+    /// `abfs://...`, `memory:///`), with credentials and endpoints from the environment as the
+    /// providers' own tools read them (`AWS_ACCESS_KEY_ID`, `AWS_SECRET_ACCESS_KEY`,
+    /// `AWS_REGION`, `AWS_ENDPOINT`, `AWS_ALLOW_HTTP`, `GOOGLE_SERVICE_ACCOUNT`,
+    /// `AZURE_STORAGE_ACCOUNT_NAME`, `AZURE_STORAGE_ACCOUNT_KEY`, ...). Fetched entries are
+    /// kept under `local`.
+    pub fn open(url: &str, local: impl Into<std::path::PathBuf>) -> Result<Self, OpenError> {
+        use object_store::ObjectStoreScheme as S;
+        let bad = |reason: String| OpenError::Url {
+            url: url.to_string(),
+            reason,
+        };
+        let parsed = url::Url::parse(url).map_err(|e| bad(e.to_string()))?;
+        const KNOWN: &str = "a folder, file:///folder, s3://, gs://, az://, abfs:// or memory://";
+        let (scheme, path) = S::parse(&parsed)
+            .map_err(|_| bad(format!("not a cache location wdd supports ({KNOWN})")))?;
+        let built: Result<Arc<dyn ObjectStore>, object_store::Error> = match scheme {
+            S::AmazonS3 => object_store::aws::AmazonS3Builder::from_env()
+                .with_url(url)
+                .build()
+                .map(|s| Arc::new(s) as _),
+            S::GoogleCloudStorage => object_store::gcp::GoogleCloudStorageBuilder::from_env()
+                .with_url(url)
+                .build()
+                .map(|s| Arc::new(s) as _),
+            S::MicrosoftAzure => object_store::azure::MicrosoftAzureBuilder::from_env()
+                .with_url(url)
+                .build()
+                .map(|s| Arc::new(s) as _),
+            S::Memory => Ok(Arc::new(object_store::memory::InMemory::new())),
+            other => {
+                return Err(bad(format!(
+                    "{other:?} stores are not supported as caches ({KNOWN})"
+                )))
+            }
+        };
+        let store = built.map_err(|source| OpenError::Store {
+            url: url.to_string(),
+            source,
+        })?;
+        let prefix = ObjectPath::parse(path).map_err(|e| bad(e.to_string()))?;
+        Self::with_store(store, prefix, url, local)
+    }
+
+    /// A store over an existing client (tests, embedding applications).
+    pub fn with_store(
+        store: Arc<dyn ObjectStore>,
+        prefix: ObjectPath,
+        url: &str,
+        local: impl Into<std::path::PathBuf>,
+    ) -> Result<Self, OpenError> {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .thread_name("wdd-object-store")
+            .enable_all()
+            .build()?;
+        Ok(RemoteStore {
+            store,
+            prefix,
+            url: url.trim_end_matches('/').to_string(),
+            local: FileStore::new(local),
+            runtime,
+            no_conditional_put: AtomicBool::new(false),
+        })
+    }
+
+    fn entry(&self, stage: &str, key: &Key) -> ObjectPath {
+        let hex = key.hex();
+        self.object(&format!("{stage}/{}/{hex}.wdd", &hex[..2]))
+    }
+
+    fn object(&self, name: &str) -> ObjectPath {
+        name.split('/')
+            .fold(self.prefix.clone(), |p, part| p.join(part))
+    }
+
+    /// The part of `location` below the prefix, as `/`-separated components.
+    fn relative(&self, location: &ObjectPath) -> Option<Vec<String>> {
+        let parts = location.prefix_match(&self.prefix)?;
+        Some(parts.map(|p| p.as_ref().to_string()).collect())
+    }
+
+    /// Fetches an object whole into memory; `None` if absent.
+    fn fetch(&self, path: &ObjectPath) -> io::Result<Option<Vec<u8>>> {
+        self.runtime.block_on(async {
+            match self.store.get(path).await {
+                Ok(r) => Ok(Some(r.bytes().await.map_err(to_io)?.to_vec())),
+                Err(object_store::Error::NotFound { .. }) => Ok(None),
+                Err(e) => Err(to_io(e)),
+            }
+        })
+    }
+
+    /// Streams an entry into the local copy; `Ok(false)` if the store does not have it.
+    fn fetch_to_local(&self, stage: &str, key: &Key) -> io::Result<bool> {
+        let path = self.entry(stage, key);
+        let got = self.runtime.block_on(self.store.get(&path));
+        let result = match got {
+            Ok(r) => r,
+            Err(object_store::Error::NotFound { .. }) => return Ok(false),
+            Err(e) => return Err(to_io(e)),
+        };
+        let mut stream = Some(result.into_stream());
+        self.local.put_with(stage, key, |file| {
+            let mut s = stream.take().expect("written once");
+            self.runtime.block_on(async {
+                while let Some(chunk) = s.next().await {
+                    file.write_all(&chunk.map_err(to_io)?)?;
+                }
+                Ok(())
+            })
+        })?;
+        Ok(true)
+    }
+
+    fn put_remote(&self, path: &ObjectPath, payload: PutPayload) -> io::Result<bool> {
+        if !self.no_conditional_put.load(Ordering::Relaxed) {
+            let opts = PutOptions::from(PutMode::Create);
+            match self
+                .runtime
+                .block_on(self.store.put_opts(path, payload.clone(), opts))
+            {
+                Ok(_) => return Ok(true),
+                Err(object_store::Error::AlreadyExists { .. }) => return Ok(false),
+                Err(object_store::Error::NotImplemented { .. }) => {
+                    tracing::warn!(
+                        store = %self.url,
+                        "the object store refuses conditional puts; checking before writing instead"
+                    );
+                    self.no_conditional_put.store(true, Ordering::Relaxed);
+                }
+                Err(e) => return Err(to_io(e)),
+            }
+        }
+        // Without conditional puts two writers of one key can both upload; the entries are
+        // equal in meaning and each upload is atomic, so the survivor is a whole entry.
+        if self.runtime.block_on(self.store.head(path)).is_ok() {
+            return Ok(false);
+        }
+        self.runtime
+            .block_on(self.store.put(path, payload))
+            .map(|_| true)
+            .map_err(to_io)
+    }
+}
+
+impl Store for RemoteStore {
+    fn get(&self, stage: &str, key: &Key) -> io::Result<Option<Blob>> {
+        if let Some(b) = self.local.get(stage, key)? {
+            return Ok(Some(b));
+        }
+        match self.fetch_to_local(stage, key) {
+            Ok(false) => return Ok(None),
+            Ok(true) => {
+                if let Some(b) = self.local.get(stage, key)? {
+                    return Ok(Some(b));
+                }
+            }
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => {
+                tracing::debug!(stage, key = %key, "no local copy ({e}); reading into memory");
+            }
+        }
+        Ok(self
+            .fetch(&self.entry(stage, key))?
+            .map(|v| Blob::Bytes(Arc::new(v))))
+    }
+
+    fn get_origin(&self, stage: &str, key: &Key) -> io::Result<Option<Blob>> {
+        Ok(self
+            .fetch(&self.entry(stage, key))?
+            .map(|v| Blob::Bytes(Arc::new(v))))
+    }
+
+    fn contains(&self, stage: &str, key: &Key) -> bool {
+        self.local.contains(stage, key)
+            || self
+                .runtime
+                .block_on(self.store.head(&self.entry(stage, key)))
+                .is_ok()
+    }
+
+    fn put_if_absent(&self, stage: &str, key: &Key, parts: &[&[u8]]) -> io::Result<bool> {
+        let payload: PutPayload = parts
+            .iter()
+            .map(|p| bytes::Bytes::copy_from_slice(p))
+            .collect();
+        let wrote = self.put_remote(&self.entry(stage, key), payload)?;
+        // The local copy saves the next read a request; failing to keep it loses nothing.
+        if let Err(e) = self.local.put_if_absent(stage, key, parts) {
+            tracing::debug!(stage, key = %key, "local copy not kept: {e}");
+        }
+        Ok(wrote)
+    }
+
+    fn list(&self) -> io::Result<Vec<Listed>> {
+        let metas: Vec<object_store::ObjectMeta> = self
+            .runtime
+            .block_on(self.store.list(Some(&self.prefix)).try_collect())
+            .map_err(to_io)?;
+        let mut out: Vec<Listed> = metas
+            .into_iter()
+            .filter_map(|m| {
+                let parts = self.relative(&m.location)?;
+                let [stage, _, file] = parts.as_slice() else {
+                    return None;
+                };
+                let key = Key::from_hex(file.strip_suffix(".wdd")?)?;
+                Some(Listed {
+                    stage: stage.clone(),
+                    key,
+                    bytes: m.size,
+                    last_used: m.last_modified.into(),
+                })
+            })
+            .collect();
+        out.sort_by(|a, b| (&a.stage, a.key).cmp(&(&b.stage, b.key)));
+        Ok(out)
+    }
+
+    fn remove(&self, stage: &str, key: &Key) -> io::Result<()> {
+        self.local.remove(stage, key)?;
+        match self
+            .runtime
+            .block_on(self.store.delete(&self.entry(stage, key)))
+        {
+            Ok(()) | Err(object_store::Error::NotFound { .. }) => Ok(()),
+            Err(e) => Err(to_io(e)),
+        }
+    }
+
+    fn touch(&self, stage: &str, key: &Key) {
+        // Objects cannot be touched without rewriting them; least-recently-used collection
+        // of the store itself goes by upload time (or the bucket's lifecycle rules).
+        self.local.touch(stage, key);
+    }
+
+    fn clean_temporaries(&self, age: std::time::Duration) -> io::Result<usize> {
+        // Uploads are atomic: only the local copy can hold leftovers.
+        self.local.clean_temporaries(age)
+    }
+
+    fn location(&self) -> String {
+        self.url.clone()
+    }
+
+    fn put_object(&self, name: &str, bytes: &[u8]) -> io::Result<()> {
+        check_object_name(name)?;
+        let payload = PutPayload::from(bytes::Bytes::copy_from_slice(bytes));
+        self.runtime
+            .block_on(self.store.put(&self.object(name), payload))
+            .map(|_| ())
+            .map_err(to_io)
+    }
+
+    fn get_object(&self, name: &str) -> io::Result<Option<Vec<u8>>> {
+        check_object_name(name)?;
+        self.fetch(&self.object(name))
+    }
+
+    fn list_objects(&self, prefix: &str) -> io::Result<Vec<String>> {
+        check_object_name(prefix)?;
+        let metas: Vec<object_store::ObjectMeta> = self
+            .runtime
+            .block_on(self.store.list(Some(&self.object(prefix))).try_collect())
+            .map_err(to_io)?;
+        let mut out: Vec<String> = metas
+            .iter()
+            .filter_map(|m| Some(self.relative(&m.location)?.join("/")))
+            .collect();
+        out.sort();
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn memory(local: &std::path::Path) -> RemoteStore {
+        RemoteStore::open("memory:///", local).unwrap()
+    }
+
+    #[test]
+    fn entries_are_write_once_and_read_through_a_local_copy() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = memory(&dir.path().join("local"));
+        let k = Key([7; 32]);
+        assert!(s.get("eigen", &k).unwrap().is_none());
+        assert!(!s.contains("eigen", &k));
+        assert!(s.put_if_absent("eigen", &k, &[b"abc", b"def"]).unwrap());
+        assert!(!s.put_if_absent("eigen", &k, &[b"zzz"]).unwrap());
+        assert_eq!(&*s.get_origin("eigen", &k).unwrap().unwrap(), b"abcdef");
+        // Drop the local copy: the next read fetches it again.
+        s.local.remove("eigen", &k).unwrap();
+        assert!(!s.local.contains("eigen", &k));
+        assert_eq!(&*s.get("eigen", &k).unwrap().unwrap(), b"abcdef");
+        assert!(s.local.contains("eigen", &k));
+        let l = s.list().unwrap();
+        assert_eq!(l.len(), 1);
+        assert_eq!((l[0].stage.as_str(), l[0].key, l[0].bytes), ("eigen", k, 6));
+        s.put_object("runs/r/a.json", b"1").unwrap();
+        s.put_object("runs/r/a.json", b"2").unwrap();
+        assert_eq!(s.get_object("runs/r/a.json").unwrap().unwrap(), b"2");
+        assert_eq!(s.list_objects("runs/r").unwrap(), ["runs/r/a.json"]);
+        assert_eq!(s.list().unwrap().len(), 1, "objects are not entries");
+        s.remove("eigen", &k).unwrap();
+        assert!(s.get("eigen", &k).unwrap().is_none());
+        assert!(s.list().unwrap().is_empty());
+    }
+
+    #[test]
+    fn racing_puts_of_one_key_all_succeed_and_one_entry_stands() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = Arc::new(memory(&dir.path().join("local")));
+        let k = Key([3; 32]);
+        let wrote: Vec<bool> = std::thread::scope(|sc| {
+            let hs: Vec<_> = (0..8u8)
+                .map(|i| {
+                    let s = s.clone();
+                    sc.spawn(move || s.put_if_absent("curve", &k, &[&[i; 1000]]).unwrap())
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        assert_eq!(wrote.iter().filter(|w| **w).count(), 1, "{wrote:?}");
+        let b = s.get_origin("curve", &k).unwrap().unwrap();
+        assert_eq!(b.len(), 1000);
+        assert!(b.iter().all(|x| *x == b[0]), "one writer's bytes, whole");
+    }
+}

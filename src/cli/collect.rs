@@ -1,0 +1,155 @@
+//! `wdd collect NAME`: merges the shards of a run from the cache's store into one records
+//! file (and one distance matrix), and says what is missing or failed.
+
+use super::{DistanceArg, StoreArgs};
+use anyhow::{Context, Result};
+use clap::Args;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use wdd::config::PipelineParams;
+
+#[derive(Args, Debug)]
+pub struct CollectArgs {
+    /// Run name (as given to `wdd ingest --run`).
+    pub run: String,
+    /// Merged records, JSON lines in collection order (default: stdout).
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Also assembles the matrix computed by `wdd matrix --run NAME --shard I/N` (.csv or .npy).
+    #[arg(long, value_name = "FILE")]
+    pub matrix: Option<PathBuf>,
+    /// The matrix's distance.
+    #[arg(long, default_value = "frechet")]
+    pub distance: DistanceArg,
+    /// The shard count, when a run was sharded more than one way.
+    #[arg(long, value_name = "N")]
+    pub shards: Option<u32>,
+    /// Writes what was found (shards, missing, failed) as JSON.
+    #[arg(long, value_name = "FILE.json")]
+    pub summary: Option<PathBuf>,
+    #[command(flatten)]
+    pub store: StoreArgs,
+}
+
+/// At most `n` names, then a count of the rest.
+fn some(names: &[String], n: usize) -> String {
+    let mut s = names.iter().take(n).cloned().collect::<Vec<_>>().join(", ");
+    if names.len() > n {
+        s.push_str(&format!(" and {} more", names.len() - n));
+    }
+    s
+}
+
+pub fn run(a: CollectArgs) -> Result<ExitCode> {
+    let mut p = PipelineParams::default();
+    a.store.apply(&mut p);
+    let cache = super::open_cache(&p)?;
+    let store = cache.store();
+    let c = wdd::run::collect(store, &a.run, a.shards)?;
+    {
+        let mut out: Box<dyn Write> = match &a.out {
+            Some(path) => Box::new(std::io::BufWriter::new(
+                std::fs::File::create(path)
+                    .with_context(|| format!("creating {}", path.display()))?,
+            )),
+            None => Box::new(std::io::stdout().lock()),
+        };
+        for l in &c.records {
+            writeln!(out, "{l}")?;
+        }
+        out.flush().context("writing records")?;
+    }
+    let missing: usize = c.unfinished.iter().map(|u| u.missing.len()).sum();
+    eprintln!(
+        "run {}: {} shards, {} records of {} meshes listed ({} failed, {} missing{})",
+        a.run,
+        c.shards,
+        c.records.len(),
+        c.listed,
+        c.failed.len(),
+        missing,
+        if c.not_started.is_empty() {
+            String::new()
+        } else {
+            format!(
+                ", and the meshes of {} shards not started",
+                c.not_started.len()
+            )
+        }
+    );
+    for i in &c.not_started {
+        eprintln!(
+            "not started: shard {i}/{} (rerun it: wdd ingest ... --run {} --shard {i}/{})",
+            c.shards, a.run, c.shards
+        );
+    }
+    for u in &c.unfinished {
+        eprintln!(
+            "unfinished: shard {}/{}: {} meshes missing: {}",
+            u.shard,
+            c.shards,
+            u.missing.len(),
+            some(&u.missing, 5)
+        );
+    }
+    for (path, why) in &c.failed {
+        eprintln!("failed: {path}: {why}");
+    }
+    for pr in &c.problems {
+        eprintln!("problem: {pr}");
+    }
+    let mut complete = c.complete();
+    let mut matrix_report = serde_json::Value::Null;
+    if let Some(path) = &a.matrix {
+        let kind = a.distance.0;
+        let (blocks, missing) = wdd::run::matrix_blocks(store, &a.run, kind, a.shards)?;
+        let labels = blocks
+            .iter()
+            .find(|b| b.shard == 0)
+            .map(|b| b.labels.clone());
+        let hashes: std::collections::BTreeSet<&str> =
+            blocks.iter().map(|b| b.inputs_hash.as_str()).collect();
+        let mut problem = None;
+        if !missing.is_empty() {
+            problem = Some(format!(
+                "matrix shards missing: {}",
+                some(
+                    &missing.iter().map(|m| m.to_string()).collect::<Vec<_>>(),
+                    10
+                )
+            ));
+        } else if hashes.len() > 1 {
+            problem = Some("matrix shards were computed from different curves".into());
+        } else if let Some(labels) = labels {
+            let parts: Vec<_> = blocks
+                .into_iter()
+                .map(|b| (b.start..b.end, b.values))
+                .collect();
+            match wdd::retrieval::assemble(labels, &parts) {
+                Ok(d) => {
+                    super::matrix::save(&d, path)?;
+                    eprintln!("{}: {} x {} matrix written", kind.name(), d.n(), d.n());
+                }
+                Err(e) => problem = Some(e),
+            }
+        }
+        if let Some(pr) = &problem {
+            eprintln!("matrix not written: {pr}");
+            complete = false;
+        }
+        matrix_report = serde_json::json!({ "missing_shards": missing, "problem": problem });
+    }
+    if let Some(path) = &a.summary {
+        let mut v = serde_json::to_value(&c)?;
+        v["records"] = c.records.len().into();
+        v["matrix"] = matrix_report;
+        std::fs::write(path, serde_json::to_string_pretty(&v)? + "\n")
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(if complete {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}

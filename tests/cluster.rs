@@ -1,0 +1,558 @@
+//! Sharded runs against a real S3 server on loopback (s3s-fs, in-process; see
+//! `common/s3.rs`): ingest with the cache in a bucket, warm reruns from a fresh machine,
+//! verification, damaged objects detected; three concurrent shard processes, one killed and
+//! restarted, merged by `wdd collect` into exactly the curves of one process; shards racing on
+//! one key; scheduler variables; matrix rows by shard.
+
+mod common;
+#[path = "common/s3.rs"]
+mod s3;
+
+use common::runs::collection;
+use s3::S3Server;
+use serde_json::Value;
+use std::io::BufRead;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use wdd::mesh::{synth, write};
+
+fn wdd_env(server: &S3Server, args: &[&str], env: &[(&str, &str)]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_wdd"))
+        .args(args)
+        .envs(server.env())
+        .envs(env.iter().copied())
+        .output()
+        .expect("run wdd")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn records(path: &Path) -> Vec<Value> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// (path, x, F) of every record, in order.
+fn curves(rs: &[Value]) -> Vec<(String, Value, Value)> {
+    rs.iter()
+        .map(|v| {
+            (
+                v["path"].as_str().unwrap().to_string(),
+                v["x"].clone(),
+                v["F"].clone(),
+            )
+        })
+        .collect()
+}
+
+fn summary(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn computed(s: &Value, stage: &str) -> u64 {
+    s["stages"][stage]["computed"].as_u64().unwrap()
+}
+
+#[test]
+fn a_bucket_cache_serves_a_fresh_machine_and_damaged_objects_are_detected() {
+    let server = S3Server::start(&["wdd"]);
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let url = "s3://wdd/nightly";
+    let local = |n: &str| dir.path().join(n).display().to_string();
+    let ingest = |name: &str, local_dir: &str, extra: &[&str]| {
+        let out = dir.path().join(format!("{name}.jsonl"));
+        let sum = dir.path().join(format!("{name}.summary.json"));
+        let mut args = vec![
+            "ingest",
+            input.to_str().unwrap(),
+            "--cache",
+            url,
+            "--local-cache",
+            local_dir,
+            "--out",
+            out.to_str().unwrap(),
+            "--summary",
+            sum.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = wdd_env(&server, &args, &[]);
+        assert!(o.status.success(), "{name}: {}", text(&o));
+        (records(&out), summary(&sum), text(&o))
+    };
+    let (cold, s, _) = ingest("cold", &local("local1"), &[]);
+    assert_eq!(s["ok"], 6);
+    assert_eq!(
+        computed(&s, "eigen"),
+        5,
+        "the two sphere copies share one eigenbasis"
+    );
+    let eigen_objects: Vec<_> = server
+        .objects("wdd/nightly/eigen")
+        .into_iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "wdd"))
+        .collect();
+    assert_eq!(eigen_objects.len(), 5, "entries are objects in the bucket");
+
+    // Another machine (empty local folder): everything comes from the bucket.
+    let (warm, s, _) = ingest("warm", &local("local2"), &[]);
+    for stage in [
+        "mesh",
+        "operators",
+        "eigen",
+        "embedding",
+        "histogram",
+        "curve",
+    ] {
+        assert_eq!(
+            computed(&s, stage),
+            0,
+            "{stage} recomputed on a warm bucket"
+        );
+    }
+    assert_eq!(curves(&warm), curves(&cold));
+
+    let verify = |local_dir: &str| {
+        wdd_env(
+            &server,
+            &[
+                "cache",
+                "verify",
+                "--cache",
+                url,
+                "--local-cache",
+                local_dir,
+            ],
+            &[],
+        )
+    };
+    let v = verify(&local("local3"));
+    assert!(v.status.success(), "{}", text(&v));
+    assert!(text(&v).contains(" 0 corrupt removed"), "{}", text(&v));
+
+    // Damage one eigenbasis in the bucket (behind the server's back); a run that needs it
+    // (another filter: new embeddings from the cached eigenbases) detects it and recomputes it.
+    let mut bytes = std::fs::read(&eigen_objects[0]).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x40;
+    std::fs::write(&eigen_objects[0], &bytes).unwrap();
+    let (heat, s, log) = ingest("heat", &local("local4"), &["--filter", "heat"]);
+    assert_eq!(
+        computed(&s, "eigen"),
+        1,
+        "only the damaged eigenbasis: {log}"
+    );
+    assert!(log.contains("unusable cache entry removed"), "{log}");
+    assert_eq!(heat.len(), 6);
+    // The replacement is whole and the heat curves match a local-cache run.
+    let local_run = dir.path().join("heat-local.jsonl");
+    let o = wdd_env(
+        &server,
+        &[
+            "ingest",
+            input.to_str().unwrap(),
+            "--cache",
+            &local("plain"),
+            "--filter",
+            "heat",
+            "--out",
+            local_run.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(curves(&heat), curves(&records(&local_run)));
+
+    // `cache verify` names a damaged object and removes it.
+    let curve_objects = server.objects("wdd/nightly/curve");
+    let victim = curve_objects
+        .iter()
+        .find(|p| p.extension().is_some_and(|e| e == "wdd"))
+        .unwrap();
+    let mut bytes = std::fs::read(victim).unwrap();
+    bytes[100] ^= 1;
+    std::fs::write(victim, &bytes).unwrap();
+    let v = verify(&local("local5"));
+    assert!(!v.status.success(), "{}", text(&v));
+    let stem = victim.file_stem().unwrap().to_string_lossy().into_owned();
+    assert!(
+        text(&v).contains(&format!("unusable curve/{stem}")),
+        "{}",
+        text(&v)
+    );
+    let v = verify(&local("local6"));
+    assert!(v.status.success(), "removed, so clean now: {}", text(&v));
+}
+
+/// Twelve meshes, four per shard of three (chosen by the assignment itself).
+fn sharded_collection(dir: &Path) -> std::path::PathBuf {
+    let root = dir.join("meshes");
+    std::fs::create_dir_all(&root).unwrap();
+    let mut per = [0; 3];
+    let mut made = 0;
+    for i in 0..200u64 {
+        let name = format!("shape{i:03}.off");
+        let s = wdd::shard::shard_of(&name, 3) as usize;
+        if per[s] == 4 {
+            continue;
+        }
+        per[s] += 1;
+        let m = synth::jitter(&synth::torus(2.0, 0.5 + 0.02 * i as f64, 80, 40), 0.01, i);
+        write::save(&m, &root.join(&name)).unwrap();
+        made += 1;
+        if made == 12 {
+            break;
+        }
+    }
+    root
+}
+
+#[test]
+fn three_shards_one_killed_and_restarted_collect_to_the_single_process_curves() {
+    let server = S3Server::start(&["wdd"]);
+    let dir = tempfile::tempdir().unwrap();
+    let input = sharded_collection(dir.path());
+    let url = "s3://wdd/cluster";
+    let spawn = |index: usize| {
+        let local = dir.path().join(format!("local{index}"));
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_wdd"));
+        cmd.args([
+            "ingest",
+            input.to_str().unwrap(),
+            "--run",
+            "nightly",
+            "--cache",
+            url,
+            "--local-cache",
+            local.to_str().unwrap(),
+        ])
+        .envs(server.env())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+        // Each shard learns its index the way its scheduler tells it.
+        match index {
+            0 => {
+                cmd.args(["--shard", "0/3"]);
+            }
+            1 => {
+                cmd.env("JOB_COMPLETION_INDEX", "1").env("WDD_SHARDS", "3");
+            }
+            _ => {
+                cmd.envs([
+                    ("SLURM_ARRAY_TASK_ID", "3"),
+                    ("SLURM_ARRAY_TASK_MIN", "1"),
+                    ("SLURM_ARRAY_TASK_COUNT", "3"),
+                ]);
+            }
+        }
+        cmd.spawn().unwrap()
+    };
+    let mut shards: Vec<_> = (0..3).map(spawn).collect();
+    // Kill shard 1 once its first mesh is done.
+    {
+        let err = shards[1].stderr.take().unwrap();
+        let mut lines = std::io::BufReader::new(err).lines();
+        let first = lines
+            .by_ref()
+            .map_while(Result::ok)
+            .find(|l| l.starts_with("[1/"));
+        assert!(first.is_some(), "shard 1 reported no mesh");
+        shards[1].kill().unwrap();
+        shards[1].wait().unwrap();
+    }
+    for i in [0, 2] {
+        let o = shards
+            .remove(if i == 0 { 0 } else { 1 })
+            .wait_with_output()
+            .unwrap();
+        assert!(o.status.success(), "shard {i}: {}", text(&o));
+    }
+    let merged = dir.path().join("merged.jsonl");
+    let collect = |extra: &[&str]| {
+        let mut args = vec![
+            "collect",
+            "nightly",
+            "--cache",
+            url,
+            "--local-cache",
+            dir.path().join("collector").to_str().unwrap(),
+            "--out",
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>();
+        args.push(merged.display().to_string());
+        args.extend(extra.iter().map(|s| s.to_string()));
+        let refs: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+        wdd_env(&server, &refs, &[])
+    };
+    let c = collect(&[]);
+    assert!(!c.status.success(), "shard 1 is unfinished: {}", text(&c));
+    assert!(
+        text(&c).contains("unfinished: shard 1/3: 4 meshes missing"),
+        "{}",
+        text(&c)
+    );
+    assert_eq!(records(&merged).len(), 8);
+
+    // Restart shard 1: it finishes, reusing what it had stored before it was killed.
+    let o = spawn(1).wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let log = text(&o);
+    assert!(
+        log.contains("(cached)"),
+        "the restart reused its stored work: {log}"
+    );
+    let sum = dir.path().join("collect.json");
+    let c = collect(&["--summary", sum.to_str().unwrap()]);
+    assert!(c.status.success(), "{}", text(&c));
+    let s = summary(&sum);
+    assert_eq!(s["records"], 12);
+    assert_eq!(s["listed"], 12);
+
+    // One process, local cache: the same curves, in the same order.
+    let single = dir.path().join("single.jsonl");
+    let o = wdd_env(
+        &server,
+        &[
+            "ingest",
+            input.to_str().unwrap(),
+            "--cache",
+            dir.path().join("single-cache").to_str().unwrap(),
+            "--out",
+            single.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(curves(&records(&merged)), curves(&records(&single)));
+
+    // Retrying a finished shard changes nothing.
+    let o = spawn(2).wait_with_output().unwrap();
+    assert!(o.status.success());
+    assert!(collect(&[]).status.success());
+    assert_eq!(curves(&records(&merged)), curves(&records(&single)));
+
+    // Matrix rows by shard, assembled by collect: the one-process matrix, bit for bit.
+    for i in 0..4 {
+        let shard = format!("{i}/4");
+        let o = wdd_env(
+            &server,
+            &[
+                "matrix",
+                "--run",
+                "nightly",
+                "--shard",
+                &shard,
+                "--cache",
+                url,
+                "--local-cache",
+                dir.path().join("m").to_str().unwrap(),
+            ],
+            &[],
+        );
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    let assembled = dir.path().join("assembled.npy");
+    let c = collect(&["--matrix", assembled.to_str().unwrap()]);
+    assert!(c.status.success(), "{}", text(&c));
+    let whole = dir.path().join("whole.npy");
+    let o = wdd_env(
+        &server,
+        &[
+            "matrix",
+            single.to_str().unwrap(),
+            "--out",
+            whole.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(
+        std::fs::read(&assembled).unwrap(),
+        std::fs::read(&whole).unwrap()
+    );
+    assert_eq!(
+        std::fs::read(assembled.with_extension("paths.txt")).unwrap(),
+        std::fs::read(whole.with_extension("paths.txt")).unwrap()
+    );
+}
+
+#[test]
+fn shards_racing_on_one_key_both_succeed_and_the_entry_is_whole() {
+    use object_store::aws::AmazonS3Builder;
+    use std::sync::Arc;
+    use wdd::cache::{Key, RemoteStore, Store};
+    let server = S3Server::start(&["race"]);
+    let dir = tempfile::tempdir().unwrap();
+    // In-process: eight clients (own connections, own local folders) put one key at once.
+    let stores: Vec<RemoteStore> = (0..8)
+        .map(|i| {
+            let s3 = AmazonS3Builder::new()
+                .with_endpoint(&server.endpoint)
+                .with_allow_http(true)
+                .with_bucket_name("race")
+                .with_region("us-east-1")
+                .with_access_key_id(s3::ACCESS_KEY)
+                .with_secret_access_key(s3::SECRET_KEY)
+                .build()
+                .unwrap();
+            RemoteStore::with_store(
+                Arc::new(s3),
+                "p".into(),
+                "s3://race/p",
+                dir.path().join(format!("l{i}")),
+            )
+            .unwrap()
+        })
+        .collect();
+    let key = Key([5; 32]);
+    let payloads: Vec<Vec<u8>> = (0..8u8).map(|i| vec![i; 300_000]).collect();
+    let results: Vec<std::io::Result<bool>> = std::thread::scope(|sc| {
+        let hs: Vec<_> = stores
+            .iter()
+            .zip(&payloads)
+            .map(|(s, p)| sc.spawn(move || s.put_if_absent("eigen", &key, &[p])))
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for r in &results {
+        assert!(r.is_ok(), "{r:?}");
+    }
+    assert!(results.iter().any(|r| *r.as_ref().unwrap()));
+    let fresh = &stores[0];
+    let got = fresh.get_origin("eigen", &key).unwrap().unwrap();
+    assert_eq!(got.len(), 300_000);
+    assert!(
+        got.iter().all(|b| *b == got[0]),
+        "one writer's bytes, whole"
+    );
+    // A later put of the key is a no-op success, and leaves the entry as it was.
+    assert!(!stores[3].put_if_absent("eigen", &key, &[b"late"]).unwrap());
+    assert_eq!(
+        fresh.get_origin("eigen", &key).unwrap().unwrap().len(),
+        300_000
+    );
+
+    // Two shard processes whose meshes are copies of one shape race on every key of it.
+    let input = dir.path().join("meshes");
+    std::fs::create_dir_all(&input).unwrap();
+    let m = synth::jitter(&synth::torus(2.0, 0.6, 60, 30), 0.01, 9);
+    let (mut a, mut b) = (None, None);
+    for i in 0.. {
+        let name = format!("copy{i}.off");
+        match wdd::shard::shard_of(&name, 2) {
+            0 if a.is_none() => a = Some(name),
+            1 if b.is_none() => b = Some(name),
+            _ => {}
+        }
+        if a.is_some() && b.is_some() {
+            break;
+        }
+    }
+    for name in [a.unwrap(), b.unwrap()] {
+        write::save(&m, &input.join(name)).unwrap();
+    }
+    let url = "s3://race/run";
+    let kids: Vec<_> = (0..2)
+        .map(|i| {
+            Command::new(env!("CARGO_BIN_EXE_wdd"))
+                .args([
+                    "ingest",
+                    input.to_str().unwrap(),
+                    "--run",
+                    "r",
+                    "--shard",
+                    &format!("{i}/2"),
+                    "--cache",
+                    url,
+                    "--local-cache",
+                    dir.path().join(format!("k{i}")).to_str().unwrap(),
+                ])
+                .envs(server.env())
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for k in kids {
+        let o = k.wait_with_output().unwrap();
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    let out = dir.path().join("both.jsonl");
+    let o = wdd_env(
+        &server,
+        &[
+            "collect",
+            "r",
+            "--cache",
+            url,
+            "--local-cache",
+            dir.path().join("c").to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let rs = records(&out);
+    assert_eq!(rs.len(), 2);
+    assert_eq!(rs[0]["F"], rs[1]["F"]);
+    let v = wdd_env(
+        &server,
+        &[
+            "cache",
+            "verify",
+            "--cache",
+            url,
+            "--local-cache",
+            dir.path().join("v").to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(
+        v.status.success() && text(&v).contains(" 0 corrupt removed"),
+        "{}",
+        text(&v)
+    );
+}
+
+#[test]
+fn bad_cache_urls_and_shards_are_clear_errors() {
+    let server = S3Server::start(&["wdd"]);
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let i = input.to_str().unwrap();
+    for (args, env, says) in [
+        (vec!["--cache", "ftp://x/y"], vec![], "not a cache location"),
+        (vec!["--run", "a/b"], vec![], "not a run name"),
+        (vec!["--shard", "3/3"], vec![], "not a shard"),
+        (
+            vec!["--run", "r"],
+            vec![("JOB_COMPLETION_INDEX", "1")],
+            "--shards N",
+        ),
+        (vec!["--shards", "4"], vec![], "no index"),
+        (
+            vec!["--run", "r", "--cache", "s3://wdd/p"],
+            vec![("AWS_SECRET_ACCESS_KEY", "wrong")],
+            "storing the plan of shard 0/1 of run r",
+        ),
+    ] {
+        let mut a = vec!["ingest", i];
+        a.extend(args.iter().copied());
+        let o = wdd_env(&server, &a, &env);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(text(&o).contains(says), "{args:?}: {}", text(&o));
+    }
+}
