@@ -20,7 +20,10 @@
 //!
 //! Every stage is a pure function of its input and a parameter struct with a `Default` that
 //! matches the SPEC; [`config::Config`] gathers them (`pipeline.toml`), [`pipeline`] runs them in
-//! order, and [`record`] writes the curve files downstream tools read.
+//! order, and [`record`] writes the curve files downstream tools read. Around them, [`cache`]
+//! keeps every artifact under a content key (on disk, or in an object store read through a
+//! local copy), and [`shard`] and [`run`] split a collection over independent processes (a
+//! cluster's array jobs) and merge the records they stored.
 //!
 //! ```no_run
 //! let (mesh, _report) = wdd::mesh::load("cat.off".as_ref())?;

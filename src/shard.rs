@@ -108,10 +108,13 @@ impl Shard {
         a..b.max(a)
     }
 
-    /// The shard the scheduler gave this process, if any: SLURM job arrays
-    /// (`SLURM_ARRAY_TASK_ID` from `SLURM_ARRAY_TASK_MIN` in steps of `SLURM_ARRAY_TASK_STEP`,
-    /// `SLURM_ARRAY_TASK_COUNT` tasks), or a Kubernetes Indexed Job (`JOB_COMPLETION_INDEX`,
-    /// with `count` given since the pod does not see the completion count).
+    /// The shard the scheduler gave this process, if any.
+    ///
+    /// SLURM job arrays: with `count` given (`--shards N`), the shard is
+    /// `SLURM_ARRAY_TASK_ID` itself (so `sbatch --array=5` reruns shard 5 of `N`); without
+    /// it, the task's position in the array (`SLURM_ARRAY_TASK_MIN`, `SLURM_ARRAY_TASK_STEP`)
+    /// of `SLURM_ARRAY_TASK_COUNT`. Kubernetes Indexed Jobs: `JOB_COMPLETION_INDEX`, with
+    /// `count` given (a pod does not see its Job's completion count).
     pub fn from_env(
         env: impl Fn(&str) -> Option<String>,
         count: Option<u32>,
@@ -132,18 +135,30 @@ impl Shard {
             why,
         };
         if let Some(id) = num("SLURM_ARRAY_TASK_ID")? {
-            let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
-            let step = num("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1).max(1);
-            let n = match (num("SLURM_ARRAY_TASK_COUNT")?, count) {
-                (Some(n), _) => n,
-                (None, Some(n)) => u64::from(n),
-                (None, None) => {
+            if let Some(n) = count {
+                if id >= u64::from(n) {
                     return Err(invalid(
                         "SLURM_ARRAY_TASK_ID",
                         id,
-                        "SLURM_ARRAY_TASK_COUNT is not set; give --shards N".into(),
-                    ))
+                        format!(
+                            "not a shard of {n}: submit the array as --array=0-{}",
+                            n - 1
+                        ),
+                    ));
                 }
+                return Ok(Some(Shard {
+                    index: id as u32,
+                    count: n,
+                }));
+            }
+            let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+            let step = num("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1).max(1);
+            let Some(n) = num("SLURM_ARRAY_TASK_COUNT")? else {
+                return Err(invalid(
+                    "SLURM_ARRAY_TASK_ID",
+                    id,
+                    "SLURM_ARRAY_TASK_COUNT is not set; give --shards N".into(),
+                ));
             };
             if id < min || (id - min) % step != 0 || (id - min) / step >= n {
                 return Err(invalid(
@@ -230,6 +245,14 @@ mod tests {
         assert_eq!(s(&plain, None), Ok(Some(Shard { index: 0, count: 3 })));
         assert!(s(&[("SLURM_ARRAY_TASK_ID", "x")], Some(2)).is_err());
         assert!(s(&[("SLURM_ARRAY_TASK_ID", "3")], None).is_err());
+        // A rerun of one task (`sbatch --array=5`) with the run's shard count keeps its shard.
+        let rerun = [
+            ("SLURM_ARRAY_TASK_ID", "5"),
+            ("SLURM_ARRAY_TASK_MIN", "5"),
+            ("SLURM_ARRAY_TASK_COUNT", "1"),
+        ];
+        assert_eq!(s(&rerun, Some(8)), Ok(Some(Shard { index: 5, count: 8 })));
+        assert!(s(&rerun, Some(4)).is_err());
         let off = [
             ("SLURM_ARRAY_TASK_ID", "8"),
             ("SLURM_ARRAY_TASK_COUNT", "3"),

@@ -556,3 +556,148 @@ fn bad_cache_urls_and_shards_are_clear_errors() {
         assert!(text(&o).contains(says), "{args:?}: {}", text(&o));
     }
 }
+
+/// The container arguments and literal environment of a manifest in deploy/k8s (the simple
+/// block-list form those files use), with `$(VAR)` references expanded.
+fn manifest_args(path: &Path) -> (Vec<String>, Option<u32>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut args = Vec::new();
+    let mut env = std::collections::HashMap::new();
+    let mut completions = None;
+    let (mut in_args, mut name) = (false, None::<String>);
+    for line in text.lines() {
+        let t = line.trim();
+        if let Some(n) = t.strip_prefix("completions:") {
+            completions = n.split('#').next().unwrap().trim().parse().ok();
+        }
+        if t == "args:" {
+            in_args = true;
+            continue;
+        }
+        if in_args {
+            match t.strip_prefix("- ") {
+                Some(a) => args.push(a.trim_matches('"').to_string()),
+                None => in_args = false,
+            }
+        }
+        if let Some(n) = t.strip_prefix("- name: ") {
+            name = Some(n.trim().to_string());
+        } else if let (Some(v), Some(n)) = (t.strip_prefix("value: "), name.take()) {
+            env.insert(n, v.split('#').next().unwrap().trim().to_string());
+        }
+    }
+    let args = args
+        .into_iter()
+        .map(
+            |a| match a.strip_prefix("$(").and_then(|r| r.strip_suffix(')')) {
+                Some(var) => env[var].clone(),
+                None => a,
+            },
+        )
+        .collect();
+    (args, completions)
+}
+
+#[test]
+fn the_kubernetes_manifests_run_as_written() {
+    let server = S3Server::start(&["my-bucket"]);
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    // The pod's paths, mapped onto this machine; everything else exactly as in the manifest.
+    let local = |a: String| match a.as_str() {
+        "/data/meshes" => input.display().to_string(),
+        "/scratch/wdd" => dir.path().join("scratch").display().to_string(),
+        "/etc/wdd/pipeline.toml" => repo.join("pipeline.toml").display().to_string(),
+        p if p.starts_with("/results/") => dir.path().join(&p[1..]).display().to_string(),
+        _ => a,
+    };
+    std::fs::create_dir_all(dir.path().join("results")).unwrap();
+    let (job, completions) = manifest_args(&repo.join("deploy/k8s/job.yaml"));
+    let job: Vec<String> = job.into_iter().map(local).collect();
+    let n = completions.expect("completions");
+    let shards_flag = job.iter().position(|a| a == "--shards").unwrap();
+    assert_eq!(
+        job[shards_flag + 1],
+        n.to_string(),
+        "--shards = completions"
+    );
+    for index in 0..n {
+        let refs: Vec<&str> = job.iter().map(|s| s.as_str()).collect();
+        let o = wdd_env(
+            &server,
+            &refs,
+            &[("JOB_COMPLETION_INDEX", &index.to_string())],
+        );
+        assert!(o.status.success(), "pod {index}: {}", text(&o));
+    }
+    let (collect, _) = manifest_args(&repo.join("deploy/k8s/collect.yaml"));
+    let collect: Vec<String> = collect.into_iter().map(local).collect();
+    let refs: Vec<&str> = collect.iter().map(|s| s.as_str()).collect();
+    let o = wdd_env(&server, &refs, &[]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(records(&dir.path().join("results/curves.jsonl")).len(), 6);
+}
+
+#[test]
+fn the_slurm_scripts_run_as_written_and_rerun_one_task() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    std::fs::write(input.join("broken.off"), "OFF\n3 1 0\n0 0 0\n1 0 0\n").unwrap();
+    let broken_shard = wdd::shard::shard_of("broken.off", 3);
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let script = |name: &str, vars: &[(&str, String)]| {
+        Command::new("bash")
+            .arg(repo.join("deploy/slurm").join(name))
+            .env("WDD", env!("CARGO_BIN_EXE_wdd"))
+            .env("WDD_RUN", "nightly")
+            .env("WDD_INPUT", &input)
+            .env("WDD_CACHE", dir.path().join("shared-cache"))
+            .env("WDD_LOCAL_CACHE", dir.path().join("node-local"))
+            .env("WDD_OUT", dir.path().join("out"))
+            .env("SLURM_CPUS_PER_TASK", "1")
+            .env_remove("WDD_SHARDS")
+            .envs(vars.iter().map(|(k, v)| (*k, v.as_str())))
+            .output()
+            .unwrap()
+    };
+    for id in 0..3 {
+        let o = script(
+            "wdd-array.sh",
+            &[
+                ("SLURM_ARRAY_TASK_ID", id.to_string()),
+                ("SLURM_ARRAY_TASK_MIN", "0".into()),
+                ("SLURM_ARRAY_TASK_COUNT", "3".into()),
+            ],
+        );
+        // The task with the broken mesh fails (after the rest of its shard is done).
+        assert_eq!(
+            o.status.success(),
+            id != broken_shard,
+            "task {id}: {}",
+            text(&o)
+        );
+    }
+    // `sbatch --array=1 ... WDD_SHARDS=3`: the rerun is still shard 1 of 3.
+    let o = script(
+        "wdd-array.sh",
+        &[
+            ("SLURM_ARRAY_TASK_ID", "1".into()),
+            ("SLURM_ARRAY_TASK_MIN", "1".into()),
+            ("SLURM_ARRAY_TASK_COUNT", "1".into()),
+            ("WDD_SHARDS", "3".into()),
+        ],
+    );
+    assert_eq!(o.status.success(), broken_shard != 1, "{}", text(&o));
+    assert!(text(&o).contains("shard 1/3"), "{}", text(&o));
+    let o = script("wdd-collect.sh", &[]);
+    assert!(!o.status.success(), "a failed mesh fails the collection");
+    assert!(text(&o).contains("failed: broken.off: "), "{}", text(&o));
+    let merged = records(&dir.path().join("out/curves.jsonl"));
+    assert_eq!(
+        merged.len(),
+        7,
+        "every mesh has its record, the broken one an error"
+    );
+    assert_eq!(merged.iter().filter(|r| r["status"] == "ok").count(), 6);
+}

@@ -301,7 +301,7 @@ impl Cache {
             }
             Err(why) => {
                 tracing::warn!(stage = A::STAGE, key = %key, "unusable cache entry removed ({why}); recomputing");
-                let _ = self.store.remove(A::STAGE, key);
+                let _ = self.store.discard_damaged(A::STAGE, key);
                 None
             }
         }

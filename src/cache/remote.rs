@@ -129,7 +129,7 @@ impl RemoteStore {
             store,
             prefix,
             url: url.trim_end_matches('/').to_string(),
-            local: FileStore::new(local),
+            local: FileStore::copies(local),
             runtime,
             no_conditional_put: AtomicBool::new(false),
         })
@@ -217,17 +217,19 @@ impl RemoteStore {
 
 impl Store for RemoteStore {
     fn get(&self, stage: &str, key: &Key) -> io::Result<Option<Blob>> {
-        if let Some(b) = self.local.get(stage, key)? {
-            return Ok(Some(b));
+        // The local folder is only an accelerator: if it fails, read from the store.
+        match self.local.get(stage, key) {
+            Ok(Some(b)) => return Ok(Some(b)),
+            Ok(None) => {}
+            Err(e) => tracing::debug!(stage, key = %key, "local copy unreadable: {e}"),
         }
         match self.fetch_to_local(stage, key) {
             Ok(false) => return Ok(None),
             Ok(true) => {
-                if let Some(b) = self.local.get(stage, key)? {
+                if let Ok(Some(b)) = self.local.get(stage, key) {
                     return Ok(Some(b));
                 }
             }
-            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
             Err(e) => {
                 tracing::debug!(stage, key = %key, "no local copy ({e}); reading into memory");
             }
@@ -290,7 +292,9 @@ impl Store for RemoteStore {
     }
 
     fn remove(&self, stage: &str, key: &Key) -> io::Result<()> {
-        self.local.remove(stage, key)?;
+        if let Err(e) = self.local.remove(stage, key) {
+            tracing::debug!(stage, key = %key, "local copy not removed: {e}");
+        }
         match self
             .runtime
             .block_on(self.store.delete(&self.entry(stage, key)))
@@ -298,6 +302,29 @@ impl Store for RemoteStore {
             Ok(()) | Err(object_store::Error::NotFound { .. }) => Ok(()),
             Err(e) => Err(to_io(e)),
         }
+    }
+
+    fn discard_damaged(&self, stage: &str, key: &Key) -> io::Result<()> {
+        let had_copy = self.local.contains(stage, key);
+        if let Err(e) = self.local.remove(stage, key) {
+            tracing::debug!(stage, key = %key, "local copy not removed: {e}");
+        }
+        if had_copy {
+            // The copy may have been damaged here (copies are not synced): keep the store's
+            // entry for everyone else if it is whole.
+            let intact = match (self.get_origin(stage, key)?, super::schema_of(stage)) {
+                (Some(blob), Some(schema)) => {
+                    super::entry::verify(&blob, stage, schema, key).is_ok()
+                }
+                (None, _) => return Ok(()),
+                (Some(_), None) => false,
+            };
+            if intact {
+                tracing::debug!(stage, key = %key, "damaged local copy dropped; the stored entry is whole");
+                return Ok(());
+            }
+        }
+        self.remove(stage, key)
     }
 
     fn touch(&self, stage: &str, key: &Key) {
@@ -378,6 +405,70 @@ mod tests {
         s.remove("eigen", &k).unwrap();
         assert!(s.get("eigen", &k).unwrap().is_none());
         assert!(s.list().unwrap().is_empty());
+    }
+
+    #[test]
+    fn a_damaged_local_copy_does_not_cost_the_store_its_entry() {
+        use crate::embed::Embedding;
+        let dir = tempfile::tempdir().unwrap();
+        let store = Arc::new(memory(&dir.path().join("local")));
+        let cache = crate::cache::Cache::new(store.clone());
+        let emb = Embedding {
+            n: 3,
+            dim: 2,
+            data: vec![1.0; 6].into(),
+            weights: vec![1.0, 2.0],
+        };
+        let key = Key([4; 32]);
+        cache.put(&key, &emb).unwrap();
+        let copy = dir
+            .path()
+            .join("local/embedding")
+            .join(&key.hex()[..2])
+            .join(format!("{}.wdd", key.hex()));
+        let mut bytes = std::fs::read(&copy).unwrap();
+        let last = bytes.len() - 1;
+        bytes[last] ^= 1;
+        std::fs::write(&copy, &bytes).unwrap();
+        assert!(
+            cache.get::<Embedding>(&key).is_none(),
+            "the damaged copy is not used"
+        );
+        assert!(
+            store.get_origin("embedding", &key).unwrap().is_some(),
+            "store keeps it"
+        );
+        assert_eq!(cache.get::<Embedding>(&key).unwrap().weights, emb.weights);
+        // Damaged in the store itself: gone from both.
+        let path = store.entry("embedding", &key);
+        store
+            .runtime
+            .block_on(store.store.put(&path, PutPayload::from(bytes.clone())))
+            .unwrap();
+        store.local.remove("embedding", &key).unwrap();
+        assert!(cache.get::<Embedding>(&key).is_none());
+        assert!(store.get_origin("embedding", &key).unwrap().is_none());
+        assert!(!store.local.contains("embedding", &key));
+    }
+
+    #[test]
+    fn large_entries_fetched_from_the_store_are_memory_mapped() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = memory(&dir.path().join("local"));
+        let k = Key([8; 32]);
+        let big = vec![7u8; 1 << 20];
+        s.put_if_absent("eigen", &k, &[&big]).unwrap();
+        s.local.remove("eigen", &k).unwrap();
+        match s.get("eigen", &k).unwrap().unwrap() {
+            Blob::Mapped(m) => assert_eq!(&m[..], &big[..]),
+            Blob::Bytes(_) => panic!("a fetched large entry must be mapped from its local copy"),
+        }
+        // With no usable local folder the entry still reads, from memory.
+        let file = dir.path().join("not-a-folder");
+        std::fs::write(&file, b"x").unwrap();
+        let t = RemoteStore::with_store(s.store.clone(), s.prefix.clone(), "memory:///", &file)
+            .unwrap();
+        assert_eq!(&*t.get("eigen", &k).unwrap().unwrap(), &big[..]);
     }
 
     #[test]

@@ -59,6 +59,11 @@ pub trait Store: Send + Sync {
     fn list(&self) -> io::Result<Vec<Listed>>;
     /// Deletes an entry (absent is fine).
     fn remove(&self, stage: &str, key: &Key) -> io::Result<()>;
+    /// Deletes an entry that [`Store::get`] returned damaged. Stores that returned a local
+    /// copy delete the copy, and their own entry only if it is damaged too.
+    fn discard_damaged(&self, stage: &str, key: &Key) -> io::Result<()> {
+        self.remove(stage, key)
+    }
     /// Records a use, for least-recently-used collection.
     fn touch(&self, stage: &str, key: &Key);
     /// Removes leftovers of interrupted writes older than `age`; returns how many.
@@ -104,6 +109,10 @@ pub fn check_object_name(name: &str) -> io::Result<()> {
 /// Entries as files under a root folder.
 pub struct FileStore {
     root: PathBuf,
+    /// Whether writes are synced to disk before they are linked into place (off only for
+    /// copies of entries held elsewhere: a copy lost or torn by a crash is caught by
+    /// verification and fetched again).
+    durable: bool,
 }
 
 static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
@@ -129,7 +138,18 @@ fn sync_dir(dir: &Path) {
 impl FileStore {
     /// A store rooted at `root` (created on first write).
     pub fn new(root: impl Into<PathBuf>) -> Self {
-        FileStore { root: root.into() }
+        FileStore {
+            root: root.into(),
+            durable: true,
+        }
+    }
+
+    /// A store of copies of entries kept elsewhere: writes are not synced (see `durable`).
+    pub fn copies(root: impl Into<PathBuf>) -> Self {
+        FileStore {
+            root: root.into(),
+            durable: false,
+        }
     }
 
     fn path(&self, stage: &str, key: &Key) -> PathBuf {
@@ -158,7 +178,9 @@ impl FileStore {
         let result = (|| {
             let mut f = File::create(&tmp)?;
             write(&mut f)?;
-            f.sync_all()?;
+            if self.durable {
+                f.sync_all()?;
+            }
             drop(f);
             match fs::hard_link(&tmp, &path) {
                 Ok(()) => Ok(true),
@@ -168,7 +190,7 @@ impl FileStore {
             }
         })();
         let _ = fs::remove_file(&tmp);
-        if result.is_ok() {
+        if result.is_ok() && self.durable {
             sync_dir(dir);
         }
         result

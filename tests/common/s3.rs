@@ -43,6 +43,9 @@ impl S3Server {
                 let Ok((socket, _)) = listener.accept().await else {
                     continue;
                 };
+                // Without it Nagle's algorithm holds a response's body behind its headers
+                // until the client's delayed ACK (~25 ms a GET).
+                let _ = socket.set_nodelay(true);
                 let service = service.clone();
                 tokio::spawn(async move {
                     let conn = hyper_util::server::conn::auto::Builder::new(
