@@ -3,9 +3,10 @@
 //!
 //! The basis `V` (orthonormal, `n x j`) grows a block at a time: the newest block `P` is
 //! applied, `H[:, P] = V^T (Op P)` gives the projected matrix column by column (so
-//! `H = V^T Op V` exactly, in every cycle), and the part of `Op P` outside `span V` (two passes
-//! of classical Gram–Schmidt, then modified Gram–Schmidt inside the block) becomes the next
-//! block. When `V` is full, Rayleigh–Ritz on `H` gives Ritz pairs whose residual norms are
+//! `H = V^T Op V` exactly, in every cycle), and the part of `Op P` outside `span V` (a local
+//! pass against the blocks it couples to, one classical Gram–Schmidt pass over the basis and a
+//! second only where that one cancelled, then modified Gram–Schmidt inside the block) becomes
+//! the next block. When `V` is full, Rayleigh–Ritz on `H` gives Ritz pairs whose residual norms are
 //! `||Z s_last||`, `Z` being that outside part; the best `keep` Ritz vectors and `Z`'s block
 //! start the next cycle. The method is the one of Stathopoulos–Wu / TRLan, in block form.
 
@@ -198,22 +199,47 @@ where
     let mut restarts = 0;
     let mut applications = 0;
     let keep = (nev + (m - nev) / 3).min(m - b).max(nev);
+    // Whether the newest block is the first of a (re)start, so coupled to the whole basis.
+    let mut first_of_cycle = true;
     loop {
         let bw = b.min(j);
         apply(v.as_ref().subcols(j - bw, bw), w.as_mut());
         applications += bw;
-        let reference: Vec<f64> = (0..bw)
-            .map(|c| dot(w.col_as_slice(c), w.col_as_slice(c)).sqrt())
-            .collect();
-        let c = project_out(v.as_ref().subcols(0, j), w.as_mut(), par);
+        let norms = |w: &Mat<f64>| -> Vec<f64> {
+            (0..bw)
+                .map(|c| dot(w.col_as_slice(c), w.col_as_slice(c)).sqrt())
+                .collect()
+        };
+        let reference = norms(&w);
+        // `Op P` has (in exact arithmetic) components only along the previous and newest
+        // blocks, except after a restart, when the kept Ritz vectors couple to the first
+        // block: project those out first (a cheap local pass), then once against the whole
+        // basis (what rounding left, orders of magnitude smaller), and a third time only if
+        // that pass cancelled more than 1/sqrt(2) of a column (Daniel–Gragg–Kaufman–Stewart).
+        // Both passes' coefficients are entries of `H = V^T Op V`.
+        let local = if first_of_cycle { 0 } else { j - 2 * bw };
+        first_of_cycle = false;
+        let c_local = project_out(v.as_ref().subcols(local, j - local), w.as_mut(), par);
+        let before = norms(&w);
+        let c_full = project_out(v.as_ref().subcols(0, j), w.as_mut(), par);
         for r in 0..j {
             for cc in 0..bw {
-                h[(r, j - bw + cc)] = c[(r, cc)];
-                h[(j - bw + cc, r)] = c[(r, cc)];
+                let mut x = c_full[(r, cc)];
+                if r >= local {
+                    x += c_local[(r - local, cc)];
+                }
+                h[(r, j - bw + cc)] = x;
+                h[(j - bw + cc, r)] = x;
             }
         }
-        // Second Gram–Schmidt pass for the residual block itself.
-        project_out(v.as_ref().subcols(0, j), w.as_mut(), par);
+        let after = norms(&w);
+        if after
+            .iter()
+            .zip(&before)
+            .any(|(a, b)| *a < std::f64::consts::FRAC_1_SQRT_2 * b)
+        {
+            project_out(v.as_ref().subcols(0, j), w.as_mut(), par);
+        }
         if j + b <= m {
             let mut z = w.clone();
             orthonormalize(
@@ -339,6 +365,7 @@ where
         v.as_mut().subcols_mut(keep, b).copy_from(&z);
         j = keep + b;
         restarts += 1;
+        first_of_cycle = true;
     }
 }
 
