@@ -74,9 +74,9 @@ fn one(spec: &str, sampled: bool, f32: bool) {
     };
     let tm = &c.timings;
     let gflops = if sampled {
-        f64::NAN
+        "-".to_string()
     } else {
-        pairs * 2.0 * dim / tm.histogram / 1e9
+        format!("{:.1}", pairs * 2.0 * dim / tm.histogram / 1e9)
     };
     let reference = SCIPY
         .iter()
@@ -88,7 +88,7 @@ fn one(spec: &str, sampled: bool, f32: bool) {
         )
     });
     println!(
-        "| {} {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.2e} | {:.1} | {re} | {rt} |",
+        "| {} {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.2e} | {} | {re} | {rt} |",
         spec.split(':').next().unwrap(),
         c.n_vertices,
         match (sampled, f32) {

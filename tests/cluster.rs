@@ -105,14 +105,8 @@ fn a_bucket_cache_serves_a_fresh_machine_and_damaged_objects_are_detected() {
 
     // Another machine (empty local folder): everything comes from the bucket.
     let (warm, s, _) = ingest("warm", &local("local2"), &[]);
-    for stage in [
-        "mesh",
-        "operators",
-        "eigen",
-        "embedding",
-        "histogram",
-        "curve",
-    ] {
+    // Every stage (the source index has no row of its own in the summary).
+    for stage in &wdd::cache::STAGES[1..] {
         assert_eq!(
             computed(&s, stage),
             0,

@@ -47,6 +47,8 @@ pub struct LanczosOutput {
     pub restarts: usize,
     /// Columns to which the operator was applied.
     pub applications: usize,
+    /// Steps that needed a second pass over the whole basis (the DGKS test fired).
+    pub second_passes: usize,
 }
 
 /// Why the iteration failed.
@@ -201,6 +203,7 @@ where
     let keep = (nev + (m - nev) / 3).min(m - b).max(nev);
     // Whether the newest block is the first of a (re)start, so coupled to the whole basis.
     let mut first_of_cycle = true;
+    let mut second_passes = 0;
     loop {
         let bw = b.min(j);
         apply(v.as_ref().subcols(j - bw, bw), w.as_mut());
@@ -239,6 +242,7 @@ where
             .any(|(a, b)| *a < std::f64::consts::FRAC_1_SQRT_2 * b)
         {
             project_out(v.as_ref().subcols(0, j), w.as_mut(), par);
+            second_passes += 1;
         }
         if j + b <= m {
             let mut z = w.clone();
@@ -327,6 +331,7 @@ where
                 residuals: res,
                 restarts,
                 applications,
+                second_passes,
             });
         }
         // Thick restart: keep the best `keep` Ritz vectors, continue from the residual block.

@@ -274,6 +274,7 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
         tracing::debug!(
             seconds = clock.elapsed().as_secs_f64(),
             applications = out.applications,
+            second_passes = out.second_passes,
             "eigen: Lanczos"
         );
         let clock = std::time::Instant::now();
