@@ -187,7 +187,8 @@ fn a_bucket_cache_serves_a_fresh_machine_and_damaged_objects_are_detected() {
     assert!(v.status.success(), "removed, so clean now: {}", text(&v));
 }
 
-/// Twelve meshes, four per shard of three (chosen by the assignment itself).
+/// Twelve meshes of 4.6k vertices, four per shard of three (chosen by the assignment
+/// itself): large enough that a shard killed after its first mesh has work left.
 fn sharded_collection(dir: &Path) -> std::path::PathBuf {
     let root = dir.join("meshes");
     std::fs::create_dir_all(&root).unwrap();
@@ -200,7 +201,7 @@ fn sharded_collection(dir: &Path) -> std::path::PathBuf {
             continue;
         }
         per[s] += 1;
-        let m = synth::jitter(&synth::torus(2.0, 0.5 + 0.02 * i as f64, 80, 40), 0.01, i);
+        let m = synth::jitter(&synth::torus(2.0, 0.5 + 0.02 * i as f64, 96, 48), 0.01, i);
         write::save(&m, &root.join(&name)).unwrap();
         made += 1;
         if made == 12 {
