@@ -8,7 +8,7 @@ mod common;
 #[path = "common/s3.rs"]
 mod s3;
 
-use common::runs::collection;
+use common::runs::{collection, curves_of as curves};
 use s3::S3Server;
 use serde_json::Value;
 use std::io::BufRead;
@@ -38,19 +38,6 @@ fn records(path: &Path) -> Vec<Value> {
         .unwrap()
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
-
-/// (path, x, F) of every record, in order.
-fn curves(rs: &[Value]) -> Vec<(String, Value, Value)> {
-    rs.iter()
-        .map(|v| {
-            (
-                v["path"].as_str().unwrap().to_string(),
-                v["x"].clone(),
-                v["F"].clone(),
-            )
-        })
         .collect()
 }
 

@@ -102,7 +102,12 @@ pub fn count(s: &Value, stage: &str, what: &str) -> u64 {
 }
 
 pub fn curves(r: &Run) -> Vec<(String, Value, Value)> {
-    r.records
+    curves_of(&r.records)
+}
+
+/// (path, x, F) of every record, in order.
+pub fn curves_of(records: &[Value]) -> Vec<(String, Value, Value)> {
+    records
         .iter()
         .map(|v| {
             (
