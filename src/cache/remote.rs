@@ -234,9 +234,7 @@ impl Store for RemoteStore {
                 tracing::debug!(stage, key = %key, "no local copy ({e}); reading into memory");
             }
         }
-        Ok(self
-            .fetch(&self.entry(stage, key))?
-            .map(|v| Blob::Bytes(Arc::new(v))))
+        self.get_origin(stage, key)
     }
 
     fn get_origin(&self, stage: &str, key: &Key) -> io::Result<Option<Blob>> {
