@@ -517,6 +517,11 @@ fn bad_cache_urls_and_shards_are_clear_errors() {
     let i = input.to_str().unwrap();
     for (args, env, says) in [
         (vec!["--cache", "ftp://x/y"], vec![], "not a cache location"),
+        (
+            vec!["--cache", "s3://wdd/p"],
+            vec![("AWS_ENDPOINT", "http://127.0.0.1:9")],
+            "cannot use the cache s3://wdd/p: ",
+        ),
         (vec!["--run", "a/b"], vec![], "not a run name"),
         (vec!["--shard", "3/3"], vec![], "not a shard"),
         (
@@ -528,7 +533,7 @@ fn bad_cache_urls_and_shards_are_clear_errors() {
         (
             vec!["--run", "r", "--cache", "s3://wdd/p"],
             vec![("AWS_SECRET_ACCESS_KEY", "wrong")],
-            "storing the plan of shard 0/1 of run r",
+            "SignatureDoesNotMatch",
         ),
     ] {
         let mut a = vec!["ingest", i];
@@ -682,4 +687,50 @@ fn the_slurm_scripts_run_as_written_and_rerun_one_task() {
         "every mesh has its record, the broken one an error"
     );
     assert_eq!(merged.iter().filter(|r| r["status"] == "ok").count(), 6);
+}
+
+#[test]
+fn a_store_that_goes_away_mid_run_costs_caching_not_the_run() {
+    let server = S3Server::start(&["wdd"]);
+    let env = server.env();
+    let dir = tempfile::tempdir().unwrap();
+    let input = sharded_collection(dir.path());
+    let out = dir.path().join("out.jsonl");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_wdd"))
+        .args([
+            "ingest",
+            input.to_str().unwrap(),
+            "--cache",
+            "s3://wdd/gone",
+        ])
+        .args(["--local-cache", dir.path().join("l").to_str().unwrap()])
+        .args(["--out", out.to_str().unwrap()])
+        .envs(env)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
+    let mut log: Vec<String> = lines
+        .by_ref()
+        .map_while(Result::ok)
+        .take_while(|l| !l.starts_with("[1/"))
+        .collect();
+    drop(server); // the store stops answering
+    log.extend(lines.map_while(Result::ok));
+    let status = child.wait().unwrap();
+    let log = log.join("\n");
+    assert!(status.success(), "{log}");
+    assert!(log.contains("object store unavailable"), "{log}");
+    assert!(log.contains("cache writes failed"), "{log}");
+    // The curves are those of a run on a local cache.
+    let local = dir.path().join("local.jsonl");
+    let o = Command::new(env!("CARGO_BIN_EXE_wdd"))
+        .args(["ingest", input.to_str().unwrap(), "--cache"])
+        .arg(dir.path().join("plain"))
+        .args(["--out", local.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert_eq!(curves(&records(&out)), curves(&records(&local)));
 }

@@ -243,7 +243,7 @@ impl Cache {
 
     /// The cache at `location`: a folder, `file:///folder`, or an object-store URL
     /// (`s3://`, `gs://`, `az://`, `abfs://`, `memory://`) whose fetched entries are kept in
-    /// the folder `local` (see [`remote`]).
+    /// the folder `local` (see [`remote`]); an object store must answer one listing request.
     pub fn at(location: &str, local: &str) -> Result<Self, OpenError> {
         Ok(Self::new(open_store(location, local)?))
     }
@@ -344,7 +344,11 @@ pub fn open_store(location: &str, local: &str) -> Result<Arc<dyn Store>, OpenErr
         return Ok(Arc::new(FileStore::new(dir)));
     }
     if is_url(location) {
-        return Ok(Arc::new(RemoteStore::open(location, local)?));
+        let store = RemoteStore::open(location, local)?;
+        // A store that does not answer now is misconfigured far more often than it is out:
+        // say so at once rather than run the whole collection uncached.
+        store.check()?;
+        return Ok(Arc::new(store));
     }
     Ok(Arc::new(FileStore::new(location)))
 }

@@ -19,9 +19,11 @@ use super::store::{check_object_name, Blob, FileStore, Listed, Store};
 use futures::{StreamExt, TryStreamExt};
 use object_store::path::Path as ObjectPath;
 use object_store::{ObjectStore, ObjectStoreExt, PutMode, PutOptions, PutPayload};
+use std::future::Future;
 use std::io::{self, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 /// Why an object-store cache could not be opened.
 #[derive(Debug, thiserror::Error)]
@@ -42,6 +44,14 @@ pub enum OpenError {
         /// The client's error.
         source: object_store::Error,
     },
+    /// The store does not answer (endpoint, bucket, credentials), after the client's retries.
+    #[error("cannot use the cache {url}: {reason}")]
+    Unreachable {
+        /// The location given.
+        url: String,
+        /// The client's error and its root cause.
+        reason: String,
+    },
     /// The runtime behind the client could not start.
     #[error("starting the object-store client: {0}")]
     Runtime(#[from] io::Error),
@@ -56,6 +66,23 @@ pub struct RemoteStore {
     runtime: tokio::runtime::Runtime,
     /// Set once the store has refused a conditional put (then: check, then overwrite).
     no_conditional_put: AtomicBool,
+    /// After a request failed for want of the store (network, server, credentials, after the
+    /// client's own retries): until when further requests fail at once, and why.
+    outage: Mutex<Option<(Instant, String)>>,
+}
+
+/// How long requests fail fast after the store stopped answering (then one is tried again).
+const OUTAGE: Duration = Duration::from_secs(60);
+
+/// Whether an error means the store is not there for us (as opposed to an answer about a key).
+fn is_outage(e: &object_store::Error) -> bool {
+    matches!(
+        e,
+        object_store::Error::Generic { .. }
+            | object_store::Error::PermissionDenied { .. }
+            | object_store::Error::Unauthenticated { .. }
+            | object_store::Error::JoinError { .. }
+    )
 }
 
 fn to_io(e: object_store::Error) -> io::Error {
@@ -132,6 +159,62 @@ impl RemoteStore {
             local: FileStore::copies(local),
             runtime,
             no_conditional_put: AtomicBool::new(false),
+            outage: Mutex::new(None),
+        })
+    }
+
+    /// Runs one request. While the store is out (a request failed for want of it within the
+    /// last [`OUTAGE`]), fails at once instead, so that a run against an unreachable store goes
+    /// on uncached at full speed rather than waiting out the client's retries request after
+    /// request.
+    fn request<T>(
+        &self,
+        fut: impl Future<Output = object_store::Result<T>>,
+    ) -> object_store::Result<T> {
+        if let Some((until, why)) = &*self.outage.lock().unwrap() {
+            if Instant::now() < *until {
+                return Err(object_store::Error::Generic {
+                    store: "wdd",
+                    source: format!("{} is unavailable ({why})", self.url).into(),
+                });
+            }
+        }
+        let result = self.runtime.block_on(fut);
+        let mut outage = self.outage.lock().unwrap();
+        match &result {
+            Err(e) if is_outage(e) => {
+                if outage.is_none() {
+                    tracing::warn!(store = %self.url, "object store unavailable: {e}; requests fail at once for {} s", OUTAGE.as_secs());
+                }
+                *outage = Some((Instant::now() + OUTAGE, e.to_string()));
+            }
+            _ => *outage = None,
+        }
+        result
+    }
+
+    /// One listing request: whether the store answers (with these credentials) at all.
+    pub fn check(&self) -> Result<(), OpenError> {
+        let listed = self
+            .runtime
+            .block_on(self.store.list_with_delimiter(Some(&self.prefix)));
+        listed.map(|_| ()).map_err(|e| {
+            // The client nests each layer's message in the next one; its first and its root
+            // cause say it all.
+            let mut root: &dyn std::error::Error = &e;
+            while let Some(s) = root.source() {
+                root = s;
+            }
+            let (top, root) = (e.to_string(), root.to_string());
+            let top = top.lines().next().unwrap_or_default().to_string();
+            OpenError::Unreachable {
+                url: self.url.clone(),
+                reason: if top.contains(&root) {
+                    top
+                } else {
+                    format!("{top}: {root}")
+                },
+            }
         })
     }
 
@@ -153,19 +236,17 @@ impl RemoteStore {
 
     /// Fetches an object whole into memory; `None` if absent.
     fn fetch(&self, path: &ObjectPath) -> io::Result<Option<Vec<u8>>> {
-        self.runtime.block_on(async {
-            match self.store.get(path).await {
-                Ok(r) => Ok(Some(r.bytes().await.map_err(to_io)?.to_vec())),
-                Err(object_store::Error::NotFound { .. }) => Ok(None),
-                Err(e) => Err(to_io(e)),
-            }
-        })
+        match self.request(async { self.store.get(path).await?.bytes().await }) {
+            Ok(b) => Ok(Some(b.to_vec())),
+            Err(object_store::Error::NotFound { .. }) => Ok(None),
+            Err(e) => Err(to_io(e)),
+        }
     }
 
     /// Streams an entry into the local copy; `Ok(false)` if the store does not have it.
     fn fetch_to_local(&self, stage: &str, key: &Key) -> io::Result<bool> {
         let path = self.entry(stage, key);
-        let got = self.runtime.block_on(self.store.get(&path));
+        let got = self.request(self.store.get(&path));
         let result = match got {
             Ok(r) => r,
             Err(object_store::Error::NotFound { .. }) => return Ok(false),
@@ -187,10 +268,7 @@ impl RemoteStore {
     fn put_remote(&self, path: &ObjectPath, payload: PutPayload) -> io::Result<bool> {
         if !self.no_conditional_put.load(Ordering::Relaxed) {
             let opts = PutOptions::from(PutMode::Create);
-            match self
-                .runtime
-                .block_on(self.store.put_opts(path, payload.clone(), opts))
-            {
+            match self.request(self.store.put_opts(path, payload.clone(), opts)) {
                 Ok(_) => return Ok(true),
                 Err(object_store::Error::AlreadyExists { .. }) => return Ok(false),
                 Err(object_store::Error::NotImplemented { .. }) => {
@@ -205,11 +283,10 @@ impl RemoteStore {
         }
         // Without conditional puts two writers of one key can both upload; the entries are
         // equal in meaning and each upload is atomic, so the survivor is a whole entry.
-        if self.runtime.block_on(self.store.head(path)).is_ok() {
+        if self.request(self.store.head(path)).is_ok() {
             return Ok(false);
         }
-        self.runtime
-            .block_on(self.store.put(path, payload))
+        self.request(self.store.put(path, payload))
             .map(|_| true)
             .map_err(to_io)
     }
@@ -246,8 +323,7 @@ impl Store for RemoteStore {
     fn contains(&self, stage: &str, key: &Key) -> bool {
         self.local.contains(stage, key)
             || self
-                .runtime
-                .block_on(self.store.head(&self.entry(stage, key)))
+                .request(self.store.head(&self.entry(stage, key)))
                 .is_ok()
     }
 
@@ -266,8 +342,7 @@ impl Store for RemoteStore {
 
     fn list(&self) -> io::Result<Vec<Listed>> {
         let metas: Vec<object_store::ObjectMeta> = self
-            .runtime
-            .block_on(self.store.list(Some(&self.prefix)).try_collect())
+            .request(self.store.list(Some(&self.prefix)).try_collect())
             .map_err(to_io)?;
         let mut out: Vec<Listed> = metas
             .into_iter()
@@ -293,10 +368,7 @@ impl Store for RemoteStore {
         if let Err(e) = self.local.remove(stage, key) {
             tracing::debug!(stage, key = %key, "local copy not removed: {e}");
         }
-        match self
-            .runtime
-            .block_on(self.store.delete(&self.entry(stage, key)))
-        {
+        match self.request(self.store.delete(&self.entry(stage, key))) {
             Ok(()) | Err(object_store::Error::NotFound { .. }) => Ok(()),
             Err(e) => Err(to_io(e)),
         }
@@ -343,8 +415,7 @@ impl Store for RemoteStore {
     fn put_object(&self, name: &str, bytes: &[u8]) -> io::Result<()> {
         check_object_name(name)?;
         let payload = PutPayload::from(bytes::Bytes::copy_from_slice(bytes));
-        self.runtime
-            .block_on(self.store.put(&self.object(name), payload))
+        self.request(self.store.put(&self.object(name), payload))
             .map(|_| ())
             .map_err(to_io)
     }
@@ -357,8 +428,7 @@ impl Store for RemoteStore {
     fn list_objects(&self, prefix: &str) -> io::Result<Vec<String>> {
         check_object_name(prefix)?;
         let metas: Vec<object_store::ObjectMeta> = self
-            .runtime
-            .block_on(self.store.list(Some(&self.object(prefix))).try_collect())
+            .request(self.store.list(Some(&self.object(prefix))).try_collect())
             .map_err(to_io)?;
         let mut out: Vec<String> = metas
             .iter()
