@@ -67,8 +67,16 @@ pub struct RemoteStore {
     /// Set once the store has refused a conditional put (then: check, then overwrite).
     no_conditional_put: AtomicBool,
     /// After a request failed for want of the store (network, server, credentials, after the
-    /// client's own retries): until when further requests fail at once, and why.
-    outage: Mutex<Option<(Instant, String)>>,
+    /// client's own retries): until when further reads, and writes, fail at once, and why.
+    /// A failed read closes both; a failed write only writes (read-only credentials still read).
+    outage: [Mutex<Option<(Instant, String)>>; 2],
+}
+
+/// What a request does, for [`RemoteStore::request`]'s outages.
+#[derive(Clone, Copy, PartialEq)]
+enum Access {
+    Read = 0,
+    Write = 1,
 }
 
 /// How long requests fail fast after the store stopped answering (then one is tried again).
@@ -159,19 +167,20 @@ impl RemoteStore {
             local: FileStore::copies(local),
             runtime,
             no_conditional_put: AtomicBool::new(false),
-            outage: Mutex::new(None),
+            outage: [Mutex::new(None), Mutex::new(None)],
         })
     }
 
-    /// Runs one request. While the store is out (a request failed for want of it within the
-    /// last [`OUTAGE`]), fails at once instead, so that a run against an unreachable store goes
-    /// on uncached at full speed rather than waiting out the client's retries request after
-    /// request.
+    /// Runs one request. While the store is out for this kind of access (a request of it
+    /// failed for want of the store within the last [`OUTAGE`]), fails at once instead, so
+    /// that a run against an unreachable store goes on uncached at full speed rather than
+    /// waiting out the client's retries request after request.
     fn request<T>(
         &self,
+        access: Access,
         fut: impl Future<Output = object_store::Result<T>>,
     ) -> object_store::Result<T> {
-        if let Some((until, why)) = &*self.outage.lock().unwrap() {
+        if let Some((until, why)) = &*self.outage[access as usize].lock().unwrap() {
             if Instant::now() < *until {
                 return Err(object_store::Error::Generic {
                     store: "wdd",
@@ -180,15 +189,30 @@ impl RemoteStore {
             }
         }
         let result = self.runtime.block_on(fut);
-        let mut outage = self.outage.lock().unwrap();
+        let closes: &[Access] = match access {
+            Access::Read => &[Access::Read, Access::Write],
+            Access::Write => &[Access::Write],
+        };
         match &result {
             Err(e) if is_outage(e) => {
-                if outage.is_none() {
-                    tracing::warn!(store = %self.url, "object store unavailable: {e}; requests fail at once for {} s", OUTAGE.as_secs());
+                for &a in closes {
+                    let mut outage = self.outage[a as usize].lock().unwrap();
+                    if outage.is_none() && a == access {
+                        tracing::warn!(
+                            store = %self.url,
+                            "object store unavailable for {}: {e}; they fail at once for {} s",
+                            if a == Access::Read { "reads" } else { "writes" },
+                            OUTAGE.as_secs()
+                        );
+                    }
+                    *outage = Some((Instant::now() + OUTAGE, e.to_string()));
                 }
-                *outage = Some((Instant::now() + OUTAGE, e.to_string()));
             }
-            _ => *outage = None,
+            _ => {
+                for &a in closes {
+                    *self.outage[a as usize].lock().unwrap() = None;
+                }
+            }
         }
         result
     }
@@ -236,7 +260,9 @@ impl RemoteStore {
 
     /// Fetches an object whole into memory; `None` if absent.
     fn fetch(&self, path: &ObjectPath) -> io::Result<Option<Vec<u8>>> {
-        match self.request(async { self.store.get(path).await?.bytes().await }) {
+        match self.request(Access::Read, async {
+            self.store.get(path).await?.bytes().await
+        }) {
             Ok(b) => Ok(Some(b.to_vec())),
             Err(object_store::Error::NotFound { .. }) => Ok(None),
             Err(e) => Err(to_io(e)),
@@ -246,7 +272,7 @@ impl RemoteStore {
     /// Streams an entry into the local copy; `Ok(false)` if the store does not have it.
     fn fetch_to_local(&self, stage: &str, key: &Key) -> io::Result<bool> {
         let path = self.entry(stage, key);
-        let got = self.request(self.store.get(&path));
+        let got = self.request(Access::Read, self.store.get(&path));
         let result = match got {
             Ok(r) => r,
             Err(object_store::Error::NotFound { .. }) => return Ok(false),
@@ -268,7 +294,10 @@ impl RemoteStore {
     fn put_remote(&self, path: &ObjectPath, payload: PutPayload) -> io::Result<bool> {
         if !self.no_conditional_put.load(Ordering::Relaxed) {
             let opts = PutOptions::from(PutMode::Create);
-            match self.request(self.store.put_opts(path, payload.clone(), opts)) {
+            match self.request(
+                Access::Write,
+                self.store.put_opts(path, payload.clone(), opts),
+            ) {
                 Ok(_) => return Ok(true),
                 Err(object_store::Error::AlreadyExists { .. }) => return Ok(false),
                 Err(object_store::Error::NotImplemented { .. }) => {
@@ -283,10 +312,10 @@ impl RemoteStore {
         }
         // Without conditional puts two writers of one key can both upload; the entries are
         // equal in meaning and each upload is atomic, so the survivor is a whole entry.
-        if self.request(self.store.head(path)).is_ok() {
+        if self.request(Access::Read, self.store.head(path)).is_ok() {
             return Ok(false);
         }
-        self.request(self.store.put(path, payload))
+        self.request(Access::Write, self.store.put(path, payload))
             .map(|_| true)
             .map_err(to_io)
     }
@@ -323,7 +352,7 @@ impl Store for RemoteStore {
     fn contains(&self, stage: &str, key: &Key) -> bool {
         self.local.contains(stage, key)
             || self
-                .request(self.store.head(&self.entry(stage, key)))
+                .request(Access::Read, self.store.head(&self.entry(stage, key)))
                 .is_ok()
     }
 
@@ -342,7 +371,10 @@ impl Store for RemoteStore {
 
     fn list(&self) -> io::Result<Vec<Listed>> {
         let metas: Vec<object_store::ObjectMeta> = self
-            .request(self.store.list(Some(&self.prefix)).try_collect())
+            .request(
+                Access::Read,
+                self.store.list(Some(&self.prefix)).try_collect(),
+            )
             .map_err(to_io)?;
         let mut out: Vec<Listed> = metas
             .into_iter()
@@ -368,7 +400,7 @@ impl Store for RemoteStore {
         if let Err(e) = self.local.remove(stage, key) {
             tracing::debug!(stage, key = %key, "local copy not removed: {e}");
         }
-        match self.request(self.store.delete(&self.entry(stage, key))) {
+        match self.request(Access::Write, self.store.delete(&self.entry(stage, key))) {
             Ok(()) | Err(object_store::Error::NotFound { .. }) => Ok(()),
             Err(e) => Err(to_io(e)),
         }
@@ -415,7 +447,7 @@ impl Store for RemoteStore {
     fn put_object(&self, name: &str, bytes: &[u8]) -> io::Result<()> {
         check_object_name(name)?;
         let payload = PutPayload::from(bytes::Bytes::copy_from_slice(bytes));
-        self.request(self.store.put(&self.object(name), payload))
+        self.request(Access::Write, self.store.put(&self.object(name), payload))
             .map(|_| ())
             .map_err(to_io)
     }
@@ -428,7 +460,10 @@ impl Store for RemoteStore {
     fn list_objects(&self, prefix: &str) -> io::Result<Vec<String>> {
         check_object_name(prefix)?;
         let metas: Vec<object_store::ObjectMeta> = self
-            .request(self.store.list(Some(&self.object(prefix))).try_collect())
+            .request(
+                Access::Read,
+                self.store.list(Some(&self.object(prefix))).try_collect(),
+            )
             .map_err(to_io)?;
         let mut out: Vec<String> = metas
             .iter()
@@ -517,6 +552,99 @@ mod tests {
         assert!(cache.get::<Embedding>(&key).is_none());
         assert!(store.get_origin("embedding", &key).unwrap().is_none());
         assert!(!store.local.contains("embedding", &key));
+    }
+
+    /// A store with read-only credentials: every write is refused.
+    #[derive(Debug)]
+    struct ReadOnly(Arc<object_store::memory::InMemory>);
+
+    impl std::fmt::Display for ReadOnly {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            write!(f, "read-only")
+        }
+    }
+
+    fn denied() -> object_store::Error {
+        object_store::Error::Generic {
+            store: "S3",
+            source: "403 Forbidden: AccessDenied".into(),
+        }
+    }
+
+    #[async_trait::async_trait]
+    impl ObjectStore for ReadOnly {
+        async fn put_opts(
+            &self,
+            _: &ObjectPath,
+            _: PutPayload,
+            _: PutOptions,
+        ) -> object_store::Result<object_store::PutResult> {
+            Err(denied())
+        }
+        async fn put_multipart_opts(
+            &self,
+            _: &ObjectPath,
+            _: object_store::PutMultipartOptions,
+        ) -> object_store::Result<Box<dyn object_store::MultipartUpload>> {
+            Err(denied())
+        }
+        async fn get_opts(
+            &self,
+            l: &ObjectPath,
+            o: object_store::GetOptions,
+        ) -> object_store::Result<object_store::GetResult> {
+            self.0.get_opts(l, o).await
+        }
+        fn delete_stream(
+            &self,
+            locations: futures::stream::BoxStream<'static, object_store::Result<ObjectPath>>,
+        ) -> futures::stream::BoxStream<'static, object_store::Result<ObjectPath>> {
+            Box::pin(locations.map(|_| Err(denied())))
+        }
+        fn list(
+            &self,
+            p: Option<&ObjectPath>,
+        ) -> futures::stream::BoxStream<'static, object_store::Result<object_store::ObjectMeta>>
+        {
+            self.0.list(p)
+        }
+        async fn list_with_delimiter(
+            &self,
+            p: Option<&ObjectPath>,
+        ) -> object_store::Result<object_store::ListResult> {
+            self.0.list_with_delimiter(p).await
+        }
+        async fn copy_opts(
+            &self,
+            _: &ObjectPath,
+            _: &ObjectPath,
+            _: object_store::CopyOptions,
+        ) -> object_store::Result<()> {
+            Err(denied())
+        }
+    }
+
+    #[test]
+    fn refused_writes_do_not_stop_reads() {
+        let dir = tempfile::tempdir().unwrap();
+        let mem = Arc::new(object_store::memory::InMemory::new());
+        let rw =
+            RemoteStore::with_store(mem.clone(), "p".into(), "mem", dir.path().join("a")).unwrap();
+        let (have, new) = (Key([1; 32]), Key([2; 32]));
+        rw.put_if_absent("curve", &have, &[b"entry"]).unwrap();
+        let ro = RemoteStore::with_store(
+            Arc::new(ReadOnly(mem)),
+            "p".into(),
+            "ro",
+            dir.path().join("b"),
+        )
+        .unwrap();
+        assert!(ro.put_if_absent("curve", &new, &[b"x"]).is_err());
+        // Writes now fail at once; reads still go to the store.
+        assert!(ro.put_object("runs/r/x", b"1").is_err());
+        assert_eq!(&*ro.get("curve", &have).unwrap().unwrap(), b"entry");
+        assert!(ro.contains("curve", &have));
+        assert!(ro.get("curve", &new).unwrap().is_none());
     }
 
     #[test]
