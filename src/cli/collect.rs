@@ -7,7 +7,6 @@ use clap::Args;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use wdd::config::PipelineParams;
 
 #[derive(Args, Debug)]
 pub struct CollectArgs {
@@ -42,9 +41,7 @@ fn some(names: &[String], n: usize) -> String {
 }
 
 pub fn run(a: CollectArgs) -> Result<ExitCode> {
-    let mut p = PipelineParams::default();
-    a.store.apply(&mut p);
-    let cache = super::open_cache(&p)?;
+    let cache = a.store.open()?;
     let store = cache.store();
     let c = wdd::run::collect(store, &a.run, a.shards)?;
     {

@@ -40,14 +40,18 @@ pub fn save(d: &DistanceMatrix, path: &Path) -> Result<()> {
 }
 
 /// The labelled curves: from the file, or from the run's merged records.
-fn curves(a: &MatrixArgs) -> Result<(Vec<wdd::record::LabelledCurve>, String)> {
+fn curves(
+    a: &MatrixArgs,
+    cache: Option<&wdd::cache::Cache>,
+) -> Result<(Vec<wdd::record::LabelledCurve>, String)> {
     let (curves, errors, name) = match (&a.curves, &a.shard.run) {
         (Some(path), _) => {
             let (c, e) = wdd::record::read_jsonl(path)?;
             (c, e, path.display().to_string())
         }
         (None, Some(run)) => {
-            let c = wdd::run::collect(open_store(a)?.store(), run, None)?;
+            let store = cache.expect("a run has its cache open").store();
+            let c = wdd::run::collect(store, run, None)?;
             if !c.complete() {
                 bail!(
                     "run {run} is not complete ({} failed, {} shards unfinished, {} not started): \
@@ -74,18 +78,14 @@ fn curves(a: &MatrixArgs) -> Result<(Vec<wdd::record::LabelledCurve>, String)> {
     Ok((curves, name))
 }
 
-fn open_store(a: &MatrixArgs) -> Result<wdd::cache::Cache> {
-    let mut p = wdd::config::PipelineParams::default();
-    a.store.apply(&mut p);
-    super::open_cache(&p)
-}
-
 pub fn run(a: MatrixArgs) -> Result<ExitCode> {
     let shard = a.shard.resolve()?;
     if shard.count > 1 && a.shard.run.is_none() {
         bail!("--shard needs --run NAME: the rows are stored for `wdd collect NAME --matrix`");
     }
-    let (curves, _) = curves(&a)?;
+    // With a run, the cache is opened once: for its records and for the rows.
+    let cache = a.shard.run.as_ref().map(|_| a.store.open()).transpose()?;
+    let (curves, _) = curves(&a, cache.as_ref())?;
     let kinds: Vec<DistanceKind> = if a.distance == "all" {
         DistanceKind::ALL.to_vec()
     } else {
@@ -98,8 +98,7 @@ pub fn run(a: MatrixArgs) -> Result<ExitCode> {
     };
     let labels: Vec<String> = curves.iter().map(|c| c.path.clone()).collect();
     let cs: Vec<_> = curves.into_iter().map(|c| c.curve).collect();
-    if let Some(run) = &a.shard.run {
-        let cache = open_store(&a)?;
+    if let (Some(run), Some(cache)) = (&a.shard.run, &cache) {
         let rows = shard.rows(cs.len());
         let hash = wdd::run::inputs_hash(&labels, &cs);
         for kind in &kinds {

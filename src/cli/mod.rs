@@ -87,6 +87,16 @@ impl StoreArgs {
     }
 }
 
+impl StoreArgs {
+    /// Opens the cache these flags name (the defaults otherwise), for commands without stage
+    /// parameters.
+    pub fn open(&self) -> Result<wdd::cache::Cache> {
+        let mut p = wdd::config::PipelineParams::default();
+        self.apply(&mut p);
+        open_cache(&p)
+    }
+}
+
 /// Opens the cache the parameters name.
 pub fn open_cache(p: &wdd::config::PipelineParams) -> Result<wdd::cache::Cache> {
     wdd::cache::Cache::at(&p.cache, &p.local_cache).context("opening the cache")
