@@ -13,6 +13,10 @@
 //! bracket. Moments are accumulated in fixed point, so nothing depends on the order in which
 //! threads finish.
 //!
+//! The pass has three builds with the same counts: portable Rust, AVX2 (faer's product, then
+//! the tile binned column by column), and on AVX-512 processors a fused kernel
+//! (`src/histogram/avx512.rs`) that bins each register block of the product before it leaves the registers.
+//!
 //! Sampled mode draws `ceil(ln(2/alpha) / (2 eps^2))` pairs uniformly with replacement; by the
 //! Dvoretzky–Kiefer–Wolfowitz–Massart inequality the empirical CDF of their distances is then
 //! within `eps` of the exact one everywhere, with probability `1 - alpha`.
@@ -24,6 +28,20 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+#[cfg(target_arch = "x86_64")]
+use avx512::Scratch;
+/// Buffers of the fused pass (none off x86-64).
+#[cfg(not(target_arch = "x86_64"))]
+struct Scratch<T>(std::marker::PhantomData<T>);
+#[cfg(not(target_arch = "x86_64"))]
+impl<T> Default for Scratch<T> {
+    fn default() -> Self {
+        Scratch(std::marker::PhantomData)
+    }
+}
 
 /// Exact (all pairs) or sampled pairs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -293,7 +311,7 @@ pub fn histogram(
         ));
     }
     match &params.pairs {
-        PairMode::Exact => exact(emb, params, true).map(|(h, _)| h),
+        PairMode::Exact => exact(emb, params, true, Kernel::best()).map(|(h, _)| h),
         PairMode::Sampled { eps, alpha, seed } => {
             if !(*eps > 0.0 && *eps < 1.0 && *alpha > 0.0 && *alpha < 1.0) {
                 return Err(HistogramError::BadParameter(format!(
@@ -305,17 +323,61 @@ pub fn histogram(
     }
 }
 
+/// Which build of the binning code a pass runs (all give the same counts and extremes).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Kernel {
+    /// Plain Rust, pair by pair or in chunks the compiler may vectorise.
+    Portable,
+    /// AVX2 and FMA, column by column.
+    Avx2,
+    /// AVX-512, a tile per call (the guess phase runs the AVX2 build).
+    Avx512,
+}
+
+impl Kernel {
+    /// The fastest build this processor runs.
+    fn best() -> Kernel {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if avx512::available() {
+                return Kernel::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                return Kernel::Avx2;
+            }
+        }
+        Kernel::Portable
+    }
+
+    /// Every build this processor runs.
+    #[cfg(test)]
+    fn all() -> Vec<Kernel> {
+        let best = Kernel::best();
+        [Kernel::Portable, Kernel::Avx2, Kernel::Avx512]
+            .into_iter()
+            .filter(|k| match best {
+                Kernel::Avx512 => true,
+                Kernel::Avx2 => *k != Kernel::Avx512,
+                Kernel::Portable => *k == Kernel::Portable,
+            })
+            .collect()
+    }
+}
+
 /// The exact histogram, and whether one pass sufficed (`one_pass = false` forces two).
 fn exact(
     emb: &Embedding,
     params: &HistogramParams,
     one_pass: bool,
+    kernel: Kernel,
 ) -> Result<(PairHistogram, bool), HistogramError> {
     match params.precision {
-        Precision::F64 => exact_in::<f64>(emb, &emb.data, params, one_pass),
+        Precision::F64 => exact_in::<f64>(emb, &emb.data, params, one_pass, kernel),
         Precision::F32 => {
             let data: Vec<f32> = emb.data.iter().map(|&v| v as f32).collect();
-            exact_in::<f32>(emb, &data, params, one_pass)
+            exact_in::<f32>(emb, &data, params, one_pass, kernel)
         }
     }
 }
@@ -325,14 +387,33 @@ fn exact_in<T: Real>(
     data: &[T],
     params: &HistogramParams,
     one_pass: bool,
+    kernel: Kernel,
 ) -> Result<(PairHistogram, bool), HistogramError> {
     let n = emb.n;
     let x = MatRef::from_row_major_slice(data, n, emb.dim);
     let norms: Vec<T> = (0..n)
         .map(|p| T::of(emb.row(p).iter().map(|v| v * v).sum()))
         .collect();
-    let t = params.tile.max(16);
+    // A NaN or infinite coordinate makes its squared norm non-finite; with finite norms no
+    // Gram distance is NaN (an overflow to infinity shows in the extremes).
+    if !norms.iter().all(|v| v.wide().is_finite()) {
+        return Err(HistogramError::NonFinite);
+    }
+    // Tiles start on multiples of 16 rows (the fused kernels' panels).
+    let t = params.tile.max(16).next_multiple_of(16);
     let nt = n.div_ceil(t);
+    // The fused kernels need at least one coordinate.
+    let kernel = if kernel == Kernel::Avx512 && emb.dim == 0 {
+        Kernel::Avx2
+    } else {
+        kernel
+    };
+    #[cfg(target_arch = "x86_64")]
+    let packed = if kernel == Kernel::Avx512 {
+        avx512::pack(data, emb.dim)
+    } else {
+        Vec::new()
+    };
     let block = |i0: usize, j0: usize| Block {
         i0,
         ni: t.min(n - i0),
@@ -357,9 +438,24 @@ fn exact_in<T: Real>(
         tiles
             .par_iter()
             .fold(
-                || (Acc::new(bins), Mat::<T>::zeros(t, t)),
-                |(mut acc, mut g), b| {
-                    let mut gv = g.as_mut().submatrix_mut(0, 0, b.ni, b.nj);
+                || (Acc::new(bins), None::<Mat<T>>, Scratch::<T>::default()),
+                |(mut acc, mut g, mut scratch), b| {
+                    let ex = Exact {
+                        data: &emb.data,
+                        dim: emb.dim,
+                        i0: b.i0,
+                        j0: b.j0,
+                    };
+                    #[cfg(target_arch = "x86_64")]
+                    if let (Kernel::Avx512, Some(p)) = (kernel, pass) {
+                        // SAFETY: `Kernel::Avx512` is only chosen where `avx512::available()`.
+                        unsafe {
+                            T::fused_avx512(&mut acc, &ex, &packed, &norms, b, p, &mut scratch)
+                        };
+                        return (acc, g, scratch);
+                    }
+                    let gm = g.get_or_insert_with(|| Mat::<T>::zeros(t, t));
+                    let mut gv = gm.as_mut().submatrix_mut(0, 0, b.ni, b.nj);
                     matmul(
                         gv.as_mut(),
                         Accum::Replace,
@@ -368,12 +464,6 @@ fn exact_in<T: Real>(
                         T::of(1.0),
                         Par::Seq,
                     );
-                    let ex = Exact {
-                        data: &emb.data,
-                        dim: emb.dim,
-                        i0: b.i0,
-                        j0: b.j0,
-                    };
                     tile(
                         &mut acc,
                         ex,
@@ -382,15 +472,23 @@ fn exact_in<T: Real>(
                         &norms[b.j0..b.j0 + b.nj],
                         b.i0 == b.j0,
                         pass,
+                        kernel,
                     );
-                    (acc, g)
+                    (acc, g, scratch)
                 },
             )
-            .map(|(acc, _)| acc)
+            .map(|(acc, _, _)| acc)
             .reduce(|| Acc::new(bins), Acc::merge)
     };
     // The provisional bracket: the near pairs above, and the points farthest out against all.
-    let guess = run(&near, None);
+    // The fused kernels bin as they go; a pass on a throwaway bracket gives the extremes (its
+    // counts and sums are dropped).
+    let extremes = (kernel == Kernel::Avx512).then(|| Pass {
+        bin: Binning::new(0.0, 1.0, bins),
+        guard: 0.0,
+        scale: 0.0,
+    });
+    let guess = run(&near, extremes);
     let far2 = farthest_pairs_probe(x, &norms);
     let (lo2, hi2) = (guess.min2, guess.max2.max(far2));
     if !(lo2.is_finite() && hi2.is_finite()) {
@@ -418,8 +516,20 @@ fn exact_in<T: Real>(
     let single = held && !acc.side_full && one_pass;
     let counts = if single {
         let mut counts = acc.counts;
+        // The arithmetic of a second pass: single-precision distances (stored negated) against
+        // the bracket rounded to single precision, the others in double precision.
+        let (min32, inv32, top32) = (
+            exact_bracket.min as f32,
+            exact_bracket.inv_delta as f32,
+            bins as f32,
+        );
         for &d in &acc.side {
-            counts[exact_bracket.index(d)] += 1;
+            let i = if d.is_sign_negative() {
+                ((-d as f32 - min32) * inv32).ceil().clamp(0.0, top32) as usize
+            } else {
+                exact_bracket.index(d)
+            };
+            counts[i] += 1;
         }
         tracing::debug!(set_aside = acc.side.len(), "pair histogram in one pass");
         counts
@@ -467,18 +577,58 @@ fn farthest_pairs_probe<T: Real>(x: MatRef<'_, T>, norms: &[T]) -> f64 {
     order.select_nth_unstable_by(top - 1, farther);
     let mut probe: Vec<usize> = order[..top].to_vec();
     probe.sort_unstable_by(farther);
-    for start in probe.clone().into_iter().take(16) {
-        let mut p = start;
-        for _ in 0..3 {
-            let here: Vec<f64> = row(p).collect();
-            p = (0..n)
-                .into_par_iter()
-                .map(|q| (dist2(q, &here), q))
-                .max_by(|a, b| a.0.total_cmp(&b.0))
-                .expect("at least one point")
-                .1;
-            probe.push(p);
+    // Farthest-point chains, all 16 a step at a time: the squared distances from the chains'
+    // current points to all points are one product with the 16 points (Gram form, in `T`).
+    let mut ends: Vec<usize> = probe.iter().copied().take(16).collect();
+    for _ in 0..3 {
+        let mut here = Mat::<T>::zeros(dim, ends.len());
+        for (j, &p) in ends.iter().enumerate() {
+            for c in 0..dim {
+                here[(c, j)] = x[(p, c)];
+            }
         }
+        const ROWS: usize = 4096;
+        ends = (0..n.div_ceil(ROWS))
+            .into_par_iter()
+            .map(|blk| {
+                let (i0, ni) = (blk * ROWS, ROWS.min(n - blk * ROWS));
+                let mut g = Mat::<T>::zeros(ni, ends.len());
+                matmul(
+                    g.as_mut(),
+                    Accum::Replace,
+                    x.subrows(i0, ni),
+                    here.as_ref(),
+                    T::of(1.0),
+                    Par::Seq,
+                );
+                ends.iter()
+                    .enumerate()
+                    .map(|(j, &p)| {
+                        (0..ni)
+                            .map(|r| (T::d2(norms[i0 + r], norms[p], g[(r, j)]), i0 + r))
+                            .fold((f64::NEG_INFINITY, 0), |a, b| if b.0 > a.0 { b } else { a })
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .reduce(
+                || vec![(f64::NEG_INFINITY, 0); ends.len()],
+                |a, b| {
+                    a.into_iter()
+                        .zip(b)
+                        .map(|(a, b)| {
+                            if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
+                                b
+                            } else {
+                                a
+                            }
+                        })
+                        .collect()
+                },
+            )
+            .into_iter()
+            .map(|(_, q)| q)
+            .collect();
+        probe.extend(&ends);
     }
     probe.sort_unstable();
     probe.dedup();
@@ -488,6 +638,7 @@ fn farthest_pairs_probe<T: Real>(x: MatRef<'_, T>, norms: &[T]) -> f64 {
             rows[(r, c)] = x[(p, c)];
         }
     }
+    let probe_norms: Vec<T> = probe.iter().map(|&p| norms[p]).collect();
     // Column blocks of the probe's Gram rows, so memory stays a few MiB at any `n`.
     const COLS: usize = 2048;
     (0..n.div_ceil(COLS))
@@ -505,9 +656,10 @@ fn farthest_pairs_probe<T: Real>(x: MatRef<'_, T>, norms: &[T]) -> f64 {
             );
             let mut best = f64::NEG_INFINITY;
             for q in 0..nj {
-                let col = g.col(q);
-                for (r, &p) in probe.iter().enumerate() {
-                    best = best.max(T::d2(norms[p], norms[j0 + q], col[r]));
+                let col = g.col(q).try_as_col_major().expect("contiguous").as_slice();
+                let rq = norms[j0 + q];
+                for (&rp, &gpq) in probe_norms.iter().zip(col) {
+                    best = best.max(T::d2(rp, rq, gpq));
                 }
             }
             best
@@ -548,9 +700,10 @@ struct Block {
     nj: usize,
 }
 
-/// One tile: squared distances from the Gram block, then extremes (no pass) or bins.
-/// Dispatches to an AVX2 build of the same code where the processor has it (vector sqrt,
-/// min/max and rounding instead of a libm `ceil` call per pair).
+/// One tile: squared distances from the Gram block, then extremes (no pass) or bins, in the
+/// portable or the AVX2 build (vector sqrt, min/max and rounding instead of a libm `ceil`
+/// call per pair).
+#[allow(clippy::too_many_arguments)]
 fn tile<T: Real>(
     acc: &mut Acc,
     ex: Exact<'_>,
@@ -559,16 +712,15 @@ fn tile<T: Real>(
     nj: &[T],
     diagonal: bool,
     pass: Option<Pass>,
+    kernel: Kernel,
 ) {
     #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: the features were just detected.
-            unsafe { tile_avx2(acc, ex, g, ni, nj, diagonal, pass) };
-            return;
-        }
+    if kernel != Kernel::Portable {
+        // SAFETY: both vector builds are only chosen where AVX2 and FMA were detected.
+        unsafe { tile_avx2(acc, ex, g, ni, nj, diagonal, pass) };
+        return;
     }
+    let _ = kernel;
     tile_body(acc, ex, g, ni, nj, diagonal, pass, false)
 }
 
@@ -835,7 +987,7 @@ unsafe fn bin_column_avx2(
 }
 
 /// The arithmetic of an exact pass: `f64` (the reference) or `f32`.
-trait Real: faer::traits::ComplexField + Copy + Send + Sync + 'static {
+trait Real: faer::traits::ComplexField + Copy + Default + Send + Sync + 'static {
     /// Guard band around provisional edges, in bins: well above the rounding of `t`.
     const GUARD_BINS: f64;
     /// Rounds an `f64`.
@@ -862,6 +1014,21 @@ trait Real: faer::traits::ComplexField + Copy + Send + Sync + 'static {
         ex: &Exact<'_>,
         q: usize,
     ) -> (f64, f64);
+    /// The fused AVX-512 pass over one tile (see [`avx512`]).
+    ///
+    /// # Safety
+    /// The processor must have the features `avx512::available` checks.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn fused_avx512(
+        acc: &mut Acc,
+        ex: &Exact<'_>,
+        x: &[Self],
+        norms: &[Self],
+        b: &Block,
+        p: Pass,
+        s: &mut avx512::Scratch<Self>,
+    );
 }
 
 impl Real for f64 {
@@ -902,6 +1069,18 @@ impl Real for f64 {
         }
         let _ = simd;
         bin_column(acc, lanes, stride, ni, col, rq, p, lo, hi)
+    }
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn fused_avx512(
+        acc: &mut Acc,
+        ex: &Exact<'_>,
+        x: &[f64],
+        norms: &[f64],
+        b: &Block,
+        p: Pass,
+        s: &mut avx512::Scratch<f64>,
+    ) {
+        avx512::tile_f64(acc, x, ex.dim, norms, b, b.i0 == b.j0, p, s)
     }
 }
 
@@ -952,6 +1131,18 @@ impl Real for f32 {
         let _ = simd;
         bin_column_f32(acc, lanes, stride, ni, col, rq, p, lo, hi, ex, ex.i0, q)
     }
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn fused_avx512(
+        acc: &mut Acc,
+        ex: &Exact<'_>,
+        x: &[f32],
+        norms: &[f32],
+        b: &Block,
+        p: Pass,
+        s: &mut avx512::Scratch<f32>,
+    ) {
+        avx512::tile_f32(acc, ex, x, ex.dim, norms, b, b.i0 == b.j0, p, s)
+    }
 }
 
 /// Sets a pair aside (or marks the side buffer full).
@@ -962,6 +1153,13 @@ fn set_aside(acc: &mut Acc, d: f64) {
     } else {
         acc.side_full = true;
     }
+}
+
+/// Sets aside a pair whose distance was computed in single precision: stored negated (the
+/// sign marks it) so that it is binned as a second single-precision pass would bin it.
+#[inline(always)]
+fn set_aside_f32(acc: &mut Acc, d: f32) {
+    set_aside(acc, -(d as f64));
 }
 
 /// [`bin_column`] in `f32` arithmetic (distances, bins and guard tests in single precision;
@@ -1018,7 +1216,7 @@ fn bin_column_f32(
         s2 += (d as f64) * (d as f64);
         let t = (d - min) * inv;
         if (t - t.round_ties_even()).abs() < guard {
-            set_aside(acc, d as f64);
+            set_aside_f32(acc, d);
             lanes[b.bins + 1] += 1;
         } else {
             lanes[t.ceil().clamp(0.0, top) as usize] += 1;
@@ -1121,7 +1319,7 @@ unsafe fn bin_column_avx2_f32(
             _mm256_storeu_ps(dv.as_mut_ptr(), d);
             for l in 0..8 {
                 if near & (1 << l) != 0 {
-                    set_aside(acc, dv[l] as f64);
+                    set_aside_f32(acc, dv[l]);
                     idx[l] = skip;
                 }
             }
@@ -1370,8 +1568,8 @@ mod tests {
                 bins,
                 ..Default::default()
             };
-            let (one, single) = exact(&emb, &params, true).unwrap();
-            let (two, forced) = exact(&emb, &params, false).unwrap();
+            let (one, single) = exact(&emb, &params, true, Kernel::best()).unwrap();
+            let (two, forced) = exact(&emb, &params, false, Kernel::best()).unwrap();
             assert!(!forced);
             assert_eq!(one, two, "tile {tile}, bins {bins}");
             one_pass_seen += single as usize;
@@ -1396,7 +1594,7 @@ mod tests {
             tile: 64,
             ..Default::default()
         };
-        let (h, single) = exact(&emb, &params, true).unwrap();
+        let (h, single) = exact(&emb, &params, true, Kernel::best()).unwrap();
         assert!(!single, "the provisional bracket cannot have held");
         assert!(h.stats.min < 1e-3);
         let d = all_distances(&emb);
@@ -1481,6 +1679,69 @@ mod tests {
             serde_json::json!({"bins": 99, "pairs": {"mode": "exact"}})
         );
         assert_ne!(p32.effective(), HistogramParams::default().effective());
+    }
+
+    /// Every build of the pass (portable, AVX2, fused AVX-512, as far as this processor runs
+    /// them) gives the same counts, in both precisions, in one pass or two: clouds of several
+    /// sizes and dimensions (the default's 99 too), tiles that are not multiples of the fused
+    /// kernels' blocks, a lattice whose pairs all sit on edges, near-duplicate rows (cancelled
+    /// single-precision Gram distances), and a cloud whose provisional bracket misses.
+    #[test]
+    fn every_kernel_gives_the_same_histogram() {
+        let mut close = random_embedding(702, 20, 5);
+        let mut data = close.data.to_vec();
+        for p in (0..702).step_by(3) {
+            for c in 0..20 {
+                data[(p + 1) * 20 + c] = data[p * 20 + c] + 1e-6 * c as f64;
+            }
+        }
+        close.data = data.into();
+        let mut missed = random_embedding(400, 4, 9);
+        let mut data = missed.data.to_vec();
+        for c in 0..4 {
+            data[350 * 4 + c] = data[3 * 4 + c] + 1e-4;
+        }
+        missed.data = data.into();
+        let cases = [
+            (random_embedding(157, 7, 3), 512, 99),
+            (random_embedding(1000, 30, 6), 100, 99),
+            (random_embedding(333, 3, 3), 16, 7),
+            (random_embedding(517, 99, 8), 512, 99),
+            (random_embedding(1000, 9, 11), 512, 99),
+            (lattice(300), 32, 298),
+            (close, 64, 99),
+            (missed, 64, 99),
+        ];
+        let kernels = Kernel::all();
+        assert!(kernels.contains(&Kernel::best()));
+        for (emb, tile, bins) in cases {
+            for precision in [Precision::F64, Precision::F32] {
+                let params = HistogramParams {
+                    tile,
+                    bins,
+                    precision,
+                    ..Default::default()
+                };
+                let (reference, _) = exact(&emb, &params, false, Kernel::Portable).unwrap();
+                let close_to =
+                    |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * b.abs().max(1e-300);
+                let rel = if precision.is_f64() { 1e-12 } else { 1e-6 };
+                for &kernel in &kernels {
+                    for one_pass in [true, false] {
+                        let (h, _) = exact(&emb, &params, one_pass, kernel).unwrap();
+                        let what = format!("{kernel:?} {precision:?} n {} tile {tile}", emb.n);
+                        assert_eq!(h.counts, reference.counts, "{what}");
+                        assert!(close_to(h.stats.min, reference.stats.min, 1e-12), "{what}");
+                        assert!(close_to(h.stats.max, reference.stats.max, 1e-12), "{what}");
+                        assert!(close_to(h.stats.mean, reference.stats.mean, rel), "{what}");
+                        assert!(
+                            close_to(h.stats.std, reference.stats.std, 10.0 * rel),
+                            "{what}"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -1,0 +1,701 @@
+//! The exact pass in AVX-512 (x86-64 with AVX-512 F/DQ/VL): Gram block and binning fused.
+//!
+//! The other builds multiply a tile with faer and then read the tile back to bin it. Binning
+//! costs as much as the product there: the product keeps the two FMA ports busy and leaves
+//! the load and store ports idle, the binning (one load-increment-store per pair) the other
+//! way round, and they run one after the other. Here a register-blocked product (`MR` rows by
+//! `NR` columns of 64-bit or 32-bit lanes, `MR * NR / lanes` accumulators, operands packed
+//! k-major) leaves its squared distances in registers, they are binned there, and the count
+//! increments of one block are issued inside the `k` loop of the next, where they overlap with
+//! its FMAs. Each lane counts into its own copy of the counts (lane `l` at `l * stride`), so the
+//! increments of a vector never touch the same word.
+//!
+//! The arithmetic is that of the AVX2 columns (`d2 = rp + rq - 2 g` with the fused `- 2 g`,
+//! `t = (d - min) / delta`, the guard test and clamp as there), so bins, extremes and the pairs
+//! set aside are those of the other builds; only the order of the Gram sums and of the moment
+//! sums differs (rounding).
+
+use super::{set_aside, set_aside_f32, Acc, Block, Exact, Pass, CLOSE, FIXED};
+use std::arch::x86_64::*;
+
+/// Whether this processor runs the kernels of this module.
+pub(super) fn available() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512dq")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("fma")
+}
+
+/// Columns per register block (one broadcast each per `k`).
+const NR: usize = 8;
+/// Row vectors per register block: `V * NR = 24` accumulators and `V` row vectors in
+/// registers, the broadcasts as memory operands.
+const V: usize = 3;
+
+/// Per-thread buffers of the fused pass, reused from tile to tile.
+pub(super) struct Scratch<T> {
+    /// One copy of the counts per lane.
+    lanes: Vec<u64>,
+    _t: std::marker::PhantomData<T>,
+}
+
+impl<T> Default for Scratch<T> {
+    fn default() -> Self {
+        Scratch {
+            lanes: Vec::new(),
+            _t: std::marker::PhantomData,
+        }
+    }
+}
+
+/// The embedding in panels of one vector's worth of rows (`W = 64 / size_of::<T>()`), k-major:
+/// `out[(r / W * dim + k) * W + r % W] = x[r][k]`, zero past the last row. A row vector of the
+/// product is one aligned-size load from it, a column's broadcast one element; rows are packed
+/// once per pass (`N * dim` values), not per tile.
+pub(super) fn pack<T: Copy + Default>(x: &[T], dim: usize) -> Vec<T> {
+    let w = 64 / std::mem::size_of::<T>();
+    let n = x.len().checked_div(dim).unwrap_or(0);
+    // `V - 1` panels of zeros past the last: a block starting in any panel with rows stays in
+    // the buffer.
+    let mut out = vec![T::default(); (n.div_ceil(w) + V - 1) * dim * w];
+    for (panel, chunk) in out.chunks_mut(dim * w).enumerate() {
+        for r in 0..w.min(n.saturating_sub(panel * w)) {
+            let row = &x[(panel * w + r) * dim..(panel * w + r + 1) * dim];
+            for (k, &v) in row.iter().enumerate() {
+                chunk[k * w + r] = v;
+            }
+        }
+    }
+    out
+}
+
+/// Lanes `0..m` set (m clamped to `0..=bits`).
+#[inline(always)]
+fn first(m: isize, bits: u32) -> u32 {
+    if m <= 0 {
+        0
+    } else if m as u32 >= bits {
+        (((1u64) << bits) - 1) as u32
+    } else {
+        (1u32 << m) - 1
+    }
+}
+
+/// Lane counts folded into `acc.counts` (slot `bins + 1` of each copy holds the pairs set
+/// aside and the lanes past a block's edge, and is dropped).
+fn merge_lanes(acc: &mut Acc, lanes: &[u64], stride: usize, copies: usize) {
+    for (i, c) in acc.counts.iter_mut().enumerate() {
+        *c += (0..copies).map(|l| lanes[l * stride + i]).sum::<u64>();
+    }
+}
+
+/// Extremes and moments of a tile folded into `acc`.
+fn finish_tile(acc: &mut Acc, lo: f64, hi: f64, s: f64, s2: f64, p: Pass) {
+    let nan = lo.is_nan() || hi.is_nan() || acc.min2.is_nan() || acc.max2.is_nan();
+    let (lo, hi) = if nan {
+        (f64::NAN, f64::NAN)
+    } else {
+        (acc.min2.min(lo), acc.max2.max(hi))
+    };
+    acc.min2 = lo;
+    acc.max2 = hi;
+    // Per-tile sums are deterministic; their fixed-point images add up in any order.
+    acc.sum += (s * p.scale * FIXED) as u128;
+    acc.sum_sq += (s2 * p.scale * p.scale * FIXED) as u128;
+}
+
+/// Sets aside the lanes of `near` (rare: out of the hot loop, so that its registers stay put).
+#[cold]
+#[inline(never)]
+fn aside(acc: &mut Acc, d: &[f64], near: u32) {
+    for (l, &v) in d.iter().enumerate() {
+        if near & (1 << l) != 0 {
+            set_aside(acc, v);
+        }
+    }
+}
+
+/// [`aside`] for single-precision distances.
+#[cold]
+#[inline(never)]
+fn aside_f32(acc: &mut Acc, d: &[f32], near: u32) {
+    for (l, &v) in d.iter().enumerate() {
+        if near & (1 << l) != 0 {
+            set_aside_f32(acc, v);
+        }
+    }
+}
+
+/// Bins the pairs of one `f32` vector whose Gram distance cancelled, in double precision from
+/// the embedding, as the other builds do; counts go to copy 0.
+#[cold]
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn cancelled(
+    acc: &mut Acc,
+    lanes: &mut [u64],
+    ex: &Exact<'_>,
+    p: Pass,
+    (p0, q): (usize, usize),
+    mask: u32,
+    lohi: &mut (f64, f64),
+    sums: &mut (f64, f64),
+) {
+    let b = p.bin;
+    for l in 0..16 {
+        if mask & (1 << l) == 0 {
+            continue;
+        }
+        let d2 = ex.d2(p0 + l, q);
+        lohi.0 = lohi.0.min(d2);
+        lohi.1 = lohi.1.max(d2);
+        if d2.is_nan() {
+            *lohi = (f64::NAN, f64::NAN);
+        }
+        let d = d2.max(0.0).sqrt();
+        sums.0 += d;
+        sums.1 += d * d;
+        let t = (d - b.min) * b.inv_delta;
+        if (t - t.round_ties_even()).abs() < p.guard {
+            set_aside(acc, d);
+        } else {
+            lanes[t.ceil().clamp(0.0, b.bins as f64) as usize] += 1;
+        }
+    }
+}
+
+/// Issues up to `per` pending increments (from the end of `pend`).
+#[inline(always)]
+unsafe fn drain(lanes: &mut [u64], pend: &[u32], npend: &mut usize, per: usize) {
+    for _ in 0..per {
+        if *npend == 0 {
+            return;
+        }
+        *npend -= 1;
+        // SAFETY: every pending index is l * stride + j with l < copies and j <= bins + 1.
+        *lanes.get_unchecked_mut(*pend.get_unchecked(*npend) as usize) += 1;
+    }
+}
+
+/// `g[3 c + v] += sum_k a_v[k] * b[k][c]` over `dim >= 1` steps, for the three row vectors
+/// `a_v` at `ap + v * panel` bytes and the eight columns at `bp` (both advancing 64 bytes a
+/// step), issuing up to 2 pending increments a step. In assembly so that the 24
+/// accumulators stay in registers and each column's broadcast is an FMA memory operand (24
+/// FMAs, 27 loads a step).
+#[inline]
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn gram_f64(
+    ap: *const f64,
+    panel: usize,
+    bp: *const f64,
+    dim: usize,
+    g: &mut [__m512d; 24],
+    lanes: *mut u64,
+    pend: *const u32,
+    npend: &mut usize,
+) {
+    debug_assert!(dim >= 1);
+    std::arch::asm!(
+            "2:",
+            "vmovupd zmm24, [{a}]",
+            "vmovupd zmm25, [{a} + {pa}]",
+            "vmovupd zmm26, [{a} + {pa}*2]",
+            "vfmadd231pd zmm0, zmm24, qword ptr [{b}]{{1to8}}",
+            "vfmadd231pd zmm1, zmm25, qword ptr [{b}]{{1to8}}",
+            "vfmadd231pd zmm2, zmm26, qword ptr [{b}]{{1to8}}",
+            "vfmadd231pd zmm3, zmm24, qword ptr [{b} + 8]{{1to8}}",
+            "vfmadd231pd zmm4, zmm25, qword ptr [{b} + 8]{{1to8}}",
+            "vfmadd231pd zmm5, zmm26, qword ptr [{b} + 8]{{1to8}}",
+            "vfmadd231pd zmm6, zmm24, qword ptr [{b} + 16]{{1to8}}",
+            "vfmadd231pd zmm7, zmm25, qword ptr [{b} + 16]{{1to8}}",
+            "vfmadd231pd zmm8, zmm26, qword ptr [{b} + 16]{{1to8}}",
+            "vfmadd231pd zmm9, zmm24, qword ptr [{b} + 24]{{1to8}}",
+            "vfmadd231pd zmm10, zmm25, qword ptr [{b} + 24]{{1to8}}",
+            "vfmadd231pd zmm11, zmm26, qword ptr [{b} + 24]{{1to8}}",
+            "vfmadd231pd zmm12, zmm24, qword ptr [{b} + 32]{{1to8}}",
+            "vfmadd231pd zmm13, zmm25, qword ptr [{b} + 32]{{1to8}}",
+            "vfmadd231pd zmm14, zmm26, qword ptr [{b} + 32]{{1to8}}",
+            "vfmadd231pd zmm15, zmm24, qword ptr [{b} + 40]{{1to8}}",
+            "vfmadd231pd zmm16, zmm25, qword ptr [{b} + 40]{{1to8}}",
+            "vfmadd231pd zmm17, zmm26, qword ptr [{b} + 40]{{1to8}}",
+            "vfmadd231pd zmm18, zmm24, qword ptr [{b} + 48]{{1to8}}",
+            "vfmadd231pd zmm19, zmm25, qword ptr [{b} + 48]{{1to8}}",
+            "vfmadd231pd zmm20, zmm26, qword ptr [{b} + 48]{{1to8}}",
+            "vfmadd231pd zmm21, zmm24, qword ptr [{b} + 56]{{1to8}}",
+            "vfmadd231pd zmm22, zmm25, qword ptr [{b} + 56]{{1to8}}",
+            "vfmadd231pd zmm23, zmm26, qword ptr [{b} + 56]{{1to8}}",
+            "test {np}, {np}", "jz 3f",
+            "dec {np}", "mov {t:e}, dword ptr [{pend} + {np}*4]", "inc qword ptr [{lanes} + {t}*8]",
+            "test {np}, {np}", "jz 3f",
+            "dec {np}", "mov {t:e}, dword ptr [{pend} + {np}*4]", "inc qword ptr [{lanes} + {t}*8]",
+            "3:",
+            "add {a}, 64", "add {b}, 64", "dec {k}", "jnz 2b",
+            a = inout(reg) ap => _,
+            pa = in(reg) panel,
+            b = inout(reg) bp => _,
+            k = inout(reg) dim => _,
+            np = inout(reg) *npend,
+            pend = in(reg) pend,
+            lanes = in(reg) lanes,
+            t = out(reg) _,
+            inout("zmm0") g[0],
+            inout("zmm1") g[1],
+            inout("zmm2") g[2],
+            inout("zmm3") g[3],
+            inout("zmm4") g[4],
+            inout("zmm5") g[5],
+            inout("zmm6") g[6],
+            inout("zmm7") g[7],
+            inout("zmm8") g[8],
+            inout("zmm9") g[9],
+            inout("zmm10") g[10],
+            inout("zmm11") g[11],
+            inout("zmm12") g[12],
+            inout("zmm13") g[13],
+            inout("zmm14") g[14],
+            inout("zmm15") g[15],
+            inout("zmm16") g[16],
+            inout("zmm17") g[17],
+            inout("zmm18") g[18],
+            inout("zmm19") g[19],
+            inout("zmm20") g[20],
+            inout("zmm21") g[21],
+            inout("zmm22") g[22],
+            inout("zmm23") g[23],
+            out("zmm24") _,
+            out("zmm25") _,
+            out("zmm26") _,
+            options(nostack),
+    );
+}
+
+/// `g[3 c + v] += sum_k a_v[k] * b[k][c]` over `dim >= 1` steps, for the three row vectors
+/// `a_v` at `ap + v * panel` bytes and the eight columns at `bp` (both advancing 64 bytes a
+/// step), issuing up to 4 pending increments a step. In assembly so that the 24
+/// accumulators stay in registers and each column's broadcast is an FMA memory operand (24
+/// FMAs, 27 loads a step).
+#[inline]
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn gram_f32(
+    ap: *const f32,
+    panel: usize,
+    bp: *const f32,
+    dim: usize,
+    g: &mut [__m512; 24],
+    lanes: *mut u64,
+    pend: *const u32,
+    npend: &mut usize,
+) {
+    debug_assert!(dim >= 1);
+    std::arch::asm!(
+            "2:",
+            "vmovups zmm24, [{a}]",
+            "vmovups zmm25, [{a} + {pa}]",
+            "vmovups zmm26, [{a} + {pa}*2]",
+            "vfmadd231ps zmm0, zmm24, dword ptr [{b}]{{1to16}}",
+            "vfmadd231ps zmm1, zmm25, dword ptr [{b}]{{1to16}}",
+            "vfmadd231ps zmm2, zmm26, dword ptr [{b}]{{1to16}}",
+            "vfmadd231ps zmm3, zmm24, dword ptr [{b} + 4]{{1to16}}",
+            "vfmadd231ps zmm4, zmm25, dword ptr [{b} + 4]{{1to16}}",
+            "vfmadd231ps zmm5, zmm26, dword ptr [{b} + 4]{{1to16}}",
+            "vfmadd231ps zmm6, zmm24, dword ptr [{b} + 8]{{1to16}}",
+            "vfmadd231ps zmm7, zmm25, dword ptr [{b} + 8]{{1to16}}",
+            "vfmadd231ps zmm8, zmm26, dword ptr [{b} + 8]{{1to16}}",
+            "vfmadd231ps zmm9, zmm24, dword ptr [{b} + 12]{{1to16}}",
+            "vfmadd231ps zmm10, zmm25, dword ptr [{b} + 12]{{1to16}}",
+            "vfmadd231ps zmm11, zmm26, dword ptr [{b} + 12]{{1to16}}",
+            "vfmadd231ps zmm12, zmm24, dword ptr [{b} + 16]{{1to16}}",
+            "vfmadd231ps zmm13, zmm25, dword ptr [{b} + 16]{{1to16}}",
+            "vfmadd231ps zmm14, zmm26, dword ptr [{b} + 16]{{1to16}}",
+            "vfmadd231ps zmm15, zmm24, dword ptr [{b} + 20]{{1to16}}",
+            "vfmadd231ps zmm16, zmm25, dword ptr [{b} + 20]{{1to16}}",
+            "vfmadd231ps zmm17, zmm26, dword ptr [{b} + 20]{{1to16}}",
+            "vfmadd231ps zmm18, zmm24, dword ptr [{b} + 24]{{1to16}}",
+            "vfmadd231ps zmm19, zmm25, dword ptr [{b} + 24]{{1to16}}",
+            "vfmadd231ps zmm20, zmm26, dword ptr [{b} + 24]{{1to16}}",
+            "vfmadd231ps zmm21, zmm24, dword ptr [{b} + 28]{{1to16}}",
+            "vfmadd231ps zmm22, zmm25, dword ptr [{b} + 28]{{1to16}}",
+            "vfmadd231ps zmm23, zmm26, dword ptr [{b} + 28]{{1to16}}",
+            "test {np}, {np}", "jz 3f",
+            "dec {np}", "mov {t:e}, dword ptr [{pend} + {np}*4]", "inc qword ptr [{lanes} + {t}*8]",
+            "test {np}, {np}", "jz 3f",
+            "dec {np}", "mov {t:e}, dword ptr [{pend} + {np}*4]", "inc qword ptr [{lanes} + {t}*8]",
+            "test {np}, {np}", "jz 3f",
+            "dec {np}", "mov {t:e}, dword ptr [{pend} + {np}*4]", "inc qword ptr [{lanes} + {t}*8]",
+            "test {np}, {np}", "jz 3f",
+            "dec {np}", "mov {t:e}, dword ptr [{pend} + {np}*4]", "inc qword ptr [{lanes} + {t}*8]",
+            "3:",
+            "add {a}, 64", "add {b}, 64", "dec {k}", "jnz 2b",
+            a = inout(reg) ap => _,
+            pa = in(reg) panel,
+            b = inout(reg) bp => _,
+            k = inout(reg) dim => _,
+            np = inout(reg) *npend,
+            pend = in(reg) pend,
+            lanes = in(reg) lanes,
+            t = out(reg) _,
+            inout("zmm0") g[0],
+            inout("zmm1") g[1],
+            inout("zmm2") g[2],
+            inout("zmm3") g[3],
+            inout("zmm4") g[4],
+            inout("zmm5") g[5],
+            inout("zmm6") g[6],
+            inout("zmm7") g[7],
+            inout("zmm8") g[8],
+            inout("zmm9") g[9],
+            inout("zmm10") g[10],
+            inout("zmm11") g[11],
+            inout("zmm12") g[12],
+            inout("zmm13") g[13],
+            inout("zmm14") g[14],
+            inout("zmm15") g[15],
+            inout("zmm16") g[16],
+            inout("zmm17") g[17],
+            inout("zmm18") g[18],
+            inout("zmm19") g[19],
+            inout("zmm20") g[20],
+            inout("zmm21") g[21],
+            inout("zmm22") g[22],
+            inout("zmm23") g[23],
+            out("zmm24") _,
+            out("zmm25") _,
+            out("zmm26") _,
+            options(nostack),
+    );
+}
+
+/// The exact pass over one `f64` tile (`b`, upper triangle only when `diagonal`) of the
+/// row-major embedding `x` with squared norms `norms`, under `p`.
+///
+/// # Safety
+/// The processor must have the features [`available`] checks.
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+pub(super) unsafe fn tile_f64(
+    acc: &mut Acc,
+    x: &[f64],
+    dim: usize,
+    norms: &[f64],
+    blk: &Block,
+    diagonal: bool,
+    p: Pass,
+    s: &mut Scratch<f64>,
+) {
+    const L: usize = 8;
+    const MR: usize = V * L;
+    debug_assert!(blk.i0.is_multiple_of(L) && blk.j0.is_multiple_of(NR));
+    // The last row block's loads, and the last column's, stay in the packed buffer.
+    assert!(
+        ((blk.i0 + (blk.ni - 1) / MR * MR) / L + V) * dim * L <= x.len()
+            && (blk.j0 + blk.nj).div_ceil(L) * dim * L <= x.len(),
+        "packed embedding too short for the tile"
+    );
+    let bn = p.bin;
+    let stride = bn.bins + 2;
+    s.lanes.clear();
+    s.lanes.resize(L * stride, 0);
+    let lanes = &mut s.lanes[..];
+    let offs = _mm256_mullo_epi32(
+        _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+        _mm256_set1_epi32(stride as i32),
+    );
+    let (skip, top, izero) = (
+        _mm256_set1_epi32((bn.bins + 1) as i32),
+        _mm256_set1_epi32(bn.bins as i32),
+        _mm256_setzero_si256(),
+    );
+    let (two, zero) = (_mm512_set1_pd(2.0), _mm512_setzero_pd());
+    let (vmin, vinv, vguard) = (
+        _mm512_set1_pd(bn.min),
+        _mm512_set1_pd(bn.inv_delta),
+        _mm512_set1_pd(p.guard),
+    );
+    let (mut vlo, mut vhi) = (
+        _mm512_set1_pd(f64::INFINITY),
+        _mm512_set1_pd(f64::NEG_INFINITY),
+    );
+    let (mut vs, mut vs2) = (zero, zero);
+    let mut pend = [0u32; MR * NR];
+    let mut npend = 0usize;
+    let mut dv = [0.0f64; L];
+    for ib in 0..blk.ni.div_ceil(MR) {
+        let r0 = ib * MR;
+        // Row vector v of this block: panel (i0 + r0) / L + v.
+        let ap = x.as_ptr().add((blk.i0 + r0) * dim);
+        let mut rows = [0u32; V];
+        let mut rp = [zero; V];
+        for v in 0..V {
+            rows[v] = first(blk.ni as isize - (r0 + v * L) as isize, L as u32);
+            rp[v] = _mm512_maskz_loadu_pd(
+                rows[v] as u8,
+                norms.as_ptr().wrapping_add(blk.i0 + r0 + v * L),
+            );
+        }
+        for jb in 0..blk.nj.div_ceil(NR) {
+            let c0 = jb * NR;
+            if diagonal && r0 + 1 >= c0 + NR {
+                continue; // every row at or below every column: no pair p < q
+            }
+            // Column c of this block: lane (j0 + c0) % L + c of panel (j0 + c0) / L.
+            let q0 = blk.j0 + c0;
+            let bp = x.as_ptr().add(q0 / L * L * dim + q0 % L);
+            let mut g = [zero; V * NR];
+            let panel = dim * 64;
+            gram_f64(
+                ap,
+                panel,
+                bp,
+                dim,
+                &mut g,
+                lanes.as_mut_ptr(),
+                pend.as_ptr(),
+                &mut npend,
+            );
+            drain(lanes, &pend, &mut npend, MR * NR);
+            for c in 0..NR {
+                let q = c0 + c;
+                if q >= blk.nj {
+                    break;
+                }
+                let vrq = _mm512_set1_pd(*norms.get_unchecked(blk.j0 + q));
+                for v in 0..V {
+                    let mut valid = rows[v];
+                    if diagonal {
+                        valid &= first(q as isize - (r0 + v * L) as isize, L as u32);
+                    }
+                    if valid == 0 {
+                        continue;
+                    }
+                    let valid = valid as u8;
+                    let d2 = _mm512_fnmadd_pd(two, g[c * V + v], _mm512_add_pd(rp[v], vrq));
+                    vlo = _mm512_mask_min_pd(vlo, valid, vlo, d2);
+                    vhi = _mm512_mask_max_pd(vhi, valid, vhi, d2);
+                    let d2 = _mm512_max_pd(d2, zero);
+                    let d = _mm512_sqrt_pd(d2);
+                    vs = _mm512_mask_add_pd(vs, valid, vs, d);
+                    vs2 = _mm512_mask_add_pd(vs2, valid, vs2, _mm512_mul_pd(d, d));
+                    let t = _mm512_mul_pd(_mm512_sub_pd(d, vmin), vinv);
+                    // t - round(t), exactly.
+                    let off =
+                        _mm512_reduce_pd::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
+                    let near =
+                        _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(valid, _mm512_abs_pd(off), vguard);
+                    let i = _mm512_cvt_roundpd_epi32::<{ _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC }>(
+                        t,
+                    );
+                    let i = _mm256_min_epi32(_mm256_max_epi32(i, izero), top);
+                    let i = _mm256_mask_mov_epi32(skip, valid & !near, i);
+                    _mm256_storeu_si256(
+                        pend.as_mut_ptr().add(npend) as *mut __m256i,
+                        _mm256_add_epi32(i, offs),
+                    );
+                    npend += L;
+                    if near != 0 {
+                        _mm512_storeu_pd(dv.as_mut_ptr(), d);
+                        aside(acc, &dv, near as u32);
+                    }
+                }
+            }
+        }
+    }
+    drain(lanes, &pend, &mut npend, MR * NR);
+    merge_lanes(acc, lanes, stride, L);
+    let lo = _mm512_reduce_min_pd(vlo);
+    let hi = _mm512_reduce_max_pd(vhi);
+    finish_tile(
+        acc,
+        lo,
+        hi,
+        _mm512_reduce_add_pd(vs),
+        _mm512_reduce_add_pd(vs2),
+        p,
+    );
+}
+
+/// [`tile_f64`] in single precision: 16 lanes; a Gram distance below `CLOSE` of
+/// `|x_p|^2 + |x_q|^2` is recomputed in double precision, as in the other builds. Sums of a
+/// block are kept in `f32` (at most `V * NR` terms per lane) and added to `f64` totals.
+///
+/// # Safety
+/// The processor must have the features [`available`] checks.
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+pub(super) unsafe fn tile_f32(
+    acc: &mut Acc,
+    ex: &Exact<'_>,
+    x: &[f32],
+    dim: usize,
+    norms: &[f32],
+    blk: &Block,
+    diagonal: bool,
+    p: Pass,
+    s: &mut Scratch<f32>,
+) {
+    const L: usize = 16;
+    const MR: usize = V * L;
+    debug_assert!(blk.i0.is_multiple_of(L) && blk.j0.is_multiple_of(NR));
+    // The last row block's loads, and the last column's, stay in the packed buffer.
+    assert!(
+        ((blk.i0 + (blk.ni - 1) / MR * MR) / L + V) * dim * L <= x.len()
+            && (blk.j0 + blk.nj).div_ceil(L) * dim * L <= x.len(),
+        "packed embedding too short for the tile"
+    );
+    let bn = p.bin;
+    let stride = bn.bins + 2;
+    s.lanes.clear();
+    s.lanes.resize(L * stride, 0);
+    let lanes = &mut s.lanes[..];
+    let offs = _mm512_mullo_epi32(
+        _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+        _mm512_set1_epi32(stride as i32),
+    );
+    let (skip, top, izero) = (
+        _mm512_set1_epi32((bn.bins + 1) as i32),
+        _mm512_set1_epi32(bn.bins as i32),
+        _mm512_setzero_si512(),
+    );
+    let (two, zero, close) = (
+        _mm512_set1_ps(2.0),
+        _mm512_setzero_ps(),
+        _mm512_set1_ps(CLOSE),
+    );
+    let (vmin, vinv, vguard) = (
+        _mm512_set1_ps(bn.min as f32),
+        _mm512_set1_ps(bn.inv_delta as f32),
+        _mm512_set1_ps(p.guard as f32),
+    );
+    let (mut vlo, mut vhi) = (
+        _mm512_set1_ps(f32::INFINITY),
+        _mm512_set1_ps(f32::NEG_INFINITY),
+    );
+    let (mut vs, mut vs2) = (_mm512_setzero_pd(), _mm512_setzero_pd());
+    // The cancelled pairs' extremes and sums, in double precision.
+    let mut lohi = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut sums = (0.0f64, 0.0f64);
+    let mut pend = [0u32; MR * NR];
+    let mut npend = 0usize;
+    let mut dv = [0.0f32; L];
+    let wide = |v: __m512| {
+        _mm512_add_pd(
+            _mm512_cvtps_pd(_mm512_castps512_ps256(v)),
+            _mm512_cvtps_pd(_mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(
+                _mm512_castps_pd(v),
+            ))),
+        )
+    };
+    for ib in 0..blk.ni.div_ceil(MR) {
+        let r0 = ib * MR;
+        // Row vector v of this block: panel (i0 + r0) / L + v.
+        let ap = x.as_ptr().add((blk.i0 + r0) * dim);
+        let mut rows = [0u32; V];
+        let mut rp = [zero; V];
+        for v in 0..V {
+            rows[v] = first(blk.ni as isize - (r0 + v * L) as isize, L as u32);
+            rp[v] = _mm512_maskz_loadu_ps(
+                rows[v] as u16,
+                norms.as_ptr().wrapping_add(blk.i0 + r0 + v * L),
+            );
+        }
+        for jb in 0..blk.nj.div_ceil(NR) {
+            let c0 = jb * NR;
+            if diagonal && r0 + 1 >= c0 + NR {
+                continue; // every row at or below every column: no pair p < q
+            }
+            // Column c of this block: lane (j0 + c0) % L + c of panel (j0 + c0) / L.
+            let q0 = blk.j0 + c0;
+            let bp = x.as_ptr().add(q0 / L * L * dim + q0 % L);
+            let mut g = [zero; V * NR];
+            let panel = dim * 64;
+            gram_f32(
+                ap,
+                panel,
+                bp,
+                dim,
+                &mut g,
+                lanes.as_mut_ptr(),
+                pend.as_ptr(),
+                &mut npend,
+            );
+            drain(lanes, &pend, &mut npend, MR * NR);
+            let (mut cs, mut cs2) = (zero, zero);
+            for c in 0..NR {
+                let q = c0 + c;
+                if q >= blk.nj {
+                    break;
+                }
+                let rq = *norms.get_unchecked(blk.j0 + q);
+                let vrq = _mm512_set1_ps(rq);
+                for v in 0..V {
+                    let mut valid = rows[v];
+                    if diagonal {
+                        valid &= first(q as isize - (r0 + v * L) as isize, L as u32);
+                    }
+                    if valid == 0 {
+                        continue;
+                    }
+                    let mut valid = valid as u16;
+                    let sum = _mm512_add_ps(rp[v], vrq);
+                    let d2 = _mm512_fnmadd_ps(two, g[c * V + v], sum);
+                    let cancel =
+                        _mm512_mask_cmp_ps_mask::<_CMP_LT_OQ>(valid, d2, _mm512_mul_ps(close, sum));
+                    if cancel != 0 {
+                        cancelled(
+                            acc,
+                            lanes,
+                            ex,
+                            p,
+                            (blk.i0 + r0 + v * L, blk.j0 + q),
+                            cancel as u32,
+                            &mut lohi,
+                            &mut sums,
+                        );
+                        valid &= !cancel;
+                    }
+                    vlo = _mm512_mask_min_ps(vlo, valid, vlo, d2);
+                    vhi = _mm512_mask_max_ps(vhi, valid, vhi, d2);
+                    let d2 = _mm512_max_ps(d2, zero);
+                    let d = _mm512_sqrt_ps(d2);
+                    cs = _mm512_mask_add_ps(cs, valid, cs, d);
+                    cs2 = _mm512_mask_add_ps(cs2, valid, cs2, _mm512_mul_ps(d, d));
+                    let t = _mm512_mul_ps(_mm512_sub_ps(d, vmin), vinv);
+                    let off =
+                        _mm512_reduce_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
+                    let near =
+                        _mm512_mask_cmp_ps_mask::<_CMP_LT_OQ>(valid, _mm512_abs_ps(off), vguard);
+                    let i = _mm512_cvt_roundps_epi32::<{ _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC }>(
+                        t,
+                    );
+                    let i = _mm512_min_epi32(_mm512_max_epi32(i, izero), top);
+                    let i = _mm512_mask_mov_epi32(skip, valid & !near, i);
+                    _mm512_storeu_si512(
+                        pend.as_mut_ptr().add(npend) as *mut __m512i,
+                        _mm512_add_epi32(i, offs),
+                    );
+                    npend += L;
+                    if near != 0 {
+                        _mm512_storeu_ps(dv.as_mut_ptr(), d);
+                        aside_f32(acc, &dv, near as u32);
+                    }
+                }
+            }
+            vs = _mm512_add_pd(vs, wide(cs));
+            vs2 = _mm512_add_pd(vs2, wide(cs2));
+        }
+    }
+    drain(lanes, &pend, &mut npend, MR * NR);
+    merge_lanes(acc, lanes, stride, L);
+    let lo = lohi.0.min(_mm512_reduce_min_ps(vlo) as f64);
+    let hi = lohi.1.max(_mm512_reduce_max_ps(vhi) as f64);
+    let lo = if lohi.0.is_nan() { f64::NAN } else { lo };
+    finish_tile(
+        acc,
+        lo,
+        hi,
+        sums.0 + _mm512_reduce_add_pd(vs),
+        sums.1 + _mm512_reduce_add_pd(vs2),
+        p,
+    );
+}
