@@ -402,10 +402,9 @@ pub(super) unsafe fn tile_f64(
         _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
         _mm256_set1_epi32(stride as i32),
     );
-    let (skip, top, izero) = (
+    let (skip, top) = (
         _mm256_set1_epi32((bn.bins + 1) as i32),
         _mm256_set1_epi32(bn.bins as i32),
-        _mm256_setzero_si256(),
     );
     let (two, zero) = (_mm512_set1_pd(2.0), _mm512_setzero_pd());
     let (vmin, vinv, vguard) = (
@@ -476,7 +475,7 @@ pub(super) unsafe fn tile_f64(
                     let d2 = _mm512_max_pd(d2, zero);
                     let d = _mm512_sqrt_pd(d2);
                     vs = _mm512_mask_add_pd(vs, valid, vs, d);
-                    vs2 = _mm512_mask_add_pd(vs2, valid, vs2, _mm512_mul_pd(d, d));
+                    vs2 = _mm512_mask_add_pd(vs2, valid, vs2, d2);
                     let t = _mm512_mul_pd(_mm512_sub_pd(d, vmin), vinv);
                     // t - round(t), exactly.
                     let off =
@@ -486,7 +485,9 @@ pub(super) unsafe fn tile_f64(
                     let i = _mm512_cvt_roundpd_epi32::<{ _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC }>(
                         t,
                     );
-                    let i = _mm256_min_epi32(_mm256_max_epi32(i, izero), top);
+                    // Clamped to the top bin; t <= -1 (only when the provisional bracket
+                    // missed, and those counts are dropped) wraps and lands there too.
+                    let i = _mm256_min_epu32(i, top);
                     let i = _mm256_mask_mov_epi32(skip, valid & !near, i);
                     _mm256_storeu_si256(
                         pend.as_mut_ptr().add(npend) as *mut __m256i,
@@ -552,10 +553,9 @@ pub(super) unsafe fn tile_f32(
         _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
         _mm512_set1_epi32(stride as i32),
     );
-    let (skip, top, izero) = (
+    let (skip, top) = (
         _mm512_set1_epi32((bn.bins + 1) as i32),
         _mm512_set1_epi32(bn.bins as i32),
-        _mm512_setzero_si512(),
     );
     let (two, zero, close) = (
         _mm512_set1_ps(2.0),
@@ -659,7 +659,7 @@ pub(super) unsafe fn tile_f32(
                     let d2 = _mm512_max_ps(d2, zero);
                     let d = _mm512_sqrt_ps(d2);
                     cs = _mm512_mask_add_ps(cs, valid, cs, d);
-                    cs2 = _mm512_mask_add_ps(cs2, valid, cs2, _mm512_mul_ps(d, d));
+                    cs2 = _mm512_mask_add_ps(cs2, valid, cs2, d2);
                     let t = _mm512_mul_ps(_mm512_sub_ps(d, vmin), vinv);
                     let off =
                         _mm512_reduce_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
@@ -668,7 +668,9 @@ pub(super) unsafe fn tile_f32(
                     let i = _mm512_cvt_roundps_epi32::<{ _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC }>(
                         t,
                     );
-                    let i = _mm512_min_epi32(_mm512_max_epi32(i, izero), top);
+                    // Clamped to the top bin; t <= -1 (only when the provisional bracket
+                    // missed, and those counts are dropped) wraps and lands there too.
+                    let i = _mm512_min_epu32(i, top);
                     let i = _mm512_mask_mov_epi32(skip, valid & !near, i);
                     _mm512_storeu_si512(
                         pend.as_mut_ptr().add(npend) as *mut __m512i,
