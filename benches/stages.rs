@@ -7,10 +7,15 @@
 //! process so that its peak RSS (VmHWM) is its own. Prints one Markdown table: seconds per
 //! stage, peak memory, pairs per second, the histogram's effective GFLOP/s (`N^2/2 * 2 * dim`
 //! flops: one pass over all pairs, the cost floor; a second pass, when the provisional bracket
-//! misses, shows as half the rate), and for the tori the speed-up over the SciPy/NumPy reference
+//! misses, shows as half the rate), the histogram's time over that floor at the rate faer's
+//! tile products reach on this machine in the same precision (measured right after the run),
+//! and for the tori the speed-up over the SciPy/NumPy reference
 //! timings of the speed issue (ARPACK shift-invert with CHOLMOD, 2 threads, same machine
 //! kind): eigenpairs and end to end.
 
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, Par};
+use rayon::prelude::*;
 use std::process::Command;
 use std::time::Instant;
 use wdd::config::Config;
@@ -25,6 +30,45 @@ fn peak_rss_mib() -> f64 {
         .and_then(|l| l.split_whitespace().nth(1))
         .and_then(|kb| kb.parse::<f64>().ok())
         .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// This machine's rate (GFLOP/s) for the histogram's products done the plain way: faer tile
+/// products (512 x 512, inner dimension `dim`), one per task on all cores, for about half a
+/// second. `N^2/2 * 2 * dim` flops at this rate is the histogram's one-pass floor.
+fn matmul_rate<T: faer::traits::ComplexField + Copy + Send + Sync>(
+    dim: usize,
+    of: impl Fn(f64) -> T,
+) -> f64 {
+    let t = 512;
+    let one = of(1.0);
+    let x = Mat::<T>::from_fn(2 * t, dim, |i, j| {
+        of(((i * 31 + j * 17) % 101) as f64 / 101.0)
+    });
+    let tiles = 8 * rayon::current_num_threads();
+    let round = || {
+        (0..tiles).into_par_iter().for_each_init(
+            || Mat::<T>::zeros(t, t),
+            |g, i| {
+                let (a, b) = (i % 2 * t, (i + 1) % 2 * t);
+                matmul(
+                    g.as_mut(),
+                    Accum::Replace,
+                    x.as_ref().subrows(a, t),
+                    x.as_ref().subrows(b, t).transpose(),
+                    one,
+                    Par::Seq,
+                );
+            },
+        )
+    };
+    round();
+    let clock = Instant::now();
+    let mut rounds = 0;
+    while clock.elapsed().as_secs_f64() < 0.5 {
+        round();
+        rounds += 1;
+    }
+    (rounds * tiles) as f64 * (t * t * dim * 2) as f64 / clock.elapsed().as_secs_f64() / 1e9
 }
 
 /// SciPy reference (vertices, eigen s, end-to-end s) from the speed issue.
@@ -73,10 +117,19 @@ fn one(spec: &str, sampled: bool, f32: bool) {
         n * (n - 1.0) / 2.0
     };
     let tm = &c.timings;
-    let gflops = if sampled {
-        "-".to_string()
+    let (gflops, floor) = if sampled {
+        ("-".to_string(), "-".to_string())
     } else {
-        format!("{:.1}", pairs * 2.0 * dim / tm.histogram / 1e9)
+        let rate = if f32 {
+            matmul_rate(c.weights.len(), |v| v as f32)
+        } else {
+            matmul_rate(c.weights.len(), |v| v)
+        };
+        let floor_s = pairs * 2.0 * dim / (rate * 1e9);
+        (
+            format!("{:.1}", pairs * 2.0 * dim / tm.histogram / 1e9),
+            format!("{:.2}x", tm.histogram / floor_s),
+        )
     };
     let reference = SCIPY
         .iter()
@@ -88,7 +141,7 @@ fn one(spec: &str, sampled: bool, f32: bool) {
         )
     });
     println!(
-        "| {} {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.2e} | {} | {re} | {rt} |",
+        "| {} {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.2e} | {} | {floor} | {re} | {rt} |",
         spec.split(':').next().unwrap(),
         c.n_vertices,
         match (sampled, f32) {
@@ -161,8 +214,8 @@ fn main() {
             )
             .unwrap_or_default()
     );
-    println!("| mesh | pairs | operators s | eigen s | embed s | histogram s | total s | peak MiB | pairs/s | hist GFLOP/s | eigen vs SciPy | total vs SciPy |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| mesh | pairs | operators s | eigen s | embed s | histogram s | total s | peak MiB | pairs/s | hist GFLOP/s | hist / floor | eigen vs SciPy | total vs SciPy |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let exe = std::env::current_exe().unwrap();
     for spec in runs {
         let status = Command::new(&exe)
