@@ -1540,6 +1540,32 @@ mod tests {
         assert_eq!(h2.counts, h.counts);
     }
 
+    /// A random cloud in which every third row has a near-duplicate next to it (single-precision
+    /// Gram distances of those pairs cancel). `n` must be a multiple of 3.
+    fn near_duplicates(n: usize, dim: usize, seed: u64) -> Embedding {
+        let mut emb = random_embedding(n, dim, seed);
+        let mut data = emb.data.to_vec();
+        for p in (0..n).step_by(3) {
+            for c in 0..dim {
+                data[(p + 1) * dim + c] = data[p * dim + c] + 1e-6 * c as f64;
+            }
+        }
+        emb.data = data.into();
+        emb
+    }
+
+    /// A spread-out cloud with its two closest points far apart in vertex order (in different
+    /// tiles), so that no diagonal tile holds the closest pair.
+    fn close_pair_across_tiles() -> Embedding {
+        let mut emb = random_embedding(400, 4, 9);
+        let mut data = emb.data.to_vec();
+        for c in 0..4 {
+            data[350 * 4 + c] = data[3 * 4 + c] + 1e-4;
+        }
+        emb.data = data.into();
+        emb
+    }
+
     fn lattice(n: usize) -> Embedding {
         Embedding {
             n,
@@ -1584,12 +1610,7 @@ mod tests {
     /// together in different tiles of a spread-out cloud.
     #[test]
     fn a_missed_guess_falls_back_to_the_exact_bracket() {
-        let mut emb = random_embedding(400, 4, 9);
-        let mut data = emb.data.to_vec();
-        for c in 0..4 {
-            data[350 * 4 + c] = data[3 * 4 + c] + 1e-4;
-        }
-        emb.data = data.into();
+        let emb = close_pair_across_tiles();
         let params = HistogramParams {
             tile: 64,
             ..Default::default()
@@ -1631,14 +1652,7 @@ mod tests {
     /// is still an error.
     #[test]
     fn f32_curves_are_within_1e4_of_f64() {
-        let mut close = random_embedding(900, 20, 5);
-        let mut data = close.data.to_vec();
-        for p in (0..900).step_by(3) {
-            for c in 0..20 {
-                data[(p + 1) * 20 + c] = data[p * 20 + c] + 1e-6 * c as f64;
-            }
-        }
-        close.data = data.into();
+        let close = near_duplicates(900, 20, 5);
         for (emb, tile) in [(random_embedding(1000, 30, 6), 128), (close, 100)] {
             let p64 = HistogramParams {
                 tile,
@@ -1688,20 +1702,7 @@ mod tests {
     /// single-precision Gram distances), and a cloud whose provisional bracket misses.
     #[test]
     fn every_kernel_gives_the_same_histogram() {
-        let mut close = random_embedding(702, 20, 5);
-        let mut data = close.data.to_vec();
-        for p in (0..702).step_by(3) {
-            for c in 0..20 {
-                data[(p + 1) * 20 + c] = data[p * 20 + c] + 1e-6 * c as f64;
-            }
-        }
-        close.data = data.into();
-        let mut missed = random_embedding(400, 4, 9);
-        let mut data = missed.data.to_vec();
-        for c in 0..4 {
-            data[350 * 4 + c] = data[3 * 4 + c] + 1e-4;
-        }
-        missed.data = data.into();
+        let (close, missed) = (near_duplicates(702, 20, 5), close_pair_across_tiles());
         let cases = [
             (random_embedding(157, 7, 3), 512, 99),
             (random_embedding(1000, 30, 6), 100, 99),
