@@ -1,14 +1,13 @@
 //! The exact pass in AVX-512 (x86-64 with AVX-512 F/DQ/VL): Gram block and binning fused.
 //!
-//! The other builds multiply a tile with faer and then read the tile back to bin it. Binning
-//! costs as much as the product there: the product keeps the two FMA ports busy and leaves
-//! the load and store ports idle, the binning (one load-increment-store per pair) the other
-//! way round, and they run one after the other. Here a register-blocked product (`MR` rows by
-//! `NR` columns of 64-bit or 32-bit lanes, `MR * NR / lanes` accumulators, operands packed
-//! k-major) leaves its squared distances in registers, they are binned there, and the count
-//! increments of one block are issued inside the `k` loop of the next, where they overlap with
-//! its FMAs. Each lane counts into its own copy of the counts (lane `l` at `l * stride`), so the
-//! increments of a vector never touch the same word.
+//! The other builds multiply a tile with faer and then read the tile back to bin it; there the
+//! binning cost as much as the product (about 30 vector operations per vector of pairs and a
+//! scalar load-increment-store per pair) and ran strictly after it. Here a register-blocked
+//! product (24 rows of `f64` or 48 of `f32` by 8 columns: 24 accumulators, the embedding packed
+//! k-major once per pass) leaves its squared distances in registers, they are binned there,
+//! and the count increments of one block are issued inside the `k` loop of the next, beside its
+//! FMAs. Each lane counts into its own copy of the counts (lane `l` at `l * stride`), so the
+//! increments of a vector never touch the same word. docs/benchmarks.md has the measurements.
 //!
 //! The arithmetic is that of the AVX2 columns (`d2 = rp + rq - 2 g` with the fused `- 2 g`,
 //! `t = (d - min) / delta`, the guard test and clamp as there), so bins, extremes and the pairs
