@@ -490,7 +490,8 @@ fn exact_in<T: Real>(
     });
     let guess = run(&near, extremes);
     let far2 = farthest_pairs_probe(x, &norms);
-    let (lo2, hi2) = (guess.min2, guess.max2.max(far2));
+    let near2 = closest_pairs_probe(x, &norms, &emb.data);
+    let (lo2, hi2) = (guess.min2.min(near2), guess.max2.max(far2));
     if !(lo2.is_finite() && hi2.is_finite()) {
         return Err(HistogramError::NonFinite);
     }
@@ -553,9 +554,61 @@ fn exact_in<T: Real>(
     Ok((h, single))
 }
 
+/// Smallest squared distance among pairs likely to hold the closest one that the near tiles
+/// miss, computed as the tiles compute it: the points sorted along the coordinate of largest
+/// spread, each against the next [`WINDOW`] in that order (a pair at distance `d` is at most
+/// `d` apart along it). Catches close pairs far apart in vertex order, such as mirror images
+/// near the symmetry plane of a symmetric shape; a miss only costs the second pass.
+fn closest_pairs_probe<T: Real>(x: MatRef<'_, T>, norms: &[T], data: &[f64]) -> f64 {
+    const WINDOW: usize = 8;
+    let (n, dim) = (x.nrows(), x.ncols());
+    if n < 2 || dim == 0 {
+        return f64::INFINITY;
+    }
+    let spread = |c: usize| {
+        let (mut s, mut s2) = (0.0, 0.0);
+        for p in 0..n {
+            let v = x[(p, c)].wide();
+            s += v;
+            s2 += v * v;
+        }
+        s2 - s * s / n as f64
+    };
+    let axis = (0..dim)
+        .map(|c| (spread(c), c))
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map_or(0, |(_, c)| c);
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_unstable_by(|&p, &q| x[(p, axis)].wide().total_cmp(&x[(q, axis)].wide()));
+    let ex = Exact {
+        data,
+        dim,
+        i0: 0,
+        j0: 0,
+    };
+    order
+        .par_windows(WINDOW + 1)
+        .map(|w| {
+            let p = w[0];
+            w[1..]
+                .iter()
+                .map(|&q| {
+                    let (a, b) = (x.row(p), x.row(q));
+                    let mut g = T::of(0.0);
+                    for c in 0..dim {
+                        g += a[c] * b[c];
+                    }
+                    T::d2_checked(norms[p], norms[q], g, &ex, p, q)
+                })
+                .fold(f64::INFINITY, f64::min)
+        })
+        .reduce(|| f64::INFINITY, f64::min)
+}
+
 /// Largest squared distance between the points most likely to hold the diameter and all
-/// points, computed as the tiles compute it (Gram products): the 128 points farthest from the
-/// centroid, and farthest-point chains of 3 steps from the 8 farthest of them.
+/// points, computed as the tiles compute it (Gram products): the points farthest from the
+/// centroid (`n / 64`, at least 64 and at most 1024: a few per cent of the pass), and
+/// farthest-point chains of 3 steps from the 16 farthest of them.
 fn farthest_pairs_probe<T: Real>(x: MatRef<'_, T>, norms: &[T]) -> f64 {
     let (n, dim) = (x.nrows(), x.ncols());
     let row = |p: usize| (0..dim).map(move |c| x[(p, c)].wide());
@@ -572,7 +625,7 @@ fn farthest_pairs_probe<T: Real>(x: MatRef<'_, T>, norms: &[T]) -> f64 {
         .map(|p| dist2(p, &centroid))
         .collect();
     let mut order: Vec<usize> = (0..n).collect();
-    let top = 1024.min(n);
+    let top = (n / 64).clamp(64, 1024).min(n);
     let farther = |&p: &usize, &q: &usize| from_centroid[q].total_cmp(&from_centroid[p]);
     order.select_nth_unstable_by(top - 1, farther);
     let mut probe: Vec<usize> = order[..top].to_vec();
@@ -1554,13 +1607,15 @@ mod tests {
         emb
     }
 
-    /// A spread-out cloud with its two closest points far apart in vertex order (in different
-    /// tiles), so that no diagonal tile holds the closest pair.
+    /// A spread-out cloud (40 dimensions) with its two closest points far apart in vertex order
+    /// (in different tiles, so no near tile holds them) and 0.1 apart along every coordinate
+    /// (dozens of points lie between them along any axis, more than the closest-pair probe's
+    /// window): the guessed minimum misses.
     fn close_pair_across_tiles() -> Embedding {
-        let mut emb = random_embedding(400, 4, 9);
+        let mut emb = random_embedding(400, 40, 9);
         let mut data = emb.data.to_vec();
-        for c in 0..4 {
-            data[350 * 4 + c] = data[3 * 4 + c] + 1e-4;
+        for c in 0..40 {
+            data[350 * 40 + c] = data[3 * 40 + c] + 0.1;
         }
         emb.data = data.into();
         emb
@@ -1617,7 +1672,11 @@ mod tests {
         };
         let (h, single) = exact(&emb, &params, true, Kernel::best()).unwrap();
         assert!(!single, "the provisional bracket cannot have held");
-        assert!(h.stats.min < 1e-3);
+        assert!(
+            (h.stats.min - 0.1 * 40f64.sqrt()).abs() < 1e-9,
+            "{}",
+            h.stats.min
+        );
         let d = all_distances(&emb);
         let delta = (h.stats.max - h.stats.min) / 99.0;
         let f = h.cdf();
@@ -1625,6 +1684,28 @@ mod tests {
             let edge = h.stats.min + i as f64 * delta;
             let direct = d.iter().filter(|&&x| x <= edge).count() as f64 / d.len() as f64;
             assert!((fi - direct).abs() <= 2.0 / d.len() as f64, "F_{i}");
+        }
+    }
+
+    /// Two points nearly on top of each other but far apart in vertex order (different tiles):
+    /// the closest-pair probe finds them, so the guess holds and one pass suffices.
+    #[test]
+    fn the_closest_pair_probe_finds_pairs_far_apart_in_vertex_order() {
+        let mut emb = random_embedding(400, 4, 9);
+        let mut data = emb.data.to_vec();
+        for c in 0..4 {
+            data[350 * 4 + c] = data[3 * 4 + c] + 1e-4;
+        }
+        emb.data = data.into();
+        for precision in [Precision::F64, Precision::F32] {
+            let params = HistogramParams {
+                tile: 64,
+                precision,
+                ..Default::default()
+            };
+            let (h, single) = exact(&emb, &params, true, Kernel::best()).unwrap();
+            assert!(single, "{precision:?}: the probe missed the closest pair");
+            assert!((h.stats.min - 2e-4).abs() < 1e-9, "{}", h.stats.min);
         }
     }
 
