@@ -15,7 +15,6 @@ pub mod lanczos;
 use crate::array::F64Array;
 use crate::operators::{csc_matvec, Operators};
 use faer::linalg::matmul::matmul;
-use faer::reborrow::*;
 use faer::{Accum, Mat, MatMut, MatRef, Par, Side};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -253,21 +252,17 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
             locked[(i, c as usize)] = d[i] / area_c[c as usize].sqrt();
         }
         let lp = lanczos::LanczosParams { nev: k - nc, ..lp };
-        let op = |x: MatRef<'_, f64>, mut out: MatMut<'_, f64>| {
-            for c in 0..x.ncols() {
-                for r in 0..n {
-                    out[(r, c)] = d[r] * x[(r, c)];
-                }
-            }
-            out.rb_mut().par_col_chunks_mut(chunk).for_each(|cols| {
-                let mut buf = chol.scratch(cols.ncols());
-                chol.solve_in_place(cols, &mut buf);
-            });
-            for c in 0..x.ncols() {
-                for r in 0..n {
-                    out[(r, c)] *= d[r];
-                }
-            }
+        let op = |x: MatRef<'_, f64>, out: MatMut<'_, f64>| {
+            out.par_col_chunks_mut(chunk)
+                .enumerate()
+                .for_each(|(i, cols)| {
+                    thread_local! {
+                        static WORK: std::cell::RefCell<Vec<f64>> =
+                            const { std::cell::RefCell::new(Vec::new()) };
+                    }
+                    let x = x.subcols(i * chunk, cols.ncols());
+                    WORK.with_borrow_mut(|work| chol.solve_into(x, cols, Some(&d), work));
+                });
         };
         let clock = std::time::Instant::now();
         let out = lanczos::largest(n, &lp, locked.as_ref(), op)?;
