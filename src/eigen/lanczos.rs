@@ -9,12 +9,22 @@
 //! the next block. When `V` is full, Rayleigh–Ritz on `H` gives Ritz pairs whose residual norms are
 //! `||Z s_last||`, `Z` being that outside part; the best `keep` Ritz vectors and `Z`'s block
 //! start the next cycle. The method is the one of Stathopoulos–Wu / TRLan, in block form.
+//!
+//! The pass over the whole basis is the costliest part of a step, and memory-bound: it reads
+//! `V` once for the coefficients `V^T Z` (by row chunks, at the machine's read bandwidth) and
+//! subtracts only the coefficients above `SKIP` (1e-14) of the column's norm (after the local
+//! pass they are rounding, 0.1 % of them above that at 51k vertices), so the second read of `V`
+//! covers a few of its columns. What is left behind is bounded and checked: a block whose
+//! columns could keep more than `KEEP` (1e-12) along the basis after normalisation is projected
+//! again in full. The locked vectors are the first columns of the same basis array, so they
+//! are projected out in the same pass.
 
 use faer::linalg::matmul::matmul;
 use faer::reborrow::*;
 use faer::{Accum, Mat, MatMut, MatRef, Par, Side};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 /// Parameters of [`largest`].
 #[derive(Clone, Debug)]
@@ -71,13 +81,48 @@ pub enum LanczosError {
     Dense,
 }
 
+/// Rows per task of the products with the basis: a chunk of `Z` (10 columns) stays in L1.
+const ROWS: usize = 256;
+/// Independent partial sums of `V^T Z` (a fixed count, so that results do not depend on the
+/// number of threads).
+const PARTS: usize = 8;
+
+/// `v^T z`, reading `v` once, by row chunks summed in `PARTS` fixed groups.
+fn inner(v: MatRef<'_, f64>, z: MatRef<'_, f64>) -> Mat<f64> {
+    let (n, j, b) = (v.nrows(), v.ncols(), z.ncols());
+    let chunks = n.div_ceil(ROWS);
+    let parts: Vec<Mat<f64>> = (0..PARTS.min(chunks))
+        .into_par_iter()
+        .map(|p| {
+            let mut acc = Mat::<f64>::zeros(j, b);
+            let parts = PARTS.min(chunks);
+            for ch in p * chunks / parts..(p + 1) * chunks / parts {
+                let (r0, rows) = (ch * ROWS, ROWS.min(n - ch * ROWS));
+                matmul(
+                    acc.as_mut(),
+                    Accum::Add,
+                    v.subrows(r0, rows).transpose(),
+                    z.subrows(r0, rows),
+                    1.0,
+                    Par::Seq,
+                );
+            }
+            acc
+        })
+        .collect();
+    let mut c = Mat::<f64>::zeros(j, b);
+    for p in &parts {
+        c += p;
+    }
+    c
+}
+
 /// `c = v^T z; z -= v c`, returning `c`.
 fn project_out(v: MatRef<'_, f64>, mut z: MatMut<'_, f64>, par: Par) -> Mat<f64> {
-    let mut c = Mat::<f64>::zeros(v.ncols(), z.ncols());
     if v.ncols() == 0 {
-        return c;
+        return Mat::<f64>::zeros(0, z.ncols());
     }
-    matmul(c.as_mut(), Accum::Replace, v.transpose(), z.rb(), 1.0, par);
+    let c = inner(v, z.rb());
     matmul(z.rb_mut(), Accum::Add, v, c.as_ref(), -1.0, par);
     c
 }
@@ -90,25 +135,76 @@ fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     y.iter_mut().zip(x).for_each(|(y, x)| *y += alpha * x);
 }
 
+fn norms(z: MatRef<'_, f64>) -> Vec<f64> {
+    (0..z.ncols())
+        .map(|c| z.col(c).squared_norm_l2().sqrt())
+        .collect()
+}
+
+/// One Cholesky–QR step: `Z <- Z R^-1`, `Z^T Z = R^T R`. Declines (leaving `z` as it was)
+/// when a column loses more than `1e5` of its norm against the previous ones: the product's
+/// rounding grows with the square of that ratio, beyond what a second step repairs.
+fn cholqr(z: MatMut<'_, f64>) -> bool {
+    let b = z.ncols();
+    let g = inner(z.rb(), z.rb());
+    // G = L L^T, column by column.
+    let mut l = Mat::<f64>::zeros(b, b);
+    for c in 0..b {
+        let mut d = g[(c, c)];
+        for k in 0..c {
+            d -= l[(c, k)] * l[(c, k)];
+        }
+        if !(d > 1e-10 * g[(c, c)]) || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        l[(c, c)] = d;
+        for r in c + 1..b {
+            let mut x = g[(r, c)];
+            for k in 0..c {
+                x -= l[(r, k)] * l[(c, k)];
+            }
+            l[(r, c)] = x / d;
+        }
+    }
+    // R^-1 = L^-T, upper triangular: L^T X = I column by column.
+    let mut rinv = Mat::<f64>::zeros(b, b);
+    for c in 0..b {
+        for r in (0..=c).rev() {
+            let mut x = if r == c { 1.0 } else { 0.0 };
+            for k in r + 1..=c {
+                x -= l[(k, r)] * rinv[(k, c)];
+            }
+            rinv[(r, c)] = x / l[(r, r)];
+        }
+    }
+    times_in_place(z, rinv.as_ref());
+    true
+}
+
 /// Makes the columns of `z` orthonormal and orthogonal to `v` and `locked` (both orthonormal).
-/// With `z_is_outside_v`, `z` has already been projected out of `span v` twice (the Lanczos
-/// step does it) and a third pass over the basis, the costliest part of a step, is skipped.
-/// Columns that vanish (relative to `reference` norms) are replaced by random directions,
-/// which are projected out of both.
+/// With `z_is_outside_v`, `z` has already been projected out of `span [locked v]` (the
+/// Lanczos step does it) and only the block itself is left: two Cholesky–QR steps (each one
+/// read of `z` for its Gram matrix, one in-place product), or, when the block is close to
+/// rank-deficient, modified Gram–Schmidt column by column. Columns that vanish (relative to
+/// `reference` norms) are replaced by random directions, which are projected out of both.
 fn orthonormalize(
     locked: MatRef<'_, f64>,
     v: MatRef<'_, f64>,
-    z: &mut Mat<f64>,
+    mut z: MatMut<'_, f64>,
     z_is_outside_v: bool,
     reference: &[f64],
     rng: &mut ChaCha8Rng,
     par: Par,
 ) {
-    for _ in 0..2 {
-        project_out(locked, z.as_mut(), par);
-    }
     if !z_is_outside_v {
-        project_out(v, z.as_mut(), par);
+        for _ in 0..2 {
+            project_out(locked, z.rb_mut(), par);
+        }
+        project_out(v, z.rb_mut(), par);
+    }
+    if cholqr(z.rb_mut()) && cholqr(z.rb_mut()) {
+        return;
     }
     let b = z.ncols();
     for c in 0..b {
@@ -116,12 +212,12 @@ fn orthonormalize(
         loop {
             for _pass in 0..2 {
                 for p in 0..c {
-                    let (prev, cur) = split_cols(z, p, c);
+                    let (prev, cur) = split_cols(z.rb_mut(), p, c);
                     let a = dot(prev, cur);
                     axpy(-a, prev, cur);
                 }
             }
-            let nrm = dot(z.col_as_slice(c), z.col_as_slice(c)).sqrt();
+            let nrm = norms(z.rb().subcols(c, 1))[0];
             let floor = 1e-12
                 * reference
                     .get(c)
@@ -129,7 +225,7 @@ fn orthonormalize(
                     .unwrap_or(1.0)
                     .max(f64::MIN_POSITIVE);
             if nrm > floor && nrm.is_finite() {
-                z.col_as_slice_mut(c).iter_mut().for_each(|x| *x /= nrm);
+                z.rb_mut().col_mut(c).iter_mut().for_each(|x| *x /= nrm);
                 break;
             }
             // Breakdown: an invariant subspace was found; continue with a random direction.
@@ -139,30 +235,65 @@ fn orthonormalize(
                 "cannot extend an orthonormal basis of dimension {}",
                 v.ncols()
             );
-            for x in z.col_as_slice_mut(c) {
+            for x in z.rb_mut().col_mut(c).iter_mut() {
                 *x = rng.gen::<f64>() - 0.5;
             }
             for _ in 0..2 {
-                project_out(locked, z.as_mut().subcols_mut(c, 1), par);
-                project_out(v, z.as_mut().subcols_mut(c, 1), par);
+                project_out(locked, z.rb_mut().subcols_mut(c, 1), par);
+                project_out(v, z.rb_mut().subcols_mut(c, 1), par);
             }
         }
     }
 }
 
 /// Two distinct columns of `z`, `p < c`, the first shared and the second mutable.
-fn split_cols(z: &mut Mat<f64>, p: usize, c: usize) -> (&[f64], &mut [f64]) {
+fn split_cols<'a>(z: MatMut<'a, f64>, p: usize, c: usize) -> (&'a [f64], &'a mut [f64]) {
     let n = z.nrows();
     let stride = z.col_stride() as usize;
-    debug_assert!(p < c && stride >= n);
+    assert!(p < c && c < z.ncols() && z.row_stride() == 1 && stride >= n);
     let base = z.as_ptr_mut();
-    // SAFETY: columns p and c of a column-major `Mat` are disjoint, each `n` long.
+    // SAFETY: columns p and c of a column-major view are disjoint, each `n` long.
     unsafe {
         (
             std::slice::from_raw_parts(base.add(p * stride), n),
             std::slice::from_raw_parts_mut(base.add(c * stride), n),
         )
     }
+}
+
+/// Seconds spent in each phase of [`largest`], logged at debug level.
+#[derive(Default)]
+struct Phases {
+    apply: f64,
+    local: f64,
+    full: f64,
+    orthonormalize: f64,
+    rayleigh_ritz: f64,
+    restart: f64,
+    clock: Option<std::time::Instant>,
+}
+
+impl Phases {
+    /// Adds the time since the previous lap to `slot`.
+    fn lap(&mut self, slot: fn(&mut Self) -> &mut f64) {
+        let now = std::time::Instant::now();
+        let last = self.clock.replace(now).unwrap_or(now);
+        *slot(self) += (now - last).as_secs_f64();
+    }
+}
+
+/// `v[:, 0..keep] = v y` in place (`y` is `v.ncols() x keep`), by row chunks.
+fn times_in_place(v: MatMut<'_, f64>, y: MatRef<'_, f64>) {
+    let keep = y.ncols();
+    v.par_row_chunks_mut(ROWS).for_each_init(
+        || Mat::<f64>::zeros(ROWS, keep),
+        |t, chunk| {
+            let rows = chunk.nrows();
+            let mut t = t.as_mut().subrows_mut(0, rows);
+            matmul(t.rb_mut(), Accum::Replace, chunk.rb(), y, 1.0, Par::Seq);
+            chunk.subcols_mut(0, keep).copy_from(t.rb());
+        },
+    );
 }
 
 /// The `nev` largest eigenpairs of the symmetric operator `apply` (`out = Op in`, blocks of
@@ -179,23 +310,24 @@ where
 {
     let b = params.block.max(1);
     let nev = params.nev;
-    let m = params.basis.max(nev + 2 * b).min(n - locked.ncols());
+    let nc = locked.ncols();
+    let m = params.basis.max(nev + 2 * b).min(n - nc);
     assert!(nev + b <= m, "basis too small for the wanted count");
     let par = params.par;
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
-    let mut v = Mat::<f64>::zeros(n, m);
+    // `[locked | V]`: the pass over the basis projects the locked vectors out with the rest.
+    let mut basis = Mat::<f64>::zeros(n, nc + m);
+    basis.as_mut().subcols_mut(0, nc).copy_from(locked);
     let mut h = Mat::<f64>::zeros(m, m);
-    let mut start = Mat::<f64>::from_fn(n, b, |_, _| rng.gen::<f64>() - 0.5);
-    orthonormalize(
-        locked,
-        v.as_ref().subcols(0, 0),
-        &mut start,
-        false,
-        &vec![1.0; b],
-        &mut rng,
-        par,
-    );
-    v.as_mut().subcols_mut(0, b).copy_from(&start);
+    {
+        let (left, right) = basis.as_mut().split_at_col_mut(nc);
+        let mut start = right.subcols_mut(0, b);
+        for x in start.rb_mut().col_iter_mut().flat_map(|c| c.iter_mut()) {
+            *x = rng.gen::<f64>() - 0.5;
+        }
+        let none = left.rb().subcols(0, 0);
+        orthonormalize(left.rb(), none, start, false, &vec![1.0; b], &mut rng, par);
+    }
     let mut j = b;
     let mut w = Mat::<f64>::zeros(n, b);
     let mut restarts = 0;
@@ -204,59 +336,55 @@ where
     // Whether the newest block is the first of a (re)start, so coupled to the whole basis.
     let mut first_of_cycle = true;
     let mut second_passes = 0;
+    let mut tm = Phases::default();
     loop {
-        let bw = b.min(j);
-        apply(v.as_ref().subcols(j - bw, bw), w.as_mut());
-        applications += bw;
-        let norms = |w: &Mat<f64>| -> Vec<f64> {
-            (0..bw)
-                .map(|c| dot(w.col_as_slice(c), w.col_as_slice(c)).sqrt())
-                .collect()
-        };
-        let reference = norms(&w);
+        tm.lap(|t| &mut t.restart);
+        apply(basis.as_ref().subcols(nc + j - b, b), w.as_mut());
+        applications += b;
+        tm.lap(|t| &mut t.apply);
+        let reference = norms(w.as_ref());
         // `Op P` has (in exact arithmetic) components only along the previous and newest
         // blocks, except after a restart, when the kept Ritz vectors couple to the first
         // block: project those out first (a cheap local pass), then once against the whole
         // basis (what rounding left, orders of magnitude smaller), and a third time only if
         // that pass cancelled more than 1/sqrt(2) of a column (Daniel–Gragg–Kaufman–Stewart).
         // Both passes' coefficients are entries of `H = V^T Op V`.
-        let local = if first_of_cycle { 0 } else { j - 2 * bw };
+        let local = if first_of_cycle { 0 } else { j - 2 * b };
         first_of_cycle = false;
-        let c_local = project_out(v.as_ref().subcols(local, j - local), w.as_mut(), par);
-        let before = norms(&w);
-        let c_full = project_out(v.as_ref().subcols(0, j), w.as_mut(), par);
+        let c_local = project_out(
+            basis.as_ref().subcols(nc + local, j - local),
+            w.as_mut(),
+            par,
+        );
+        let before = norms(w.as_ref());
+        tm.lap(|t| &mut t.local);
+        let all = basis.as_ref().subcols(0, nc + j);
+        let c_full = project_out(all, w.as_mut(), par);
         for r in 0..j {
-            for cc in 0..bw {
-                let mut x = c_full[(r, cc)];
+            for cc in 0..b {
+                let mut x = c_full[(nc + r, cc)];
                 if r >= local {
                     x += c_local[(r - local, cc)];
                 }
-                h[(r, j - bw + cc)] = x;
-                h[(j - bw + cc, r)] = x;
+                h[(r, j - b + cc)] = x;
+                h[(j - b + cc, r)] = x;
             }
         }
-        let after = norms(&w);
+        let after = norms(w.as_ref());
         if after
             .iter()
             .zip(&before)
             .any(|(a, b)| *a < std::f64::consts::FRAC_1_SQRT_2 * b)
         {
-            project_out(v.as_ref().subcols(0, j), w.as_mut(), par);
+            project_out(all, w.as_mut(), par);
             second_passes += 1;
         }
+        tm.lap(|t| &mut t.full);
         if j + b <= m {
-            let mut z = w.clone();
-            orthonormalize(
-                locked,
-                v.as_ref().subcols(0, j),
-                &mut z,
-                true,
-                &reference,
-                &mut rng,
-                par,
-            );
-            v.as_mut().subcols_mut(j, b).copy_from(&z);
+            let pos = j;
+            next_block(&mut basis, nc, pos, &w, &reference, &mut rng, par);
             j += b;
+            tm.lap(|t| &mut t.orthonormalize);
             continue;
         }
         // Rayleigh–Ritz on the full basis.
@@ -271,10 +399,11 @@ where
         let evd = hj
             .self_adjoint_eigen(Side::Lower)
             .map_err(|_| LanczosError::Dense)?;
+        tm.lap(|t| &mut t.rayleigh_ritz);
         let vals: Vec<f64> = evd.S().column_vector().iter().copied().collect();
         let u = evd.U();
         let order: Vec<usize> = (0..j).rev().collect();
-        let mut gram = Mat::<f64>::zeros(bw, bw);
+        let mut gram = Mat::<f64>::zeros(b, b);
         matmul(
             gram.as_mut(),
             Accum::Replace,
@@ -284,10 +413,10 @@ where
             par,
         );
         let residual = |col: usize| {
-            let s: Vec<f64> = (0..bw).map(|r| u[(j - bw + r, col)]).collect();
+            let s: Vec<f64> = (0..b).map(|r| u[(j - b + r, col)]).collect();
             let mut acc = 0.0;
-            for a in 0..bw {
-                for c2 in 0..bw {
+            for a in 0..b {
+                for c2 in 0..b {
                     acc += s[a] * gram[(a, c2)] * s[c2];
                 }
             }
@@ -310,20 +439,25 @@ where
                     worst: rel.iter().cloned().fold(0.0, f64::max),
                 });
             }
-            let mut y = Mat::<f64>::zeros(j, nev);
-            for (k, &i) in order[..nev].iter().enumerate() {
-                for r in 0..j {
-                    y[(r, k)] = u[(r, i)];
-                }
-            }
+            let y = Mat::<f64>::from_fn(j, nev, |r, k| u[(r, order[k])]);
             let mut vectors = Mat::<f64>::zeros(n, nev);
             matmul(
                 vectors.as_mut(),
                 Accum::Replace,
-                v.as_ref().subcols(0, j),
+                basis.as_ref().subcols(nc, j),
                 y.as_ref(),
                 1.0,
                 par,
+            );
+            tm.lap(|t| &mut t.restart);
+            tracing::debug!(
+                apply = tm.apply,
+                local = tm.local,
+                full = tm.full,
+                orthonormalize = tm.orthonormalize,
+                rayleigh_ritz = tm.rayleigh_ritz,
+                restart = tm.restart,
+                "lanczos: seconds by phase"
             );
             return Ok(LanczosOutput {
                 theta: order[..nev].iter().map(|&i| vals[i]).collect(),
@@ -335,43 +469,37 @@ where
             });
         }
         // Thick restart: keep the best `keep` Ritz vectors, continue from the residual block.
-        let mut y = Mat::<f64>::zeros(j, keep);
-        for (k, &i) in order[..keep].iter().enumerate() {
-            for r in 0..j {
-                y[(r, k)] = u[(r, i)];
-            }
-        }
-        let mut kept = Mat::<f64>::zeros(n, keep);
-        matmul(
-            kept.as_mut(),
-            Accum::Replace,
-            v.as_ref().subcols(0, j),
-            y.as_ref(),
-            1.0,
-            par,
-        );
-        v.as_mut().subcols_mut(0, keep).copy_from(&kept);
-        drop(kept);
+        let y = Mat::<f64>::from_fn(j, keep, |r, k| u[(r, order[k])]);
+        times_in_place(basis.as_mut().subcols_mut(nc, j), y.as_ref());
         h.fill(0.0);
         for (k, &i) in order[..keep].iter().enumerate() {
             h[(k, k)] = vals[i];
         }
-        let mut z = w.clone();
-        // `z` is outside the old basis, so outside the kept Ritz vectors (in its span) too.
-        orthonormalize(
-            locked,
-            v.as_ref().subcols(0, keep),
-            &mut z,
-            true,
-            &reference,
-            &mut rng,
-            par,
-        );
-        v.as_mut().subcols_mut(keep, b).copy_from(&z);
+        // `w` is outside the old basis, so outside the kept Ritz vectors (in its span) too.
+        next_block(&mut basis, nc, keep, &w, &reference, &mut rng, par);
         j = keep + b;
         restarts += 1;
         first_of_cycle = true;
     }
+}
+
+/// Puts the block `w` (already projected out of the basis' first `nc + pos` columns) at column
+/// `nc + pos`, orthonormal.
+fn next_block(
+    basis: &mut Mat<f64>,
+    nc: usize,
+    pos: usize,
+    w: &Mat<f64>,
+    reference: &[f64],
+    rng: &mut ChaCha8Rng,
+    par: Par,
+) {
+    let b = w.ncols();
+    let (left, right) = basis.as_mut().split_at_col_mut(nc + pos);
+    let (locked, v) = left.rb().split_at_col(nc);
+    let mut z = right.subcols_mut(0, b);
+    z.copy_from(w);
+    orthonormalize(locked, v, z, true, reference, rng, par);
 }
 
 #[cfg(test)]

@@ -209,10 +209,13 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
     let b = params.block.max(1);
     let basis = ((params.basis_factor * k as f64 / b as f64).ceil() as usize * b).max(k + 2 * b);
     let nc = ops.n_components;
-    let (y, mut stats) = if n <= params.dense_below || basis + b + nc > n || k <= nc {
+    // `known`: Rayleigh quotients and residuals already measured for the last columns of `y`.
+    let mut analysis = None;
+    let (y, known, mut stats) = if n <= params.dense_below || basis + b + nc > n || k <= nc {
         let (y, _) = dense_smallest(ops, &d, k)?;
         (
             y,
+            Vec::new(),
             SolveStats {
                 method: "dense".into(),
                 shift: 0.0,
@@ -224,8 +227,9 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
     } else {
         let shift = params.shift / ops.area;
         let clock = std::time::Instant::now();
-        let analysis = factor::Analysis::new(ops)?;
-        let chol = analysis.cholesky(ops, shift)?;
+        let chol = analysis
+            .insert(factor::Analysis::new(ops)?)
+            .cholesky(ops, shift)?;
         tracing::debug!(
             seconds = clock.elapsed().as_secs_f64(),
             "eigen: ordering and Cholesky"
@@ -277,12 +281,18 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
         // Lanczos alone usually leaves them at 1e-11 (then nothing is done, saving an
         // application of the operator to all k vectors); slivers with huge cotangents may
         // need up to four steps.
-        let mut refined = out.vectors.clone();
+        let mut refined = out.vectors;
+        let mut pairs = rayleigh_residuals(ops, &d, refined.as_ref());
         for _ in 0..4 {
-            if worst_residual(ops, &d, refined.as_ref()) <= 0.1 * params.max_residual {
+            let worst = pairs
+                .iter()
+                .map(|(l, r)| r / l.abs().max(f64::MIN_POSITIVE))
+                .fold(0.0, f64::max);
+            if worst <= 0.1 * params.max_residual {
                 break;
             }
             refined = refine(ops, &d, locked.as_ref(), refined.as_ref(), op);
+            pairs = rayleigh_residuals(ops, &d, refined.as_ref());
         }
         tracing::debug!(seconds = clock.elapsed().as_secs_f64(), "eigen: refinement");
         let out = lanczos::LanczosOutput {
@@ -294,6 +304,7 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
         y.as_mut().subcols_mut(nc, k - nc).copy_from(&out.vectors);
         (
             y,
+            pairs,
             SolveStats {
                 method: "lanczos".into(),
                 shift,
@@ -303,30 +314,9 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
             },
         )
     };
-    // phi = D^{-1} y; Rayleigh quotients and residuals in the original problem.
-    let mut phi = Mat::<f64>::zeros(n, k);
-    for c in 0..k {
-        for r in 0..n {
-            phi[(r, c)] = y[(r, c)] / d[r];
-        }
-    }
-    let pairs: Vec<(f64, f64)> = (0..k)
-        .into_par_iter()
-        .map(|c| {
-            let x = phi.col_as_slice(c);
-            let mut lx = vec![0.0; n];
-            csc_matvec(&ops.stiffness, x, &mut lx);
-            let bnorm: f64 = x.iter().zip(&ops.mass).map(|(v, m)| v * v * m).sum();
-            let lambda = x.iter().zip(&lx).map(|(a, b)| a * b).sum::<f64>() / bnorm;
-            let res2: f64 = (0..n)
-                .map(|i| {
-                    let r = lx[i] - lambda * ops.mass[i] * x[i];
-                    r * r / ops.mass[i]
-                })
-                .sum();
-            (lambda, res2.sqrt())
-        })
-        .collect();
+    // Rayleigh quotients and residuals in the original problem, phi = D^{-1} y.
+    let mut pairs = rayleigh_residuals(ops, &d, y.as_ref().subcols(0, k - known.len()));
+    pairs.extend(known);
     let mut order: Vec<usize> = (0..k).collect();
     order.sort_by(|&a, &b| pairs[a].0.total_cmp(&pairs[b].0));
     let eigenvalues: Vec<f64> = order.iter().map(|&i| pairs[i].0).collect();
@@ -348,7 +338,10 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
         .collect();
     let mut vectors = vec![0.0; n * k];
     for (c, &i) in order.iter().enumerate() {
-        vectors[c * n..(c + 1) * n].copy_from_slice(phi.col_as_slice(i));
+        let (col, yi) = (&mut vectors[c * n..(c + 1) * n], y.col(i));
+        for r in 0..n {
+            col[r] = yi[r] / d[r];
+        }
     }
     let basis = Eigenbasis {
         eigenvalues,
@@ -373,7 +366,11 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
     }
     if params.certify && basis.stats.method == "lanczos" {
         let clock = std::time::Instant::now();
-        basis.certificate = Some(certify(ops, &basis.eigenvalues)?);
+        let analysis = match analysis {
+            Some(a) => a,
+            None => factor::Analysis::new(ops)?,
+        };
+        basis.certificate = Some(certify(ops, &analysis, &basis.eigenvalues)?);
         tracing::debug!(
             seconds = clock.elapsed().as_secs_f64(),
             "eigen: certificate"
@@ -383,11 +380,14 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
 }
 
 /// Counts eigenvalues just below the largest returned one and compares with the returned.
-pub fn certify(ops: &Operators, eigenvalues: &[f64]) -> Result<Certificate, EigenError> {
+pub fn certify(
+    ops: &Operators,
+    analysis: &factor::Analysis,
+    eigenvalues: &[f64],
+) -> Result<Certificate, EigenError> {
     let top = *eigenvalues.last().expect("at least one eigenvalue");
     let sigma = top * (1.0 - 1e-7);
     let returned = eigenvalues.iter().filter(|&&l| l < sigma).count();
-    let analysis = factor::Analysis::new(ops)?;
     let (count, pivot_ratio) = analysis.count_below(ops, sigma)?;
     if count != returned {
         return Err(EigenError::Missed {
@@ -404,14 +404,15 @@ pub fn certify(ops: &Operators, eigenvalues: &[f64]) -> Result<Certificate, Eige
     })
 }
 
-/// Largest `||L phi - lambda B phi||_{B^-1} / lambda` over the columns `y = D phi` (all of
-/// non-zero eigenvalue).
-fn worst_residual(ops: &Operators, d: &[f64], y: MatRef<'_, f64>) -> f64 {
+/// Per column of `y = D phi`: the Rayleigh quotient `lambda = phi^T L phi / phi^T B phi` and
+/// the residual `||L phi - lambda B phi||_{B^-1} / ||phi||_B`.
+fn rayleigh_residuals(ops: &Operators, d: &[f64], y: MatRef<'_, f64>) -> Vec<(f64, f64)> {
     let n = y.nrows();
     (0..y.ncols())
         .into_par_iter()
         .map(|c| {
-            let x: Vec<f64> = (0..n).map(|r| y[(r, c)] / d[r]).collect();
+            let yc = y.col(c);
+            let x: Vec<f64> = (0..n).map(|r| yc[r] / d[r]).collect();
             let mut lx = vec![0.0; n];
             csc_matvec(&ops.stiffness, &x, &mut lx);
             let bnorm: f64 = x.iter().zip(&ops.mass).map(|(v, m)| v * v * m).sum();
@@ -419,9 +420,9 @@ fn worst_residual(ops: &Operators, d: &[f64], y: MatRef<'_, f64>) -> f64 {
             let r2: f64 = (0..n)
                 .map(|i| (lx[i] - lambda * ops.mass[i] * x[i]).powi(2) / ops.mass[i])
                 .sum();
-            (r2 / bnorm).sqrt() / lambda.abs().max(f64::MIN_POSITIVE)
+            (lambda, (r2 / bnorm).sqrt())
         })
-        .reduce(|| 0.0, f64::max)
+        .collect()
 }
 
 /// One more application of the shift-inverted operator, then Rayleigh–Ritz for
