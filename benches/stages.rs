@@ -3,7 +3,8 @@
 //! A run is `torus:N` (a jittered torus of N vertices, 2:1 grid), `sphere:S` (a jittered
 //! icosphere of subdivision S: 5 -> 10k, 6 -> 41k, 7 -> 164k vertices), either with
 //! `:sampled` for DKW-sampled pairs (eps = alpha = 1e-3) or `:f32` for the single-precision
-//! exact pass; fixed seeds. Each run is a child
+//! exact pass; fixed seeds. Meshes below 100k vertices run 3 times and the fastest run is
+//! reported (`WDD_BENCH_REPS` overrides). Each run is a child
 //! process so that its peak RSS (VmHWM) is its own. Prints one Markdown table: seconds per
 //! stage, peak memory, pairs per second, the histogram's effective GFLOP/s (`N^2/2 * 2 * dim`
 //! flops: one pass over all pairs, the cost floor; a second pass, when the provisional bracket
@@ -92,6 +93,16 @@ fn mesh_for(spec: &str) -> wdd::mesh::Mesh {
     }
 }
 
+/// Runs per mesh (the fastest is reported): `WDD_BENCH_REPS`, else 3 below 100k vertices (a
+/// shared VM's speed wanders by 20-30 % from one second to the next) and 1 above.
+fn reps(n: usize) -> usize {
+    std::env::var("WDD_BENCH_REPS")
+        .ok()
+        .and_then(|r| r.parse().ok())
+        .unwrap_or(if n < 100_000 { 3 } else { 1 })
+        .max(1)
+}
+
 /// Runs one mesh in this process and prints one table row.
 fn one(spec: &str, sampled: bool, f32: bool) {
     let mesh = mesh_for(spec);
@@ -106,24 +117,36 @@ fn one(spec: &str, sampled: bool, f32: bool) {
             seed: 0,
         };
     }
-    let t = Instant::now();
-    let c = pipeline::compute(&mesh, &cfg, Timings::default()).expect("pipeline");
-    let total = t.elapsed().as_secs_f64();
-    let n = c.n_vertices as f64;
-    let dim = c.weights.len() as f64;
+    // Peak memory is the first run's (later runs start with what the allocator kept).
+    let mut peak = f64::NAN;
+    let (tm, total, n_vertices, dims, sampled_pairs) = (0..reps(mesh.vertices.len()))
+        .map(|r| {
+            let t = Instant::now();
+            let c = pipeline::compute(&mesh, &cfg, Timings::default()).expect("pipeline");
+            let total = t.elapsed().as_secs_f64();
+            let pairs = c.curve.stats.n_pairs as f64;
+            if r == 0 {
+                peak = peak_rss_mib();
+            }
+            (c.timings, total, c.n_vertices, c.weights.len(), pairs)
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .expect("at least one run");
+    let n = n_vertices as f64;
+    let dim = dims as f64;
     let pairs = if sampled {
-        c.curve.stats.n_pairs as f64
+        sampled_pairs
     } else {
         n * (n - 1.0) / 2.0
     };
-    let tm = &c.timings;
+    let tm = &tm;
     let (gflops, floor) = if sampled {
         ("-".to_string(), "-".to_string())
     } else {
         let rate = if f32 {
-            matmul_rate(c.weights.len(), |v| v as f32)
+            matmul_rate(dims, |v| v as f32)
         } else {
-            matmul_rate(c.weights.len(), |v| v)
+            matmul_rate(dims, |v| v)
         };
         let floor_s = pairs * 2.0 * dim / (rate * 1e9);
         (
@@ -133,7 +156,7 @@ fn one(spec: &str, sampled: bool, f32: bool) {
     };
     let reference = SCIPY
         .iter()
-        .find(|(n, _, _)| spec.starts_with("torus") && *n == c.n_vertices && !sampled);
+        .find(|(n, _, _)| spec.starts_with("torus") && *n == n_vertices && !sampled);
     let (re, rt) = reference.map_or(("-".to_string(), "-".to_string()), |(_, e, t)| {
         (
             format!("{:.2}x", e / tm.eigen),
@@ -143,7 +166,7 @@ fn one(spec: &str, sampled: bool, f32: bool) {
     println!(
         "| {} {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.2e} | {} | {floor} | {re} | {rt} |",
         spec.split(':').next().unwrap(),
-        c.n_vertices,
+        n_vertices,
         match (sampled, f32) {
             (true, _) => "sampled",
             (false, true) => "exact f32",
@@ -154,7 +177,7 @@ fn one(spec: &str, sampled: bool, f32: bool) {
         tm.embedding,
         tm.histogram,
         total,
-        peak_rss_mib(),
+        peak,
         pairs / tm.histogram,
         gflops
     );
@@ -200,7 +223,7 @@ fn main() {
         args
     };
     println!(
-        "machine: {} cores, {}; k = 100, wave filter, f64 unless marked f32",
+        "machine: {} cores, {}; k = 100, wave filter, f64 unless marked f32; fastest of 3 runs below 100k vertices (WDD_BENCH_REPS)",
         std::thread::available_parallelism().map_or(0, |n| n.get()),
         std::fs::read_to_string("/proc/cpuinfo")
             .ok()
