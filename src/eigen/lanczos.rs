@@ -141,22 +141,28 @@ fn norms(z: MatRef<'_, f64>) -> Vec<f64> {
         .collect()
 }
 
-/// One Cholesky–QR step: `Z <- Z R^-1`, `Z^T Z = R^T R`. Declines (leaving `z` as it was)
-/// when a column loses more than `1e5` of its norm against the previous ones: the product's
+/// One Cholesky–QR step: `Z <- Z R^-1`, `Z^T Z = R^T R`, returning the smallest ratio of a
+/// column's norm outside the previous columns to its norm (`R_cc / ||z_c||`). Declines
+/// (leaving `z` as it was) when a column loses more than `1e5` of its norm: the product's
 /// rounding grows with the square of that ratio, beyond what a second step repairs.
-fn cholqr(z: MatMut<'_, f64>) -> bool {
+fn cholqr(z: MatMut<'_, f64>, floor: f64) -> Option<f64> {
     let b = z.ncols();
     let g = inner(z.rb(), z.rb());
+    if (0..b).any(|c| !(g[(c, c)].sqrt() > floor)) {
+        return None;
+    }
     // G = L L^T, column by column.
     let mut l = Mat::<f64>::zeros(b, b);
+    let mut ratio = 1.0f64;
     for c in 0..b {
         let mut d = g[(c, c)];
         for k in 0..c {
             d -= l[(c, k)] * l[(c, k)];
         }
         if !(d > 1e-10 * g[(c, c)]) || !d.is_finite() {
-            return false;
+            return None;
         }
+        ratio = ratio.min((d / g[(c, c)]).sqrt());
         let d = d.sqrt();
         l[(c, c)] = d;
         for r in c + 1..b {
@@ -179,35 +185,42 @@ fn cholqr(z: MatMut<'_, f64>) -> bool {
         }
     }
     times_in_place(z, rinv.as_ref());
-    true
+    Some(ratio)
 }
 
 /// Makes the columns of `z` orthonormal and orthogonal to `v` and `locked` (both orthonormal).
 /// With `z_is_outside_v`, `z` has already been projected out of `span [locked v]` (the
 /// Lanczos step does it) and only the block itself is left: two Cholesky–QR steps (each one
 /// read of `z` for its Gram matrix, one in-place product), or, when the block is close to
-/// rank-deficient, modified Gram–Schmidt column by column. Columns that vanish (relative to
-/// `reference` norms) are replaced by random directions, which are projected out of both.
+/// rank-deficient, modified Gram–Schmidt column by column. Columns that end below `floor`
+/// (numerically zero: an invariant subspace was found) are replaced by random directions,
+/// which are projected out of both.
+/// Returns the smallest ratio of a column's norm after the in-block pass to its norm before
+/// (1 for a replaced column): what components left along the basis were magnified by.
 fn orthonormalize(
     locked: MatRef<'_, f64>,
     v: MatRef<'_, f64>,
     mut z: MatMut<'_, f64>,
     z_is_outside_v: bool,
-    reference: &[f64],
+    floor: f64,
     rng: &mut ChaCha8Rng,
     par: Par,
-) {
+) -> f64 {
     if !z_is_outside_v {
         for _ in 0..2 {
             project_out(locked, z.rb_mut(), par);
         }
         project_out(v, z.rb_mut(), par);
     }
-    if cholqr(z.rb_mut()) && cholqr(z.rb_mut()) {
-        return;
+    if let Some(ratio) = cholqr(z.rb_mut(), floor) {
+        if cholqr(z.rb_mut(), 0.5).is_some() {
+            return ratio;
+        }
     }
     let b = z.ncols();
+    let mut ratio = 1.0f64;
     for c in 0..b {
+        let start = norms(z.rb().subcols(c, 1))[0];
         let mut tries = 0;
         loop {
             for _pass in 0..2 {
@@ -218,13 +231,10 @@ fn orthonormalize(
                 }
             }
             let nrm = norms(z.rb().subcols(c, 1))[0];
-            let floor = 1e-12
-                * reference
-                    .get(c)
-                    .copied()
-                    .unwrap_or(1.0)
-                    .max(f64::MIN_POSITIVE);
             if nrm > floor && nrm.is_finite() {
+                if tries == 0 {
+                    ratio = ratio.min(nrm / start);
+                }
                 z.rb_mut().col_mut(c).iter_mut().for_each(|x| *x /= nrm);
                 break;
             }
@@ -244,6 +254,7 @@ fn orthonormalize(
             }
         }
     }
+    ratio
 }
 
 /// Two distinct columns of `z`, `p < c`, the first shared and the second mutable.
@@ -326,7 +337,7 @@ where
             *x = rng.gen::<f64>() - 0.5;
         }
         let none = left.rb().subcols(0, 0);
-        orthonormalize(left.rb(), none, start, false, &vec![1.0; b], &mut rng, par);
+        orthonormalize(left.rb(), none, start, false, 1e-12, &mut rng, par);
     }
     let mut j = b;
     let mut w = Mat::<f64>::zeros(n, b);
@@ -337,12 +348,15 @@ where
     let mut first_of_cycle = true;
     let mut second_passes = 0;
     let mut tm = Phases::default();
+    let mut scale = 0.0f64;
     loop {
         tm.lap(|t| &mut t.restart);
         apply(basis.as_ref().subcols(nc + j - b, b), w.as_mut());
         applications += b;
         tm.lap(|t| &mut t.apply);
-        let reference = norms(w.as_ref());
+        // The largest `||Op p||` seen, a lower bound of `||Op||`: outside parts below 1e-12 of
+        // it are rounding.
+        scale = norms(w.as_ref()).into_iter().fold(scale, f64::max);
         // `Op P` has (in exact arithmetic) components only along the previous and newest
         // blocks, except after a restart, when the kept Ritz vectors couple to the first
         // block: project those out first (a cheap local pass), then once against the whole
@@ -382,7 +396,9 @@ where
         tm.lap(|t| &mut t.full);
         if j + b <= m {
             let pos = j;
-            next_block(&mut basis, nc, pos, &w, &reference, &mut rng, par);
+            if next_block(&mut basis, nc, pos, &w, 1e-12 * scale, &mut rng, par) {
+                second_passes += 1;
+            }
             j += b;
             tm.lap(|t| &mut t.orthonormalize);
             continue;
@@ -476,7 +492,9 @@ where
             h[(k, k)] = vals[i];
         }
         // `w` is outside the old basis, so outside the kept Ritz vectors (in its span) too.
-        next_block(&mut basis, nc, keep, &w, &reference, &mut rng, par);
+        if next_block(&mut basis, nc, keep, &w, 1e-12 * scale, &mut rng, par) {
+            second_passes += 1;
+        }
         j = keep + b;
         restarts += 1;
         first_of_cycle = true;
@@ -484,22 +502,37 @@ where
 }
 
 /// Puts the block `w` (already projected out of the basis' first `nc + pos` columns) at column
-/// `nc + pos`, orthonormal.
+/// `nc + pos`, orthonormal; columns below `floor` are numerically zero. When the in-block
+/// pass cancelled more than `1e3` of a column, the rounding it kept along the basis was
+/// magnified as much: the normalised block is projected out of the basis once more (block
+/// Gram–Schmidt twice), columns that lose half their norm in that pass are numerically inside
+/// the basis and are replaced by random directions, and the block is orthonormalised again.
+/// Returns whether that happened.
 fn next_block(
     basis: &mut Mat<f64>,
     nc: usize,
     pos: usize,
     w: &Mat<f64>,
-    reference: &[f64],
+    floor: f64,
     rng: &mut ChaCha8Rng,
     par: Par,
-) {
+) -> bool {
     let b = w.ncols();
     let (left, right) = basis.as_mut().split_at_col_mut(nc + pos);
     let (locked, v) = left.rb().split_at_col(nc);
     let mut z = right.subcols_mut(0, b);
     z.copy_from(w);
-    orthonormalize(locked, v, z, true, reference, rng, par);
+    if orthonormalize(locked, v, z.rb_mut(), true, floor, rng, par) >= 1e-3 {
+        return false;
+    }
+    project_out(left.rb(), z.rb_mut(), par);
+    for (c, nrm) in norms(z.rb()).into_iter().enumerate() {
+        if nrm < 0.5 {
+            z.rb_mut().col_mut(c).fill(0.0);
+        }
+    }
+    orthonormalize(locked, v, z, true, 1e-12, rng, par);
+    true
 }
 
 #[cfg(test)]
@@ -553,5 +586,89 @@ mod tests {
                 assert!((g[(i, k)] - e).abs() < 1e-12);
             }
         }
+    }
+
+    /// Runs [`largest`] on `diag(d)` restricted to the complement of `locked` and checks the
+    /// eigenvalues against the sorted diagonal and the vectors' orthonormality (to each other
+    /// and to `locked`).
+    fn check_diagonal(d: &[f64], locked: MatRef<'_, f64>, want: &[f64], params: &LanczosParams) {
+        let n = d.len();
+        let out = largest(n, params, locked, |x, mut y| {
+            for c in 0..x.ncols() {
+                for r in 0..n {
+                    y[(r, c)] = d[r] * x[(r, c)];
+                }
+            }
+        })
+        .unwrap();
+        for (got, want) in out.theta.iter().zip(want) {
+            assert!((got - want).abs() < 1e-10 * want, "{got} vs {want}");
+        }
+        let all = faer::concat![[locked, out.vectors.as_ref()]];
+        let mut g = Mat::<f64>::zeros(all.ncols(), all.ncols());
+        matmul(
+            g.as_mut(),
+            Accum::Replace,
+            all.transpose(),
+            all.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        for i in 0..all.ncols() {
+            for k in 0..all.ncols() {
+                let e = if i == k { 1.0 } else { 0.0 };
+                assert!((g[(i, k)] - e).abs() < 1e-12, "({i}, {k}): {}", g[(i, k)]);
+            }
+        }
+    }
+
+    #[test]
+    fn an_exhausted_krylov_space_and_a_cluster_wider_than_the_block() {
+        // Rank 30 out of 300: Op's range is exhausted after a few blocks, so the outside
+        // part vanishes (breakdown) and must be replaced by random directions; the top
+        // eigenvalue has multiplicity 9 with blocks of 4, so the blocks are also close to
+        // rank-deficient (the Cholesky-QR declines, Gram-Schmidt takes over).
+        let n = 300;
+        let mut d = vec![0.0; n];
+        for (i, x) in d.iter_mut().enumerate().take(30) {
+            *x = if i < 9 { 3.0 } else { 1.0 / (1.0 + i as f64) };
+        }
+        let mut want: Vec<f64> = d.clone();
+        want.sort_by(|a, b| b.total_cmp(a));
+        let params = LanczosParams {
+            nev: 20,
+            block: 4,
+            basis: 48,
+            tol: 1e-11,
+            max_restarts: 300,
+            seed: 3,
+            par: Par::Seq,
+        };
+        let none = Mat::<f64>::zeros(n, 0);
+        check_diagonal(&d, none.as_ref(), &want, &params);
+    }
+
+    #[test]
+    fn locked_vectors_stay_out_of_the_basis() {
+        // The largest eigenvalue's eigenvectors (e_0, e_1; a huge eigenvalue, as the null
+        // space is after shift-invert) are locked: the next 12 are found, orthogonal to them.
+        let n = 500;
+        let d: Vec<f64> = (0..n)
+            .map(|i| if i < 2 { 1e6 } else { 1.0 / (1.0 + i as f64) })
+            .collect();
+        let mut locked = Mat::<f64>::zeros(n, 2);
+        locked[(0, 0)] = 1.0;
+        locked[(1, 1)] = 1.0;
+        let want: Vec<f64> = (2..n).map(|i| 1.0 / (1.0 + i as f64)).collect();
+        let params = LanczosParams {
+            nev: 12,
+            block: 3,
+            basis: 36,
+            tol: 1e-11,
+            max_restarts: 300,
+            seed: 5,
+            par: Par::rayon(2),
+        };
+        check_diagonal(&d, locked.as_ref(), &want, &params);
     }
 }
