@@ -209,113 +209,136 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
     let b = params.block.max(1);
     let basis = ((params.basis_factor * k as f64 / b as f64).ceil() as usize * b).max(k + 2 * b);
     let nc = ops.n_components;
-    // `known`: Rayleigh quotients and residuals already measured for the last columns of `y`.
-    let mut analysis = None;
-    let (y, known, mut stats) = if n <= params.dense_below || basis + b + nc > n || k <= nc {
+    if n <= params.dense_below || basis + b + nc > n || k <= nc {
         let (y, _) = dense_smallest(ops, &d, k)?;
-        (
-            y,
-            Vec::new(),
-            SolveStats {
-                method: "dense".into(),
-                shift: 0.0,
-                restarts: 0,
-                applications: 0,
-                orthogonality_error: 0.0,
-            },
-        )
-    } else {
-        let shift = params.shift / ops.area;
-        let clock = std::time::Instant::now();
-        let chol = analysis
-            .insert(factor::Analysis::new(ops)?)
-            .cholesky(ops, shift)?;
-        tracing::debug!(
-            seconds = clock.elapsed().as_secs_f64(),
-            "eigen: ordering and Cholesky"
-        );
-        let threads = rayon::current_num_threads().max(1);
-        let chunk = b.div_ceil(threads);
-        let lp = lanczos::LanczosParams {
-            nev: k,
-            block: b,
-            basis,
-            tol: params.tol,
-            max_restarts: params.max_restarts,
-            seed: params.seed,
-            par: Par::rayon(threads),
+        let stats = SolveStats {
+            method: "dense".into(),
+            shift: 0.0,
+            restarts: 0,
+            applications: 0,
+            orthogonality_error: 0.0,
         };
-        // The null space is known exactly (one constant per component); lock it so that its
-        // huge shift-inverted eigenvalue 1/s neither dominates rounding nor the iteration.
-        let mut area_c = vec![0.0; nc];
-        for (i, &c) in ops.components.iter().enumerate() {
-            area_c[c as usize] += ops.mass[i];
-        }
-        let mut locked = Mat::<f64>::zeros(n, nc);
-        for (i, &c) in ops.components.iter().enumerate() {
-            locked[(i, c as usize)] = d[i] / area_c[c as usize].sqrt();
-        }
-        let lp = lanczos::LanczosParams { nev: k - nc, ..lp };
-        let op = |x: MatRef<'_, f64>, out: MatMut<'_, f64>| {
-            out.par_col_chunks_mut(chunk)
-                .enumerate()
-                .for_each(|(i, cols)| {
-                    thread_local! {
-                        static WORK: std::cell::RefCell<Vec<f64>> =
-                            const { std::cell::RefCell::new(Vec::new()) };
-                    }
-                    let x = x.subcols(i * chunk, cols.ncols());
-                    WORK.with_borrow_mut(|work| chol.solve_into(x, cols, Some(&d), work));
-                });
-        };
-        let clock = std::time::Instant::now();
-        let out = lanczos::largest(n, &lp, locked.as_ref(), op)?;
-        tracing::debug!(
-            seconds = clock.elapsed().as_secs_f64(),
-            applications = out.applications,
-            second_passes = out.second_passes,
-            "eigen: Lanczos"
-        );
-        let clock = std::time::Instant::now();
-        // Refine while the residuals of the original problem are not well inside the bound:
-        // Lanczos alone usually leaves them at 1e-11 (then nothing is done, saving an
-        // application of the operator to all k vectors); slivers with huge cotangents may
-        // need up to four steps.
-        let mut refined = out.vectors;
-        let mut pairs = rayleigh_residuals(ops, &d, refined.as_ref());
-        for _ in 0..4 {
-            let worst = pairs
-                .iter()
-                .map(|(l, r)| r / l.abs().max(f64::MIN_POSITIVE))
-                .fold(0.0, f64::max);
-            if worst <= 0.1 * params.max_residual {
-                break;
-            }
-            refined = refine(ops, &d, locked.as_ref(), refined.as_ref(), op);
-            pairs = rayleigh_residuals(ops, &d, refined.as_ref());
-        }
-        tracing::debug!(seconds = clock.elapsed().as_secs_f64(), "eigen: refinement");
-        let out = lanczos::LanczosOutput {
-            vectors: refined,
-            ..out
-        };
-        let mut y = Mat::<f64>::zeros(n, k);
-        y.as_mut().subcols_mut(0, nc).copy_from(&locked);
-        y.as_mut().subcols_mut(nc, k - nc).copy_from(&out.vectors);
-        (
-            y,
-            pairs,
-            SolveStats {
-                method: "lanczos".into(),
-                shift,
-                restarts: out.restarts,
-                applications: out.applications,
-                orthogonality_error: 0.0,
-            },
-        )
+        return assemble(ops, &d, y, Vec::new(), stats, params);
+    }
+    let shift = params.shift / ops.area;
+    let clock = std::time::Instant::now();
+    let analysis = factor::Analysis::new(ops)?;
+    let chol = analysis.cholesky(ops, shift)?;
+    tracing::debug!(
+        seconds = clock.elapsed().as_secs_f64(),
+        "eigen: ordering and Cholesky"
+    );
+    let threads = rayon::current_num_threads().max(1);
+    let chunk = b.div_ceil(threads);
+    let lp = lanczos::LanczosParams {
+        nev: k,
+        block: b,
+        basis,
+        tol: params.tol,
+        max_restarts: params.max_restarts,
+        seed: params.seed,
+        par: Par::rayon(threads),
     };
+    // The null space is known exactly (one constant per component); lock it so that its
+    // huge shift-inverted eigenvalue 1/s neither dominates rounding nor the iteration.
+    let mut area_c = vec![0.0; nc];
+    for (i, &c) in ops.components.iter().enumerate() {
+        area_c[c as usize] += ops.mass[i];
+    }
+    let mut locked = Mat::<f64>::zeros(n, nc);
+    for (i, &c) in ops.components.iter().enumerate() {
+        locked[(i, c as usize)] = d[i] / area_c[c as usize].sqrt();
+    }
+    let lp = lanczos::LanczosParams { nev: k - nc, ..lp };
+    let op = |x: MatRef<'_, f64>, out: MatMut<'_, f64>| {
+        out.par_col_chunks_mut(chunk)
+            .enumerate()
+            .for_each(|(i, cols)| {
+                thread_local! {
+                    static WORK: std::cell::RefCell<Vec<f64>> =
+                        const { std::cell::RefCell::new(Vec::new()) };
+                }
+                let x = x.subcols(i * chunk, cols.ncols());
+                WORK.with_borrow_mut(|work| chol.solve_into(x, cols, Some(&d), work));
+            });
+    };
+    let clock = std::time::Instant::now();
+    let out = lanczos::largest(n, &lp, locked.as_ref(), op)?;
+    tracing::debug!(
+        seconds = clock.elapsed().as_secs_f64(),
+        applications = out.applications,
+        second_passes = out.second_passes,
+        "eigen: Lanczos"
+    );
+    // The inertia count needs only the shift: it runs beside the refinement and the final
+    // measurements (sigma just below the largest eigenvalue, from its Ritz value; whatever
+    // the final values, the count and the returned values are compared at the same sigma).
+    let top = 1.0 / out.theta.last().copied().unwrap_or(f64::INFINITY) - shift;
+    let sigma = top * (1.0 - 1e-7);
+    let stats = SolveStats {
+        method: "lanczos".into(),
+        shift,
+        restarts: out.restarts,
+        applications: out.applications,
+        orthogonality_error: 0.0,
+    };
+    let (basis, count) = rayon::join(
+        || -> Result<Eigenbasis, EigenError> {
+            let clock = std::time::Instant::now();
+            // Refine while the residuals of the original problem are not well inside the bound:
+            // Lanczos alone usually leaves them at 1e-11 (then nothing is done, saving an
+            // application of the operator to all k vectors); slivers with huge cotangents may
+            // need up to four steps.
+            let mut refined = out.vectors;
+            let mut pairs = rayleigh_residuals(ops, &d, refined.as_ref());
+            for _ in 0..4 {
+                let worst = pairs
+                    .iter()
+                    .map(|(l, r)| r / l.abs().max(f64::MIN_POSITIVE))
+                    .fold(0.0, f64::max);
+                if worst <= 0.1 * params.max_residual {
+                    break;
+                }
+                refined = refine(ops, &d, locked.as_ref(), refined.as_ref(), op);
+                pairs = rayleigh_residuals(ops, &d, refined.as_ref());
+            }
+            tracing::debug!(seconds = clock.elapsed().as_secs_f64(), "eigen: refinement");
+            let mut y = Mat::<f64>::zeros(n, k);
+            y.as_mut().subcols_mut(0, nc).copy_from(&locked);
+            y.as_mut().subcols_mut(nc, k - nc).copy_from(&refined);
+            assemble(ops, &d, y, pairs, stats, params)
+        },
+        || {
+            let clock = std::time::Instant::now();
+            let count = params.certify.then(|| analysis.count_below(ops, sigma));
+            tracing::debug!(
+                seconds = clock.elapsed().as_secs_f64(),
+                "eigen: inertia count"
+            );
+            count
+        },
+    );
+    let mut basis = basis?;
+    if let Some(count) = count {
+        basis.certificate = Some(certificate(sigma, count?, &basis.eigenvalues)?);
+    }
+    Ok(basis)
+}
+
+/// The eigenbasis from `y = D phi` (columns in any order): Rayleigh quotients and residuals
+/// in the original problem (`known` already holds those of the last columns), sorted, with
+/// the residual bound enforced.
+fn assemble(
+    ops: &Operators,
+    d: &[f64],
+    y: Mat<f64>,
+    known: Vec<(f64, f64)>,
+    mut stats: SolveStats,
+    params: &EigenParams,
+) -> Result<Eigenbasis, EigenError> {
+    let (n, k) = (y.nrows(), y.ncols());
     // Rayleigh quotients and residuals in the original problem, phi = D^{-1} y.
-    let mut pairs = rayleigh_residuals(ops, &d, y.as_ref().subcols(0, k - known.len()));
+    let mut pairs = rayleigh_residuals(ops, d, y.as_ref().subcols(0, k - known.len()));
     pairs.extend(known);
     let mut order: Vec<usize> = (0..k).collect();
     order.sort_by(|&a, &b| pairs[a].0.total_cmp(&pairs[b].0));
@@ -352,8 +375,8 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
         certificate: None,
         stats: stats.clone(),
     };
-    stats.orthogonality_error = b_orthogonality_error(&basis, &ops.mass);
-    let mut basis = Eigenbasis { stats, ..basis };
+    stats.orthogonality_error = b_orthogonality_error(&basis, d);
+    let basis = Eigenbasis { stats, ..basis };
     for (i, &r) in basis.residuals.iter().enumerate() {
         if !(r <= params.max_residual) {
             return Err(EigenError::Residual {
@@ -364,31 +387,17 @@ fn solve_here(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, Eigen
             });
         }
     }
-    if params.certify && basis.stats.method == "lanczos" {
-        let clock = std::time::Instant::now();
-        let analysis = match analysis {
-            Some(a) => a,
-            None => factor::Analysis::new(ops)?,
-        };
-        basis.certificate = Some(certify(ops, &analysis, &basis.eigenvalues)?);
-        tracing::debug!(
-            seconds = clock.elapsed().as_secs_f64(),
-            "eigen: certificate"
-        );
-    }
     Ok(basis)
 }
 
-/// Counts eigenvalues just below the largest returned one and compares with the returned.
-pub fn certify(
-    ops: &Operators,
-    analysis: &factor::Analysis,
+/// Compares the inertia count at `sigma` (`count_below`'s count and pivot ratio) with the
+/// returned eigenvalues below it: they differ exactly when an eigenvalue was missed.
+fn certificate(
+    sigma: f64,
+    (count, pivot_ratio): (usize, f64),
     eigenvalues: &[f64],
 ) -> Result<Certificate, EigenError> {
-    let top = *eigenvalues.last().expect("at least one eigenvalue");
-    let sigma = top * (1.0 - 1e-7);
     let returned = eigenvalues.iter().filter(|&&l| l < sigma).count();
-    let (count, pivot_ratio) = analysis.count_below(ops, sigma)?;
     if count != returned {
         return Err(EigenError::Missed {
             sigma,
@@ -509,22 +518,23 @@ where
     }
 }
 
-/// `max |Phi^T B Phi - I|`.
-fn b_orthogonality_error(basis: &Eigenbasis, mass: &[f64]) -> f64 {
+/// `max |Phi^T B Phi - I|`, as `Y^T Y` with `Y = D Phi`.
+fn b_orthogonality_error(basis: &Eigenbasis, d: &[f64]) -> f64 {
     let phi = basis.vectors();
     let (n, k) = (phi.nrows(), phi.ncols());
-    let mut bphi = Mat::<f64>::zeros(n, k);
-    for c in 0..k {
-        for r in 0..n {
-            bphi[(r, c)] = mass[r] * phi[(r, c)];
+    let mut y = Mat::<f64>::zeros(n, k);
+    y.par_col_chunks_mut(1).enumerate().for_each(|(c, col)| {
+        let src = phi.col(c);
+        for (r, x) in col.col_mut(0).iter_mut().enumerate() {
+            *x = d[r] * src[r];
         }
-    }
+    });
     let mut g = Mat::<f64>::zeros(k, k);
     matmul(
         g.as_mut(),
         Accum::Replace,
-        phi.transpose(),
-        bphi.as_ref(),
+        y.transpose(),
+        y.as_ref(),
         1.0,
         Par::rayon(0),
     );
