@@ -5,19 +5,16 @@
 //! applied, `H[:, P] = V^T (Op P)` gives the projected matrix column by column (so
 //! `H = V^T Op V` exactly, in every cycle), and the part of `Op P` outside `span V` (a local
 //! pass against the blocks it couples to, one classical Gram–Schmidt pass over the basis and a
-//! second only where that one cancelled, then modified Gram–Schmidt inside the block) becomes
-//! the next block. When `V` is full, Rayleigh–Ritz on `H` gives Ritz pairs whose residual norms are
+//! second only where that one cancelled, then Cholesky–QR inside the block) becomes the next
+//! block. When `V` is full, Rayleigh–Ritz on `H` gives Ritz pairs whose residual norms are
 //! `||Z s_last||`, `Z` being that outside part; the best `keep` Ritz vectors and `Z`'s block
 //! start the next cycle. The method is the one of Stathopoulos–Wu / TRLan, in block form.
 //!
-//! The pass over the whole basis is the costliest part of a step, and memory-bound: it reads
-//! `V` once for the coefficients `V^T Z` (by row chunks, at the machine's read bandwidth) and
-//! subtracts only the coefficients above `SKIP` (1e-14) of the column's norm (after the local
-//! pass they are rounding, 0.1 % of them above that at 51k vertices), so the second read of `V`
-//! covers a few of its columns. What is left behind is bounded and checked: a block whose
-//! columns could keep more than `KEEP` (1e-12) along the basis after normalisation is projected
-//! again in full. The locked vectors are the first columns of the same basis array, so they
-//! are projected out in the same pass.
+//! The pass over the whole basis is the costliest part of a step and memory-bound: `V^T Z` is
+//! computed by row chunks (a chunk of `Z` stays in L1, `V` is read once at the machine's read
+//! bandwidth, faer's product of a long transposed matrix reached two thirds of it). The locked
+//! vectors are the first columns of the same basis array, so that pass projects them out too.
+//! New blocks and thick restarts are written in place: a step allocates nothing of size `n`.
 
 use faer::linalg::matmul::matmul;
 use faer::reborrow::*;
