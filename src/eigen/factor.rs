@@ -227,6 +227,9 @@ impl Cholesky {
                 val: sn.col_ptr_for_val()[s],
             });
         }
+        for nd in &nodes {
+            check(nd, &pattern, &values, n);
+        }
         let fwd = match symbolic.perm() {
             Some(p) => p.arrays().0.iter().map(|&i| i as u32).collect(),
             None => (0..n as u32).collect(),
@@ -295,13 +298,18 @@ impl Cholesky {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
-            // SAFETY: the features were just detected.
+            // SAFETY: the features were just detected; `new` checked the nodes against the
+            // pattern, the values and `n = y.len()`.
             unsafe { sweeps_avx2(&self.nodes, &self.pattern, &self.values, y) };
         } else {
-            sweeps(&self.nodes, &self.pattern, &self.values, y);
+            // SAFETY: as above.
+            unsafe { sweeps(&self.nodes, &self.pattern, &self.values, y) };
         }
         #[cfg(not(target_arch = "x86_64"))]
-        sweeps(&self.nodes, &self.pattern, &self.values, y);
+        // SAFETY: `new` checked the nodes against the pattern, the values and `n = y.len()`.
+        unsafe {
+            sweeps(&self.nodes, &self.pattern, &self.values, y)
+        };
         for (i, &f) in self.fwd.iter().enumerate() {
             let (f, sf) = (f as usize, s(f as usize));
             for c in 0..B {
@@ -311,6 +319,10 @@ impl Cholesky {
     }
 }
 
+/// [`sweeps`] compiled for AVX2 and FMA.
+///
+/// # Safety
+/// The CPU has AVX2 and FMA, and `sweeps`' precondition holds.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn sweeps_avx2<const B: usize>(
@@ -319,20 +331,25 @@ unsafe fn sweeps_avx2<const B: usize>(
     values: &[f64],
     y: &mut [[f64; B]],
 ) {
-    sweeps(nodes, pattern, values, y)
+    // SAFETY: the caller's precondition is `sweeps`'.
+    unsafe { sweeps(nodes, pattern, values, y) }
 }
 
 /// `y <- C^-T C^-1 y`: forward then backward substitution, one supernode (a dense trapezoid:
 /// a lower-triangular block over `below` rows) at a time.
+///
+/// # Safety
+/// Every node passed [`check`] against `pattern`, `values` and `y.len()`.
 #[inline(always)]
-fn sweeps<const B: usize>(nodes: &[Node], pattern: &[u32], values: &[f64], y: &mut [[f64; B]]) {
-    let n = y.len();
-    for nd in nodes {
-        check(nd, pattern, values, n);
-    }
+unsafe fn sweeps<const B: usize>(
+    nodes: &[Node],
+    pattern: &[u32],
+    values: &[f64],
+    y: &mut [[f64; B]],
+) {
     let yp = y.as_mut_ptr();
-    // SAFETY (both loops): `check` proved every node's columns, values and pattern rows in
-    // range; rows are read and written through `yp` one statement at a time.
+    // SAFETY (both loops): the caller's checks put every node's columns, values and pattern
+    // rows in range; rows are read and written through `yp` one statement at a time.
     unsafe {
         let row = |r: usize| &mut *yp.add(r);
         for nd in nodes {
@@ -416,7 +433,8 @@ fn sweeps<const B: usize>(nodes: &[Node], pattern: &[u32], values: &[f64], y: &m
     }
 }
 
-/// Panics unless a node's columns, values and pattern rows lie inside the arrays.
+/// Panics unless a node's columns, values and pattern rows lie inside the arrays (`n` rows):
+/// what the unchecked sweeps rely on, checked once per factor.
 fn check(nd: &Node, pattern: &[u32], values: &[f64], n: usize) {
     assert!(nd.start + nd.width <= n && nd.pat + nd.below <= pattern.len());
     assert!(nd.val + (nd.width + nd.below) * nd.width <= values.len());
