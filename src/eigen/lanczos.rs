@@ -392,8 +392,7 @@ where
         }
         tm.lap(|t| &mut t.full);
         if j + b <= m {
-            let pos = j;
-            if next_block(&mut basis, nc, pos, &w, 1e-12 * scale, &mut rng, par) {
+            if next_block(&mut basis, nc, j, &w, 1e-12 * scale, &mut rng, par) {
                 second_passes += 1;
             }
             j += b;

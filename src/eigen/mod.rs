@@ -419,18 +419,22 @@ fn rayleigh_residuals(ops: &Operators, d: &[f64], y: MatRef<'_, f64>) -> Vec<(f6
     let n = y.nrows();
     (0..y.ncols())
         .into_par_iter()
-        .map(|c| {
-            let yc = y.col(c);
-            let x: Vec<f64> = (0..n).map(|r| yc[r] / d[r]).collect();
-            let mut lx = vec![0.0; n];
-            csc_matvec(&ops.stiffness, &x, &mut lx);
-            let bnorm: f64 = x.iter().zip(&ops.mass).map(|(v, m)| v * v * m).sum();
-            let lambda = x.iter().zip(&lx).map(|(a, b)| a * b).sum::<f64>() / bnorm;
-            let r2: f64 = (0..n)
-                .map(|i| (lx[i] - lambda * ops.mass[i] * x[i]).powi(2) / ops.mass[i])
-                .sum();
-            (lambda, (r2 / bnorm).sqrt())
-        })
+        .map_init(
+            || (vec![0.0; n], vec![0.0; n]),
+            |(x, lx), c| {
+                let yc = y.col(c);
+                x.iter_mut()
+                    .enumerate()
+                    .for_each(|(r, v)| *v = yc[r] / d[r]);
+                csc_matvec(&ops.stiffness, x, lx);
+                let bnorm: f64 = x.iter().zip(&ops.mass).map(|(v, m)| v * v * m).sum();
+                let lambda = x.iter().zip(lx.iter()).map(|(a, b)| a * b).sum::<f64>() / bnorm;
+                let r2: f64 = (0..n)
+                    .map(|i| (lx[i] - lambda * ops.mass[i] * x[i]).powi(2) / ops.mass[i])
+                    .sum();
+                (lambda, (r2 / bnorm).sqrt())
+            },
+        )
         .collect()
 }
 
