@@ -429,7 +429,8 @@ fn exact_in<T: Real>(
     let near: Vec<Block> = (0..nt)
         .map(|i| block(i * t, i * t))
         .chain((0..nt).filter_map(|i| {
-            let at = i * t + t / 2;
+            // On a multiple of 16 rows, as the fused kernels' panels need.
+            let at = i * t + (t / 2).next_multiple_of(16);
             (at + 1 < n && nt > 1).then(|| block(at, at))
         }))
         .collect();
@@ -1659,6 +1660,17 @@ mod tests {
             one_pass_seen >= 3,
             "the one-pass path was taken {one_pass_seen} times"
         );
+        // Tiles of 112 rows in single precision: the near tiles shifted by half a tile must
+        // start on the fused kernel's 16-row panels (they did not: it read other rows).
+        let params = HistogramParams {
+            tile: 100,
+            precision: Precision::F32,
+            ..Default::default()
+        };
+        let emb = random_embedding(1000, 30, 6);
+        let (one, _) = exact(&emb, &params, true, Kernel::best()).unwrap();
+        let (two, _) = exact(&emb, &params, false, Kernel::best()).unwrap();
+        assert_eq!(one, two);
     }
 
     /// The guess misses when the closest pair is in no diagonal tile: two points placed

@@ -323,10 +323,12 @@ pub(super) unsafe fn tile_f64(
 ) {
     const L: usize = 8;
     const MR: usize = V * L;
-    debug_assert!(blk.i0.is_multiple_of(L) && blk.j0.is_multiple_of(NR));
-    // The last row block's loads, and the last column's, stay in the packed buffer.
+    // Blocks start on panels, and the last row block's loads, and the last column's, stay in
+    // the packed buffer.
     assert!(
-        ((blk.i0 + (blk.ni - 1) / MR * MR) / L + V) * dim * L <= x.len()
+        blk.i0.is_multiple_of(L)
+            && blk.j0.is_multiple_of(NR)
+            && ((blk.i0 + (blk.ni - 1) / MR * MR) / L + V) * dim * L <= x.len()
             && (blk.j0 + blk.nj).div_ceil(L) * dim * L <= x.len(),
         "packed embedding too short for the tile"
     );
@@ -474,10 +476,12 @@ pub(super) unsafe fn tile_f32(
 ) {
     const L: usize = 16;
     const MR: usize = V * L;
-    debug_assert!(blk.i0.is_multiple_of(L) && blk.j0.is_multiple_of(NR));
-    // The last row block's loads, and the last column's, stay in the packed buffer.
+    // Blocks start on panels, and the last row block's loads, and the last column's, stay in
+    // the packed buffer.
     assert!(
-        ((blk.i0 + (blk.ni - 1) / MR * MR) / L + V) * dim * L <= x.len()
+        blk.i0.is_multiple_of(L)
+            && blk.j0.is_multiple_of(NR)
+            && ((blk.i0 + (blk.ni - 1) / MR * MR) / L + V) * dim * L <= x.len()
             && (blk.j0 + blk.nj).div_ceil(L) * dim * L <= x.len(),
         "packed embedding too short for the tile"
     );
