@@ -491,7 +491,7 @@ fn exact_in<T: Real>(
     });
     let guess = run(&near, extremes);
     let far2 = farthest_pairs_probe(x, &norms);
-    let near2 = closest_pairs_probe(x, &norms, &emb.data);
+    let near2 = closest_pairs_probe(data, emb.dim, &norms, &emb.data);
     let (lo2, hi2) = (guess.min2.min(near2), guess.max2.max(far2));
     if !(lo2.is_finite() && hi2.is_finite()) {
         return Err(HistogramError::NonFinite);
@@ -560,50 +560,61 @@ fn exact_in<T: Real>(
 /// spread, each against the next [`WINDOW`] in that order (a pair at distance `d` is at most
 /// `d` apart along it). Catches close pairs far apart in vertex order, such as mirror images
 /// near the symmetry plane of a symmetric shape; a miss only costs the second pass.
-fn closest_pairs_probe<T: Real>(x: MatRef<'_, T>, norms: &[T], data: &[f64]) -> f64 {
+fn closest_pairs_probe<T: Real>(x: &[T], dim: usize, norms: &[T], data: &[f64]) -> f64 {
     const WINDOW: usize = 8;
-    let (n, dim) = (x.nrows(), x.ncols());
+    let n = norms.len();
     if n < 2 || dim == 0 {
         return f64::INFINITY;
     }
-    let spread = |c: usize| {
-        let (mut s, mut s2) = (0.0, 0.0);
-        for p in 0..n {
-            let v = x[(p, c)].wide();
-            s += v;
-            s2 += v * v;
+    // Spread of every coordinate, in one pass over the rows.
+    let (mut s, mut s2) = (vec![0.0f64; dim], vec![0.0f64; dim]);
+    for row in x.chunks_exact(dim) {
+        for ((a, b), &v) in s.iter_mut().zip(&mut s2).zip(row) {
+            let v = v.wide();
+            *a += v;
+            *b += v * v;
         }
-        s2 - s * s / n as f64
-    };
+    }
     let axis = (0..dim)
-        .map(|c| (spread(c), c))
+        .map(|c| (s2[c] - s[c] * s[c] / n as f64, c))
         .max_by(|a, b| a.0.total_cmp(&b.0))
         .map_or(0, |(_, c)| c);
+    let key: Vec<T> = x.iter().skip(axis).step_by(dim).copied().collect();
     let mut order: Vec<usize> = (0..n).collect();
-    order.sort_unstable_by(|&p, &q| x[(p, axis)].wide().total_cmp(&x[(q, axis)].wide()));
+    order.sort_unstable_by(|&p, &q| key[p].wide().total_cmp(&key[q].wide()));
     let ex = Exact {
         data,
         dim,
         i0: 0,
         j0: 0,
     };
+    let row = |p: usize| &x[p * dim..(p + 1) * dim];
     order
         .par_windows(WINDOW + 1)
         .map(|w| {
             let p = w[0];
             w[1..]
                 .iter()
-                .map(|&q| {
-                    let (a, b) = (x.row(p), x.row(q));
-                    let mut g = T::of(0.0);
-                    for c in 0..dim {
-                        g += a[c] * b[c];
-                    }
-                    T::d2_checked(norms[p], norms[q], g, &ex, p, q)
-                })
+                .map(|&q| T::d2_checked(norms[p], norms[q], dot(row(p), row(q)), &ex, p, q))
                 .fold(f64::INFINITY, f64::min)
         })
         .reduce(|| f64::INFINITY, f64::min)
+}
+
+/// `a . b` in eight partial sums (so that it vectorises).
+fn dot<T: Real>(a: &[T], b: &[T]) -> T {
+    let mut acc = [T::of(0.0); 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let mut tail = T::of(0.0);
+    for (&u, &v) in ca.remainder().iter().zip(cb.remainder()) {
+        tail += u * v;
+    }
+    for (u, v) in ca.zip(cb) {
+        for l in 0..8 {
+            acc[l] += u[l] * v[l];
+        }
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
 /// Largest squared distance between the points most likely to hold the diameter and all
