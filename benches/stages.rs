@@ -3,8 +3,8 @@
 //! A run is `torus:N` (a jittered torus of N vertices, 2:1 grid), `sphere:S` (a jittered
 //! icosphere of subdivision S: 5 -> 10k, 6 -> 41k, 7 -> 164k vertices), either with
 //! `:sampled` for DKW-sampled pairs (eps = alpha = 1e-3) or `:f32` for the single-precision
-//! exact pass; fixed seeds. Meshes below 100k vertices run 3 times and the fastest run is
-//! reported (`WDD_BENCH_REPS` overrides). Each run is a child
+//! exact pass; fixed seeds. Meshes below 10k vertices run 5 times, below 100k 3 times, and
+//! the fastest run is reported (`WDD_BENCH_REPS` overrides). Each run is a child
 //! process so that its peak RSS (VmHWM) is its own. Prints one Markdown table: seconds per
 //! stage, peak memory, pairs per second, the histogram's effective GFLOP/s (`N^2/2 * 2 * dim`
 //! flops: one pass over all pairs, the cost floor; a second pass, when the provisional bracket
@@ -93,13 +93,18 @@ fn mesh_for(spec: &str) -> wdd::mesh::Mesh {
     }
 }
 
-/// Runs per mesh (the fastest is reported): `WDD_BENCH_REPS`, else 3 below 100k vertices (a
-/// shared VM's speed wanders by 20-30 % from one second to the next) and 1 above.
+/// Runs per mesh (the fastest is reported): `WDD_BENCH_REPS`, else 5 below 10k vertices (a
+/// run takes a fifth of a second, so one stall of the shared VM is a large part of it), 3
+/// below 100k (its speed wanders by 20-30 % from one second to the next) and 1 above.
 fn reps(n: usize) -> usize {
     std::env::var("WDD_BENCH_REPS")
         .ok()
         .and_then(|r| r.parse().ok())
-        .unwrap_or(if n < 100_000 { 3 } else { 1 })
+        .unwrap_or(match n {
+            0..10_000 => 5,
+            10_000..100_000 => 3,
+            _ => 1,
+        })
         .max(1)
 }
 
@@ -223,7 +228,7 @@ fn main() {
         args
     };
     println!(
-        "machine: {} cores, {}; k = 100, wave filter, f64 unless marked f32; fastest of 3 runs below 100k vertices (WDD_BENCH_REPS)",
+        "machine: {} cores, {}; k = 100, wave filter, f64 unless marked f32; fastest of 5 runs below 10k vertices, of 3 below 100k (WDD_BENCH_REPS)",
         std::thread::available_parallelism().map_or(0, |n| n.get()),
         std::fs::read_to_string("/proc/cpuinfo")
             .ok()
