@@ -330,7 +330,7 @@ pub(super) unsafe fn tile_f64(
             && blk.j0.is_multiple_of(NR)
             && ((blk.i0 + (blk.ni - 1) / MR * MR) / L + V) * dim * L <= x.len()
             && (blk.j0 + blk.nj).div_ceil(L) * dim * L <= x.len(),
-        "packed embedding too short for the tile"
+        "tile off the packed panels or past the packed embedding"
     );
     let bn = p.bin;
     let stride = bn.bins + 2;
@@ -483,7 +483,7 @@ pub(super) unsafe fn tile_f32(
             && blk.j0.is_multiple_of(NR)
             && ((blk.i0 + (blk.ni - 1) / MR * MR) / L + V) * dim * L <= x.len()
             && (blk.j0 + blk.nj).div_ceil(L) * dim * L <= x.len(),
-        "packed embedding too short for the tile"
+        "tile off the packed panels or past the packed embedding"
     );
     let bn = p.bin;
     let stride = bn.bins + 2;
