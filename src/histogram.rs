@@ -2,7 +2,9 @@
 //!
 //! Exact mode visits every unordered pair `p < q` once, in square tiles of the upper triangle:
 //! a tile's squared distances come from the Gram trick `|x_p|^2 + |x_q|^2 - 2 X_I X_J^T` (one
-//! faer matmul per tile), tiles run in parallel on rayon, and memory is a few tiles per thread,
+//! faer matmul per tile; where it cancelled, below `1e-3 (|x_p|^2 + |x_q|^2)` as for
+//! near-duplicate vertices, the pair is recomputed directly in `f64`, in every build and
+//! precision), tiles run in parallel on rayon, and memory is a few tiles per thread,
 //! independent of `N^2`. The bins lie on `[min, max]` of all pairs, which are known only at the
 //! end, so the pass bins on a provisional bracket `[a, b]` (the extremes of the diagonal tiles
 //! and of the points farthest out, against all points) and sets aside, with their distances,
@@ -13,9 +15,14 @@
 //! bracket. Moments are accumulated in fixed point, so nothing depends on the order in which
 //! threads finish.
 //!
-//! The pass has three builds with the same counts: portable Rust, AVX2 (faer's product, then
-//! the tile binned column by column), and on AVX-512 processors a fused kernel
-//! (`src/histogram/avx512.rs`) that bins each register block of the product before it leaves the registers.
+//! The pass has four builds with the same counts: portable Rust, AVX2 (faer's product, then
+//! the tile binned column by column), on AVX-512 processors a fused kernel
+//! (`src/histogram/avx512.rs`) that bins each register block of the product before it leaves
+//! the registers, and for `f64` on processors with AMX-BF16 a pass on the tile unit
+//! (`src/histogram/amx.rs`): products of a six-part bfloat16 split, a rigorous bound on their
+//! error, and the pairs it leaves in doubt (under one per cent) recomputed directly in `f64`,
+//! so that its counts and extremes are those of `f64` distances and its mean and standard
+//! deviation within 1e-11 and 1e-9 of theirs, at twice the speed.
 //!
 //! Sampled mode draws `ceil(ln(2/alpha) / (2 eps^2))` pairs uniformly with replacement; by the
 //! Dvoretzky–Kiefer–Wolfowitz–Massart inequality the empirical CDF of their distances is then
@@ -30,7 +37,11 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 #[cfg(target_arch = "x86_64")]
+mod amx;
+#[cfg(target_arch = "x86_64")]
 mod avx512;
+#[cfg(target_arch = "x86_64")]
+use amx::Scratch as AmxScratch;
 #[cfg(target_arch = "x86_64")]
 use avx512::Scratch;
 /// Buffers of the fused pass (none off x86-64).
@@ -42,6 +53,10 @@ impl<T> Default for Scratch<T> {
         Scratch(std::marker::PhantomData)
     }
 }
+/// Buffers of the AMX pass (none off x86-64).
+#[cfg(not(target_arch = "x86_64"))]
+#[derive(Default)]
+struct AmxScratch;
 
 /// Exact (all pairs) or sampled pairs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -332,6 +347,10 @@ enum Kernel {
     Avx2,
     /// AVX-512, a tile per call (the guess phase runs the AVX2 build).
     Avx512,
+    /// Double precision from bf16 products on AMX tiles with a certificate
+    /// (`src/histogram/amx.rs`): the counts and extremes of `f64` distances. Single-precision
+    /// passes run the AVX-512 build.
+    Amx,
 }
 
 impl Kernel {
@@ -339,6 +358,9 @@ impl Kernel {
     fn best() -> Kernel {
         #[cfg(target_arch = "x86_64")]
         {
+            if amx::available() {
+                return Kernel::Amx;
+            }
             if avx512::available() {
                 return Kernel::Avx512;
             }
@@ -355,10 +377,11 @@ impl Kernel {
     #[cfg(test)]
     fn all() -> Vec<Kernel> {
         let best = Kernel::best();
-        [Kernel::Portable, Kernel::Avx2, Kernel::Avx512]
+        [Kernel::Portable, Kernel::Avx2, Kernel::Avx512, Kernel::Amx]
             .into_iter()
             .filter(|k| match best {
-                Kernel::Avx512 => true,
+                Kernel::Amx => true,
+                Kernel::Avx512 => *k != Kernel::Amx,
                 Kernel::Avx2 => *k != Kernel::Avx512,
                 Kernel::Portable => *k == Kernel::Portable,
             })
@@ -402,15 +425,27 @@ fn exact_in<T: Real>(
     // Tiles start on multiples of 16 rows (the fused kernels' panels).
     let t = params.tile.max(16).next_multiple_of(16);
     let nt = n.div_ceil(t);
-    // The fused kernels need at least one coordinate.
-    let kernel = if kernel == Kernel::Avx512 && emb.dim == 0 {
-        Kernel::Avx2
-    } else {
-        kernel
+    // The fused kernels need at least one coordinate. The AMX pass serves double precision:
+    // in single precision the AVX-512 pass is as fast, and its moments are those of `f32`.
+    let kernel = match kernel {
+        Kernel::Avx512 | Kernel::Amx if emb.dim == 0 => Kernel::Avx2,
+        Kernel::Amx if std::any::TypeId::of::<T>() != std::any::TypeId::of::<f64>() => {
+            Kernel::Avx512
+        }
+        k => k,
     };
     #[cfg(target_arch = "x86_64")]
-    let packed = if kernel == Kernel::Avx512 {
+    let packed = if matches!(kernel, Kernel::Avx512 | Kernel::Amx) {
         avx512::pack(data, emb.dim)
+    } else {
+        Vec::new()
+    };
+    #[cfg(target_arch = "x86_64")]
+    let tiles_bf16 = (kernel == Kernel::Amx).then(|| amx::Packed::new(&emb.data, emb.dim));
+    // The AMX pass's bound is for single-precision norms and distances.
+    #[cfg(target_arch = "x86_64")]
+    let norms32: Vec<f32> = if kernel == Kernel::Amx {
+        norms.iter().map(|v| v.wide() as f32).collect()
     } else {
         Vec::new()
     };
@@ -435,11 +470,15 @@ fn exact_in<T: Real>(
         }))
         .collect();
     let bins = params.bins;
-    let run = |tiles: &[Block], pass: Option<Pass>| -> Acc {
+    #[cfg_attr(not(target_arch = "x86_64"), allow(unused_variables))]
+    let run = |tiles: &[Block], pass: Option<Pass>, kernel: Kernel, th: Thresholds| -> Acc {
         tiles
             .par_iter()
             .fold(
-                || (Acc::new(bins), None::<Mat<T>>, Scratch::<T>::default()),
+                || {
+                    let scratch = (Scratch::<T>::default(), AmxScratch::default());
+                    (Acc::new(bins), None::<Mat<T>>, scratch)
+                },
                 |(mut acc, mut g, mut scratch), b| {
                     let ex = Exact {
                         data: &emb.data,
@@ -448,10 +487,29 @@ fn exact_in<T: Real>(
                         j0: b.j0,
                     };
                     #[cfg(target_arch = "x86_64")]
-                    if let (Kernel::Avx512, Some(p)) = (kernel, pass) {
-                        // SAFETY: `Kernel::Avx512` is only chosen where `avx512::available()`.
+                    if let (Kernel::Amx, Some(p), Some(pk)) = (kernel, pass, &tiles_bf16) {
+                        // SAFETY: `Kernel::Amx` is only chosen where `amx::available()`, and
+                        // `pk` packs this embedding.
                         unsafe {
-                            T::fused_avx512(&mut acc, &ex, &packed, &norms, b, p, &mut scratch)
+                            amx::tile(
+                                &mut acc,
+                                &ex,
+                                pk,
+                                &norms32,
+                                b,
+                                b.i0 == b.j0,
+                                p,
+                                th,
+                                &mut scratch.1,
+                            )
+                        };
+                        return (acc, g, scratch);
+                    }
+                    #[cfg(target_arch = "x86_64")]
+                    if let (Kernel::Avx512 | Kernel::Amx, Some(p)) = (kernel, pass) {
+                        // SAFETY: both are only chosen where `avx512::available()`.
+                        unsafe {
+                            T::fused_avx512(&mut acc, &ex, &packed, &norms, b, p, &mut scratch.0)
                         };
                         return (acc, g, scratch);
                     }
@@ -484,12 +542,18 @@ fn exact_in<T: Real>(
     // The provisional bracket: the near pairs above, and the points farthest out against all.
     // The fused kernels bin as they go; a pass on a throwaway bracket gives the extremes (its
     // counts and sums are dropped).
-    let extremes = (kernel == Kernel::Avx512).then(|| Pass {
+    let extremes = matches!(kernel, Kernel::Avx512 | Kernel::Amx).then(|| Pass {
         bin: Binning::new(0.0, 1.0, bins),
         guard: 0.0,
         scale: 0.0,
     });
-    let guess = run(&near, extremes);
+    // The AMX pass takes its extremes from recomputed pairs; the guess is the AVX-512 pass's.
+    let guess_kernel = if kernel == Kernel::Amx {
+        Kernel::Avx512
+    } else {
+        kernel
+    };
+    let guess = run(&near, extremes, guess_kernel, Thresholds::NONE);
     let far2 = farthest_pairs_probe(x, &norms);
     let near2 = closest_pairs_probe(data, emb.dim, &norms, &emb.data);
     let (lo2, hi2) = (guess.min2.min(near2), guess.max2.max(far2));
@@ -504,7 +568,32 @@ fn exact_in<T: Real>(
         guard: if b > a { T::GUARD_BINS } else { 0.0 },
         scale,
     };
-    let acc = run(&tiles, Some(first));
+    // Pairs that may hold an extreme: the provisional ones are real pairs, and their squared
+    // distances in the Gram form are within 0.6 % of the truth or, where they cancelled (a
+    // duplicate vertex, say), within `(dim + 3) u (rp + rq + 2 |x_p| |x_q|)` (the f64 form's
+    // bound; under `8 (dim + 3) u` of the largest squared norm): so the closest pair lies below
+    // `lo` and the farthest above `hi`. (The thresholds serve the f64 AMX pass only.)
+    let top_norm = norms.iter().fold(0.0f64, |m, v| m.max(v.wide()));
+    let cancelled = 4.0 * (emb.dim + 3) as f64 * f64::EPSILON * top_norm;
+    let th = Thresholds {
+        lo: (lo2.max(0.0) * 1.01 + cancelled) as f32,
+        hi: (hi2 * (1.0 - 1e-3)) as f32,
+    };
+    let mut kernel = kernel;
+    let mut acc = run(&tiles, Some(first), kernel, th);
+    // The AMX pass's certificate: a recomputed pair at or beyond each threshold (every other
+    // pair lies strictly between them).
+    if kernel == Kernel::Amx && !(acc.min2 <= th.lo as f64 && acc.max2 >= th.hi as f64) {
+        tracing::debug!(
+            min2 = acc.min2,
+            max2 = acc.max2,
+            lo = th.lo,
+            hi = th.hi,
+            "AMX pass without an extreme inside its thresholds; AVX-512 pass"
+        );
+        kernel = Kernel::Avx512;
+        acc = run(&tiles, Some(first), kernel, th);
+    }
     if !(acc.min2.is_finite() && acc.max2.is_finite()) {
         return Err(HistogramError::NonFinite);
     }
@@ -548,7 +637,7 @@ fn exact_in<T: Real>(
             guard: 0.0,
             scale,
         };
-        run(&tiles, Some(second)).counts
+        run(&tiles, Some(second), kernel, Thresholds::NONE).counts
     };
     let n_pairs = (n as u64) * (n as u64 - 1) / 2;
     let h = finish(counts, acc.sum, acc.sum_sq, scale, n_pairs, min, max, None);
@@ -743,19 +832,49 @@ struct Exact<'a> {
 }
 
 impl Exact<'_> {
-    /// `|x_p - x_q|^2`, directly.
+    /// `|x_p - x_q|^2`, directly (eight partial sums, so that it vectorises).
     fn d2(&self, p: usize, q: usize) -> f64 {
         let (a, b) = (
             &self.data[p * self.dim..(p + 1) * self.dim],
             &self.data[q * self.dim..(q + 1) * self.dim],
         );
-        a.iter().zip(b).map(|(u, v)| (u - v) * (u - v)).sum()
+        let mut acc = [0.0f64; 8];
+        let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+        let tail: f64 = ca
+            .remainder()
+            .iter()
+            .zip(cb.remainder())
+            .map(|(u, v)| (u - v) * (u - v))
+            .sum();
+        for (u, v) in ca.zip(cb) {
+            for l in 0..8 {
+                let d = u[l] - v[l];
+                acc[l] += d * d;
+            }
+        }
+        ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
     }
 }
 
 /// A single-precision Gram distance below this fraction of `|x_p|^2 + |x_q|^2` has lost most
 /// of its digits to cancellation and is recomputed in `f64`.
 const CLOSE: f32 = 1e-3;
+
+/// Squared distances at or beyond which the AMX pass recomputes a pair in `f64`, because it
+/// may be the closest (`<= lo`) or the farthest (`>= hi`); see `src/histogram/amx.rs`.
+#[derive(Clone, Copy)]
+struct Thresholds {
+    lo: f32,
+    hi: f32,
+}
+
+impl Thresholds {
+    /// No pair is recomputed for the extremes (they are known).
+    const NONE: Thresholds = Thresholds {
+        lo: f32::NEG_INFINITY,
+        hi: f32::INFINITY,
+    };
+}
 
 /// Rows `i0..i0 + ni` against rows `j0..j0 + nj` (upper triangle only when `i0 == j0`).
 struct Block {
@@ -880,7 +999,8 @@ fn tile_body<T: Real>(
 /// Bins one column of a tile (pairs `(p, q)` for the rows `p` of `ni`/`col` and one `q`),
 /// returning the sums of `d` and `d^2` and updating the extremes of `d^2`. Written as chunks of
 /// eight independent lanes so that it vectorises; a chunk with a pair near an edge is redone
-/// pair by pair to set those pairs aside.
+/// pair by pair to set those pairs aside. A Gram distance below [`CLOSE`] of `rp + rq` lost
+/// its digits to cancellation and is recomputed directly (rows `ex.i0 + k`, column `q`).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn bin_column(
@@ -893,6 +1013,8 @@ fn bin_column(
     p: Pass,
     lo: &mut f64,
     hi: &mut f64,
+    ex: &Exact<'_>,
+    q: usize,
 ) -> (f64, f64) {
     const L: usize = 8;
     let b = p.bin;
@@ -930,7 +1052,7 @@ fn bin_column(
     for k in (0..full).step_by(L) {
         let mut near = false;
         for l in 0..L {
-            let d2 = ni[k + l] + rq - 2.0 * col[k + l];
+            let d2 = <f64 as Real>::d2_checked(ni[k + l], rq, col[k + l], ex, ex.i0 + k + l, q);
             nan |= d2.is_nan();
             lo8[l] = lo8[l].min(d2);
             hi8[l] = hi8[l].max(d2);
@@ -945,7 +1067,7 @@ fn bin_column(
         count(acc, &mut idx, &dv, near);
     }
     for k in full..rows {
-        let d2 = ni[k] + rq - 2.0 * col[k];
+        let d2 = <f64 as Real>::d2_checked(ni[k], rq, col[k], ex, ex.i0 + k, q);
         nan |= d2.is_nan();
         lo8[0] = lo8[0].min(d2);
         hi8[0] = hi8[0].max(d2);
@@ -966,7 +1088,8 @@ fn bin_column(
 
 /// [`bin_column`] in AVX2 intrinsics: four pairs per step, the same arithmetic (the fused
 /// `c - 2 g` rounds as the two scalar operations do, `2 g` being exact), so bins and extremes
-/// are identical; a NaN anywhere makes the extremes NaN.
+/// are identical (cancelled pairs recomputed directly too); a NaN anywhere makes the extremes
+/// NaN.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
@@ -980,12 +1103,15 @@ unsafe fn bin_column_avx2(
     p: Pass,
     lo: &mut f64,
     hi: &mut f64,
+    ex: &Exact<'_>,
+    q: usize,
 ) -> (f64, f64) {
     use std::arch::x86_64::*;
     let b = p.bin;
     let rows = ni.len();
     let full = rows / 4 * 4;
     let (vrq, two, zero) = (_mm256_set1_pd(rq), _mm256_set1_pd(2.0), _mm256_setzero_pd());
+    let vclose = _mm256_set1_pd(CLOSE as f64);
     let (vmin, vinv) = (_mm256_set1_pd(b.min), _mm256_set1_pd(b.inv_delta));
     let (vtop, vguard, sign) = (
         _mm256_set1_pd(b.bins as f64),
@@ -1001,7 +1127,20 @@ unsafe fn bin_column_avx2(
     for k in (0..full).step_by(4) {
         let rp = _mm256_loadu_pd(ni.as_ptr().add(k));
         let g = _mm256_loadu_pd(col.as_ptr().add(k));
-        let d2 = _mm256_fnmadd_pd(two, g, _mm256_add_pd(rp, vrq));
+        let sum = _mm256_add_pd(rp, vrq);
+        let mut d2 = _mm256_fnmadd_pd(two, g, sum);
+        let cancel =
+            _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(d2, _mm256_mul_pd(vclose, sum)));
+        if cancel != 0 {
+            let mut v = [0.0f64; 4];
+            _mm256_storeu_pd(v.as_mut_ptr(), d2);
+            for (l, v) in v.iter_mut().enumerate() {
+                if cancel & (1 << l) != 0 {
+                    *v = ex.d2(ex.i0 + k + l, q);
+                }
+            }
+            d2 = _mm256_loadu_pd(v.as_ptr());
+        }
         vnan = _mm256_or_pd(vnan, _mm256_cmp_pd::<_CMP_UNORD_Q>(d2, d2));
         vlo = _mm256_min_pd(vlo, d2);
         vhi = _mm256_max_pd(vhi, d2);
@@ -1047,7 +1186,12 @@ unsafe fn bin_column_avx2(
     *lo = l;
     *hi = h;
     // The last rows % 4 pairs as the portable code does them.
-    let (rs, rs2) = bin_column(acc, lanes, stride, &ni[full..], &col[full..], rq, p, lo, hi);
+    let tail = Exact {
+        i0: ex.i0 + full,
+        ..*ex
+    };
+    let (ni, col) = (&ni[full..], &col[full..]);
+    let (rs, rs2) = bin_column(acc, lanes, stride, ni, col, rq, p, lo, hi, &tail, q);
     (s + rs, s2 + rs2)
 }
 
@@ -1109,8 +1253,13 @@ impl Real for f64 {
         rp + rq - 2.0 * g
     }
     #[inline(always)]
-    fn d2_checked(rp: f64, rq: f64, g: f64, _: &Exact<'_>, _: usize, _: usize) -> f64 {
-        rp + rq - 2.0 * g
+    fn d2_checked(rp: f64, rq: f64, g: f64, ex: &Exact<'_>, p: usize, q: usize) -> f64 {
+        let v = rp + rq - 2.0 * g;
+        if v < CLOSE as f64 * (rp + rq) {
+            ex.d2(p, q)
+        } else {
+            v
+        }
     }
     #[inline(always)]
     fn bin_column(
@@ -1124,16 +1273,16 @@ impl Real for f64 {
         lo: &mut f64,
         hi: &mut f64,
         simd: bool,
-        _: &Exact<'_>,
-        _: usize,
+        ex: &Exact<'_>,
+        q: usize,
     ) -> (f64, f64) {
         #[cfg(target_arch = "x86_64")]
         if simd {
             // SAFETY: `simd` is set only by `tile_avx2`, after detecting AVX2 and FMA.
-            return unsafe { bin_column_avx2(acc, lanes, stride, ni, col, rq, p, lo, hi) };
+            return unsafe { bin_column_avx2(acc, lanes, stride, ni, col, rq, p, lo, hi, ex, q) };
         }
         let _ = simd;
-        bin_column(acc, lanes, stride, ni, col, rq, p, lo, hi)
+        bin_column(acc, lanes, stride, ni, col, rq, p, lo, hi, ex, q)
     }
     #[cfg(target_arch = "x86_64")]
     unsafe fn fused_avx512(
@@ -1145,7 +1294,7 @@ impl Real for f64 {
         p: Pass,
         s: &mut avx512::Scratch<f64>,
     ) {
-        avx512::tile_f64(acc, x, ex.dim, norms, b, b.i0 == b.j0, p, s)
+        avx512::tile_f64(acc, ex, x, ex.dim, norms, b, b.i0 == b.j0, p, s)
     }
 }
 
@@ -1751,6 +1900,42 @@ mod tests {
         }
     }
 
+    /// Rows 1e-9 apart: the Gram form loses every digit of their distance even in `f64` (its
+    /// square is 1e-15 of the norms), so every build recomputes such pairs directly and reports
+    /// the true closest distance (the Gram form's was noise, often 0).
+    #[test]
+    fn the_closest_distance_survives_cancellation_in_every_build() {
+        let (n, dim) = (300, 20);
+        let mut emb = random_embedding(n, dim, 3);
+        let mut data = emb.data.to_vec();
+        for p in (0..n).step_by(3) {
+            for c in 0..dim {
+                data[(p + 1) * dim + c] = data[p * dim + c] + 1e-9 * (c + 1) as f64;
+            }
+        }
+        emb.data = data.into();
+        let direct = direct_histogram(&emb, 99);
+        for kernel in Kernel::all() {
+            for precision in [Precision::F64, Precision::F32] {
+                let params = HistogramParams {
+                    precision,
+                    ..Default::default()
+                };
+                let (h, _) = exact(&emb, &params, true, kernel).unwrap();
+                let what = format!("{kernel:?} {precision:?}");
+                let min = direct.stats.min;
+                assert!(
+                    (h.stats.min - min).abs() <= 1e-6 * min,
+                    "{what}: {} against {min}",
+                    h.stats.min
+                );
+                if precision.is_f64() {
+                    assert_eq!(h.counts, direct.counts, "{what}");
+                }
+            }
+        }
+    }
+
     /// Single precision stays within 1e-4 of double everywhere, including clouds with very
     /// close pairs (where the Gram trick cancels and pairs are recomputed in f64), and a NaN
     /// is still an error.
@@ -1820,6 +2005,7 @@ mod tests {
         let kernels = Kernel::all();
         assert!(kernels.contains(&Kernel::best()));
         for (emb, tile, bins) in cases {
+            let direct = direct_histogram(&emb, bins);
             for precision in [Precision::F64, Precision::F32] {
                 let params = HistogramParams {
                     tile,
@@ -1830,14 +2016,27 @@ mod tests {
                 let (reference, _) = exact(&emb, &params, false, Kernel::Portable).unwrap();
                 let close_to =
                     |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * b.abs().max(1e-300);
-                let rel = if precision.is_f64() { 1e-12 } else { 1e-6 };
                 for &kernel in &kernels {
+                    // The AMX pass certifies the counts and extremes of the distances computed
+                    // directly in f64 (more accurate than the Gram form for close pairs); its
+                    // moments are those of its six-part bf16 products, summed in f64.
+                    let (reference, rel) = match (kernel, precision) {
+                        (Kernel::Amx, Precision::F64) => (&direct, 1e-9),
+                        (_, Precision::F64) => (&reference, 1e-12),
+                        (_, Precision::F32) => (&reference, 1e-6),
+                    };
+                    // Extremes from the Gram form in f64 or directly: equal to 1e-12 of the
+                    // largest.
+                    let extreme = |a: f64, b: f64| (a - b).abs() <= 1e-12 * reference.stats.max;
                     for one_pass in [true, false] {
-                        let (h, _) = exact(&emb, &params, one_pass, kernel).unwrap();
-                        let what = format!("{kernel:?} {precision:?} n {} tile {tile}", emb.n);
+                        let (h, _s) = exact(&emb, &params, one_pass, kernel).unwrap();
+                        let what = format!(
+                            "{kernel:?} {precision:?} n {} tile {tile} one_pass {one_pass} {_s}",
+                            emb.n
+                        );
                         assert_eq!(h.counts, reference.counts, "{what}");
-                        assert!(close_to(h.stats.min, reference.stats.min, 1e-12), "{what}");
-                        assert!(close_to(h.stats.max, reference.stats.max, 1e-12), "{what}");
+                        assert!(extreme(h.stats.min, reference.stats.min), "{what}");
+                        assert!(extreme(h.stats.max, reference.stats.max), "{what}");
                         assert!(close_to(h.stats.mean, reference.stats.mean, rel), "{what}");
                         assert!(
                             close_to(h.stats.std, reference.stats.std, 10.0 * rel),
@@ -1846,6 +2045,33 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// The histogram of [`all_distances`], binned in `f64` (moments from the same distances).
+    fn direct_histogram(emb: &Embedding, bins: usize) -> PairHistogram {
+        let d = all_distances(emb);
+        let (min, max) = d
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        let bin = Binning::new(min, max, bins);
+        let mut counts = vec![0u64; bins + 1];
+        d.iter().for_each(|&v| counts[bin.index(v)] += 1);
+        let total = d.len() as f64;
+        let mean = d.iter().sum::<f64>() / total;
+        let var = d.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / total;
+        PairHistogram {
+            counts,
+            stats: DistanceStats {
+                n_pairs: d.len() as u64,
+                min,
+                max,
+                mean,
+                std: var.sqrt(),
+            },
+            sample: None,
         }
     }
 

@@ -108,7 +108,9 @@ pub struct MeshArtifact {
 record_artifact!(SourceIndex, "source", 1);
 record_artifact!(MeshArtifact, "mesh", 1);
 record_artifact!(Operators, "operators", 1);
-record_artifact!(PairHistogram, "histogram", 1);
+// 2: cancelled f64 Gram distances recomputed directly (the closest distance of near-duplicate
+// vertices was noise).
+record_artifact!(PairHistogram, "histogram", 2);
 record_artifact!(Curve, "curve", 1);
 
 #[derive(Serialize, Deserialize)]

@@ -70,7 +70,7 @@ pub(super) fn pack<T: Copy + Default>(x: &[T], dim: usize) -> Vec<T> {
 
 /// Lanes `0..m` set (m clamped to `0..=bits`).
 #[inline(always)]
-fn first(m: isize, bits: u32) -> u32 {
+pub(super) fn first(m: isize, bits: u32) -> u32 {
     if m <= 0 {
         0
     } else if m as u32 >= bits {
@@ -82,14 +82,14 @@ fn first(m: isize, bits: u32) -> u32 {
 
 /// Lane counts folded into `acc.counts` (slot `bins + 1` of each copy holds the pairs set
 /// aside and the lanes past a block's edge, and is dropped).
-fn merge_lanes(acc: &mut Acc, lanes: &[u64], stride: usize, copies: usize) {
+pub(super) fn merge_lanes(acc: &mut Acc, lanes: &[u64], stride: usize, copies: usize) {
     for (i, c) in acc.counts.iter_mut().enumerate() {
         *c += (0..copies).map(|l| lanes[l * stride + i]).sum::<u64>();
     }
 }
 
 /// Extremes and moments of a tile folded into `acc`.
-fn finish_tile(acc: &mut Acc, lo: f64, hi: f64, s: f64, s2: f64, p: Pass) {
+pub(super) fn finish_tile(acc: &mut Acc, lo: f64, hi: f64, s: f64, s2: f64, p: Pass) {
     let nan = lo.is_nan() || hi.is_nan() || acc.min2.is_nan() || acc.max2.is_nan();
     let (lo, hi) = if nan {
         (f64::NAN, f64::NAN)
@@ -125,8 +125,9 @@ fn aside_f32(acc: &mut Acc, d: &[f32], near: u32) {
     }
 }
 
-/// Bins the pairs of one `f32` vector whose Gram distance cancelled, in double precision from
-/// the embedding, as the other builds do; counts go to copy 0.
+/// Bins the pairs of one `f32` vector whose Gram distance cancelled (lane `l` is the pair
+/// `(p0 + l, q)`), in double precision from the embedding, as the other builds do; counts go
+/// to copy 0.
 #[cold]
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
@@ -140,26 +141,68 @@ fn cancelled(
     lohi: &mut (f64, f64),
     sums: &mut (f64, f64),
 ) {
-    let b = p.bin;
     for l in 0..16 {
-        if mask & (1 << l) == 0 {
-            continue;
+        if mask & (1 << l) != 0 {
+            exact_pair(acc, lanes, ex, p, (p0 + l, q), lohi, sums);
         }
-        let d2 = ex.d2(p0 + l, q);
-        lohi.0 = lohi.0.min(d2);
-        lohi.1 = lohi.1.max(d2);
-        if d2.is_nan() {
-            *lohi = (f64::NAN, f64::NAN);
+    }
+}
+
+/// `d2` with the lanes of `mask` (pairs `(p0 + l, q)`) recomputed directly in `f64`: their
+/// Gram distances cancelled.
+#[cold]
+#[inline(never)]
+#[target_feature(enable = "avx512f")]
+unsafe fn direct(ex: &Exact<'_>, d2: __m512d, (p0, q): (usize, usize), mask: u8) -> __m512d {
+    let mut v = [0.0f64; 8];
+    _mm512_storeu_pd(v.as_mut_ptr(), d2);
+    for (l, v) in v.iter_mut().enumerate() {
+        if mask & (1 << l) != 0 {
+            *v = ex.d2(p0 + l, q);
         }
-        let d = d2.max(0.0).sqrt();
-        sums.0 += d;
-        sums.1 += d * d;
-        let t = (d - b.min) * b.inv_delta;
-        if (t - t.round_ties_even()).abs() < p.guard {
-            set_aside(acc, d);
-        } else {
-            lanes[t.ceil().clamp(0.0, b.bins as f64) as usize] += 1;
-        }
+    }
+    _mm512_loadu_pd(v.as_ptr())
+}
+
+/// Bins pair `(p, q)` from its squared distance computed directly in `f64` (extremes and sums
+/// into `lohi` and `sums`, the count into `lanes`, or set aside near a provisional edge).
+#[inline]
+pub(super) fn exact_pair(
+    acc: &mut Acc,
+    lanes: &mut [u64],
+    ex: &Exact<'_>,
+    p: Pass,
+    (pi, qi): (usize, usize),
+    lohi: &mut (f64, f64),
+    sums: &mut (f64, f64),
+) {
+    bin_exact(acc, lanes, p, ex.d2(pi, qi), lohi, sums);
+}
+
+/// Bins a squared distance computed directly in `f64` (see [`exact_pair`]).
+#[inline(always)]
+pub(super) fn bin_exact(
+    acc: &mut Acc,
+    lanes: &mut [u64],
+    p: Pass,
+    d2: f64,
+    lohi: &mut (f64, f64),
+    sums: &mut (f64, f64),
+) {
+    let b = p.bin;
+    lohi.0 = lohi.0.min(d2);
+    lohi.1 = lohi.1.max(d2);
+    if d2.is_nan() {
+        *lohi = (f64::NAN, f64::NAN);
+    }
+    let d = d2.max(0.0).sqrt();
+    sums.0 += d;
+    sums.1 += d * d;
+    let t = (d - b.min) * b.inv_delta;
+    if (t - t.round_ties_even()).abs() < p.guard {
+        set_aside(acc, d);
+    } else {
+        lanes[t.ceil().clamp(0.0, b.bins as f64) as usize] += 1;
     }
 }
 
@@ -313,6 +356,7 @@ gram!(
 #[allow(clippy::too_many_arguments)]
 pub(super) unsafe fn tile_f64(
     acc: &mut Acc,
+    ex: &Exact<'_>,
     x: &[f64],
     dim: usize,
     norms: &[f64],
@@ -346,6 +390,7 @@ pub(super) unsafe fn tile_f64(
         _mm256_set1_epi32(bn.bins as i32),
     );
     let (two, zero) = (_mm512_set1_pd(2.0), _mm512_setzero_pd());
+    let close = _mm512_set1_pd(CLOSE as f64);
     let (vmin, vinv, vguard) = (
         _mm512_set1_pd(bn.min),
         _mm512_set1_pd(bn.inv_delta),
@@ -408,7 +453,13 @@ pub(super) unsafe fn tile_f64(
                         continue;
                     }
                     let valid = valid as u8;
-                    let d2 = _mm512_fnmadd_pd(two, g[c * V + v], _mm512_add_pd(rp[v], vrq));
+                    let sum = _mm512_add_pd(rp[v], vrq);
+                    let mut d2 = _mm512_fnmadd_pd(two, g[c * V + v], sum);
+                    let cancel =
+                        _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(valid, d2, _mm512_mul_pd(close, sum));
+                    if cancel != 0 {
+                        d2 = direct(ex, d2, (blk.i0 + r0 + v * L, blk.j0 + q), cancel);
+                    }
                     vlo = _mm512_mask_min_pd(vlo, valid, vlo, d2);
                     vhi = _mm512_mask_max_pd(vhi, valid, vhi, d2);
                     let d2 = _mm512_max_pd(d2, zero);
