@@ -1712,6 +1712,19 @@ mod tests {
         }
     }
 
+    /// The corners of a simplex, jittered by 1e-4: every distance is `sqrt 2` to within 1e-4,
+    /// so the minimum is thousands of bins from zero and single-precision `t` is off by a
+    /// sizeable part of a bin.
+    fn simplex(n: usize, seed: u64) -> Embedding {
+        let mut emb = random_embedding(n, n, seed);
+        let mut data = emb.data.to_vec();
+        for (i, v) in data.iter_mut().enumerate() {
+            *v = if i % (n + 1) == 0 { 1.0 } else { 0.0 } + 1e-4 * (*v - 0.5);
+        }
+        emb.data = data.into();
+        emb
+    }
+
     #[test]
     fn exact_tiles_agree_with_direct_pairs() {
         let emb = random_embedding(157, 7, 3);
@@ -1988,7 +2001,8 @@ mod tests {
     /// them) gives the same counts, in both precisions, in one pass or two: clouds of several
     /// sizes and dimensions (the default's 99 too), tiles that are not multiples of the fused
     /// kernels' blocks, a lattice whose pairs all sit on edges, near-duplicate rows (cancelled
-    /// single-precision Gram distances), and a cloud whose provisional bracket misses.
+    /// single-precision Gram distances), a cloud whose provisional bracket misses, and one whose
+    /// distances all lie within 1e-4 of each other.
     #[test]
     fn every_kernel_gives_the_same_histogram() {
         let (close, missed) = (near_duplicates(702, 20, 5), close_pair_across_tiles());
@@ -2001,6 +2015,7 @@ mod tests {
             (lattice(300), 32, 298),
             (close, 64, 99),
             (missed, 64, 99),
+            (simplex(200, 4), 64, 99),
         ];
         let kernels = Kernel::all();
         assert!(kernels.contains(&Kernel::best()));
@@ -2038,8 +2053,12 @@ mod tests {
                         assert!(extreme(h.stats.min, reference.stats.min), "{what}");
                         assert!(extreme(h.stats.max, reference.stats.max), "{what}");
                         assert!(close_to(h.stats.mean, reference.stats.mean, rel), "{what}");
+                        // The standard deviation comes from the sums of d and d^2: the rounding
+                        // of each d (1e-16 or 1e-7) grows by (mean / std)^2 (1e9 for the simplex).
+                        let unit = if precision.is_f64() { 1e-14 } else { 1e-6 };
+                        let cond = (reference.stats.mean / reference.stats.std).powi(2);
                         assert!(
-                            close_to(h.stats.std, reference.stats.std, 10.0 * rel),
+                            close_to(h.stats.std, reference.stats.std, 10.0 * rel + unit * cond),
                             "{what}"
                         );
                     }

@@ -393,7 +393,7 @@ pub(super) unsafe fn tile(
         _mm512_set1_ps(CLOSE),
         _mm512_set1_ps(pk.eps),
         _mm512_set1_ps(TINY),
-        _mm512_set1_ps(4.0 * f32::EPSILON / 2.0),
+        _mm512_set1_ps(8.0 * f32::EPSILON / 2.0),
     );
     // Below one bin in 1e4 the f32 arithmetic of t itself is not trusted (as in the AVX-512
     // pass); the provisional edges' guard band is added to it.
@@ -506,8 +506,10 @@ pub(super) unsafe fn tile(
                 let d = _mm512_sqrt_ps(d2);
                 let t = _mm512_mul_ps(_mm512_sub_ps(d, vmin), vinv);
                 let off = _mm512_reduce_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
-                // |off| - g0 < (err / d + 4 u d) inv (the error of d, and the f32 roundings
-                // of d - min), multiplied out by d >= 0.
+                // |off| - g0 < (err / d + 8 u d) inv, multiplied out by d >= 0: the error of
+                // d from that of d2 (err / 2d), and the f32 roundings of the root, of min and
+                // 1 / delta, of d - min and of t (5 u d inv at most; d inv >= t), with room for
+                // those of this test.
                 let slack = _mm512_mul_ps(_mm512_sub_ps(_mm512_abs_ps(off), g0), d);
                 let unsure =
                     _mm512_mask_cmp_ps_mask::<_CMP_LT_OQ>(
