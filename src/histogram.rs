@@ -568,11 +568,11 @@ fn exact_in<T: Real>(
         guard: if b > a { T::GUARD_BINS } else { 0.0 },
         scale,
     };
-    // Pairs that may hold an extreme: the provisional ones are real pairs, and their squared
-    // distances in the Gram form are within 0.6 % of the truth or, where they cancelled (a
-    // duplicate vertex, say), within `(dim + 3) u (rp + rq + 2 |x_p| |x_q|)` (the f64 form's
-    // bound; under `8 (dim + 3) u` of the largest squared norm): so the closest pair lies below
-    // `lo` and the farthest above `hi`. (The thresholds serve the f64 AMX pass only.)
+    // Pairs that may hold an extreme (for the AMX pass, in f64 only): the provisional ones are
+    // real pairs, and their squared distances in the f64 Gram form are within
+    // `(dim + 3) u (rp + rq + 2 |x_p| |x_q|)` of the truth (under `8 (dim + 3) u` of the largest
+    // squared norm; 1e-13 of them unless they cancelled, and cancelled ones are recomputed),
+    // so the closest pair lies below `lo` and the farthest above `hi`.
     let top_norm = norms.iter().fold(0.0f64, |m, v| m.max(v.wide()));
     let cancelled = 4.0 * (emb.dim + 3) as f64 * f64::EPSILON * top_norm;
     let th = Thresholds {

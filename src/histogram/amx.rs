@@ -380,14 +380,7 @@ pub(super) unsafe fn tile(
     let (lanes, pend, todo) = (&mut s.lanes[..], &mut s.pend[..], &mut s.todo[..]);
     let cbuf = std::slice::from_raw_parts_mut(s.c.as_mut_ptr().cast::<f32>(), 2 * 32 * 32);
     let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-    let offs = _mm512_mullo_epi32(
-        _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
-        _mm512_set1_epi32(stride as i32),
-    );
-    let (skip, top) = (
-        _mm512_set1_epi32((bn.bins + 1) as i32),
-        _mm512_set1_epi32(bn.bins as i32),
-    );
+    let (offs, skip, top) = super::avx512::lanes16(stride, bn.bins);
     let (two, zero) = (_mm512_set1_ps(2.0), _mm512_setzero_ps());
     let (close, eps, tiny, ulps) = (
         _mm512_set1_ps(CLOSE),

@@ -103,6 +103,18 @@ pub(super) fn finish_tile(acc: &mut Acc, lo: f64, hi: f64, s: f64, s2: f64, p: P
     acc.sum_sq += (s2 * p.scale * p.scale * FIXED) as u128;
 }
 
+/// The 16-lane binning constants: lane `l`'s count copy at `l * stride`, the dropped slot
+/// `bins + 1` and the top bin `bins`.
+#[inline(always)]
+pub(super) unsafe fn lanes16(stride: usize, bins: usize) -> (__m512i, __m512i, __m512i) {
+    let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    (
+        _mm512_mullo_epi32(iota, _mm512_set1_epi32(stride as i32)),
+        _mm512_set1_epi32((bins + 1) as i32),
+        _mm512_set1_epi32(bins as i32),
+    )
+}
+
 /// Sets aside the lanes of `near` (rare: out of the hot loop, so that its registers stay put).
 #[cold]
 #[inline(never)]
@@ -541,14 +553,7 @@ pub(super) unsafe fn tile_f32(
     s.lanes.clear();
     s.lanes.resize(L * stride, 0);
     let lanes = &mut s.lanes[..];
-    let offs = _mm512_mullo_epi32(
-        _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
-        _mm512_set1_epi32(stride as i32),
-    );
-    let (skip, top) = (
-        _mm512_set1_epi32((bn.bins + 1) as i32),
-        _mm512_set1_epi32(bn.bins as i32),
-    );
+    let (offs, skip, top) = lanes16(stride, bn.bins);
     let (two, zero, close) = (
         _mm512_set1_ps(2.0),
         _mm512_setzero_ps(),
