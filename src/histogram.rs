@@ -441,14 +441,8 @@ fn exact_in<T: Real>(
         Vec::new()
     };
     #[cfg(target_arch = "x86_64")]
-    let tiles_bf16 = (kernel == Kernel::Amx).then(|| amx::Packed::new(&emb.data, emb.dim));
-    // The AMX pass's bound is for single-precision norms and distances.
-    #[cfg(target_arch = "x86_64")]
-    let norms32: Vec<f32> = if kernel == Kernel::Amx {
-        norms.iter().map(|v| v.wide() as f32).collect()
-    } else {
-        Vec::new()
-    };
+    let tiles_bf16 = (kernel == Kernel::Amx)
+        .then(|| amx::Packed::new(&emb.data, emb.dim, norms.iter().map(|v| v.wide()).collect()));
     let block = |i0: usize, j0: usize| Block {
         i0,
         ni: t.min(n - i0),
@@ -491,17 +485,7 @@ fn exact_in<T: Real>(
                         // SAFETY: `Kernel::Amx` is only chosen where `amx::available()`, and
                         // `pk` packs this embedding.
                         unsafe {
-                            amx::tile(
-                                &mut acc,
-                                &ex,
-                                pk,
-                                &norms32,
-                                b,
-                                b.i0 == b.j0,
-                                p,
-                                th,
-                                &mut scratch.1,
-                            )
+                            amx::tile(&mut acc, &ex, pk, b, b.i0 == b.j0, p, th, &mut scratch.1)
                         };
                         return (acc, g, scratch);
                     }

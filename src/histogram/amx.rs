@@ -91,6 +91,8 @@ pub(super) struct Packed {
     cols: Vec<Line<u16, 32>>,
     /// `|x_p|^2` in f64 (for the moments).
     norms: Vec<f64>,
+    /// `|x_p|^2` rounded to f32 (for the binning and its bound).
+    norms32: Vec<f32>,
     /// bf16 values per packed row, a multiple of 32.
     k: usize,
     /// The error bound of the pass's `d2` ([`eps`]).
@@ -98,7 +100,8 @@ pub(super) struct Packed {
 }
 
 impl Packed {
-    pub(super) fn new(x: &[f64], dim: usize) -> Packed {
+    /// Packs `x` (`dim` values a row) whose squared row norms are `norms`.
+    pub(super) fn new(x: &[f64], dim: usize, norms: Vec<f64>) -> Packed {
         let n = x.len() / dim;
         let k = (PARTS * dim).next_multiple_of(32);
         let chunks = k / 32;
@@ -125,13 +128,10 @@ impl Packed {
                 }
             }
         }
-        let norms = x
-            .chunks_exact(dim)
-            .map(|r| r.iter().map(|v| v * v).sum())
-            .collect();
         Packed {
             rows,
             cols,
+            norms32: norms.iter().map(|&v| v as f32).collect(),
             norms,
             k,
             eps: eps(dim),
@@ -345,14 +345,13 @@ unsafe fn block(o: &Operands, chunks: usize, c: *mut f32) {
 /// The exact pass over one tile (`blk`, upper triangle only when `diagonal`) under `p`.
 ///
 /// # Safety
-/// [`available`] must have returned true; `pk` packs the embedding of `ex` and `norms`.
+/// [`available`] must have returned true; `pk` packs the embedding of `ex`.
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
 #[allow(clippy::too_many_arguments)]
 pub(super) unsafe fn tile(
     acc: &mut Acc,
     ex: &Exact<'_>,
     pk: &Packed,
-    norms: &[f32],
     blk: &Block,
     diagonal: bool,
     p: Pass,
@@ -360,6 +359,7 @@ pub(super) unsafe fn tile(
     s: &mut Scratch,
 ) {
     const L: usize = 16;
+    let norms = &pk.norms32[..];
     let n = norms.len();
     assert!(
         blk.i0.is_multiple_of(L)
@@ -367,7 +367,8 @@ pub(super) unsafe fn tile(
             && blk.i0 + blk.ni <= n
             && blk.j0 + blk.nj <= n
             && pk.rows.len() * 32 >= (n.next_multiple_of(16) + 32) * pk.k
-            && pk.cols.len() == pk.rows.len(),
+            && pk.cols.len() == pk.rows.len()
+            && ex.data.len() == n * ex.dim,
         "tile outside the packed embedding"
     );
     let bn = p.bin;
@@ -593,7 +594,11 @@ mod tests {
         let x: Vec<f64> = (0..n * dim)
             .map(|i| (((i * 7919) % 1009) as f64 / 504.5 - 1.0) * 10f64.powi(-((i % 5) as i32)))
             .collect();
-        let pk = Packed::new(&x, dim);
+        let norms = x
+            .chunks(dim)
+            .map(|r| r.iter().map(|v| v * v).sum())
+            .collect();
+        let pk = Packed::new(&x, dim, norms);
         let mut c = vec![0f32; 32 * 32];
         let chunks = pk.k / 32;
         // SAFETY: available() above; blocks inside the packed buffers.
