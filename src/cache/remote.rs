@@ -180,8 +180,23 @@ impl RemoteStore {
         access: Access,
         fut: impl Future<Output = object_store::Result<T>>,
     ) -> object_store::Result<T> {
-        if let Some((until, why)) = &*self.outage[access as usize].lock().unwrap() {
-            if Instant::now() < *until {
+        self.request_gated(access, true, fut)
+    }
+
+    /// [`RemoteStore::request`], tried even during an outage unless `gated`: for the run's own
+    /// objects (plans, records), which are few and are its results, so that one cache write
+    /// lost to a dropped connection cannot cost a shard its records.
+    fn request_gated<T>(
+        &self,
+        access: Access,
+        gated: bool,
+        fut: impl Future<Output = object_store::Result<T>>,
+    ) -> object_store::Result<T> {
+        if let Some((until, why)) = gated
+            .then(|| self.outage[access as usize].lock().unwrap().clone())
+            .flatten()
+        {
+            if Instant::now() < until {
                 return Err(object_store::Error::Generic {
                     store: "wdd",
                     source: format!("{} is unavailable ({why})", self.url).into(),
@@ -447,9 +462,13 @@ impl Store for RemoteStore {
     fn put_object(&self, name: &str, bytes: &[u8]) -> io::Result<()> {
         check_object_name(name)?;
         let payload = PutPayload::from(bytes::Bytes::copy_from_slice(bytes));
-        self.request(Access::Write, self.store.put(&self.object(name), payload))
-            .map(|_| ())
-            .map_err(to_io)
+        self.request_gated(
+            Access::Write,
+            false,
+            self.store.put(&self.object(name), payload),
+        )
+        .map(|_| ())
+        .map_err(to_io)
     }
 
     fn get_object(&self, name: &str) -> io::Result<Option<Vec<u8>>> {
@@ -640,7 +659,9 @@ mod tests {
         )
         .unwrap();
         assert!(ro.put_if_absent("curve", &new, &[b"x"]).is_err());
-        // Writes now fail at once; reads still go to the store.
+        // Cache writes now fail at once (a run's own objects are still tried, and refused);
+        // reads still go to the store.
+        assert!(ro.put_if_absent("curve", &Key([4; 32]), &[b"y"]).is_err());
         assert!(ro.put_object("runs/r/x", b"1").is_err());
         assert_eq!(&*ro.get("curve", &have).unwrap().unwrap(), b"entry");
         assert!(ro.contains("curve", &have));
