@@ -83,9 +83,10 @@ fn widen(h: u16) -> f64 {
 }
 
 /// The embedding split and packed for the tile products, per panel of 16 points and chunk of
-/// 32 values (1 KiB, one tile load): rows `[h | h | l]` as `[point][k]`, columns `[h | l | h]`
-/// in the pair-interleaved layout `TDPBF16PS` reads, `[k / 2][point][k % 2]`; both padded with
-/// zero points to whole register blocks.
+/// 32 values (1 KiB, one tile load): rows `[r | h | l | l | h | h]` as `[point][k]`, columns
+/// `[h | r | l | h | l | h]` ([`SEGMENTS`], coordinates reversed within each) in the
+/// pair-interleaved layout `TDPBF16PS` reads, `[k / 2][point][k % 2]`; both padded with zero
+/// points to whole register blocks.
 pub(super) struct Packed {
     rows: Vec<Line<u16, 32>>,
     cols: Vec<Line<u16, 32>>,
@@ -139,7 +140,7 @@ impl Packed {
     }
 }
 
-/// `x = h + l + r + e` in bfloat16 (`|e| <= a^3 |x|`, [`split`]).
+/// Products of parts kept per coordinate ([`SEGMENTS`]; `x = h + l + r + e`, [`split`]).
 const PARTS: usize = 6;
 
 /// The parts' products kept, as (row part, column part) of `[h, l, r]`, smallest first (the
