@@ -3,7 +3,10 @@
 //! A run is `torus:N` (a jittered torus of N vertices, 2:1 grid), `sphere:S` (a jittered
 //! icosphere of subdivision S: 5 -> 10k, 6 -> 41k, 7 -> 164k vertices), either with
 //! `:sampled` for DKW-sampled pairs (eps = alpha = 1e-3) or `:f32` for the single-precision
-//! exact pass; fixed seeds. Meshes below 10k vertices run 5 times, below 100k 3 times, and
+//! exact pass, and `@KERNEL` to force a build of the exact pass (`@portable`, `@avx2`,
+//! `@avx512`, `@amx`; default `auto`); fixed seeds. The default runs include the 51.2k torus
+//! once per build this processor has, in both precisions, each with its ratio to its own
+//! precision's floor. Meshes below 10k vertices run 5 times, below 100k 3 times, and
 //! the fastest run is reported (`WDD_BENCH_REPS` overrides). Each run is a child
 //! process so that its peak RSS (VmHWM) is its own. Prints one Markdown table: seconds per
 //! stage, peak memory, pairs per second, the histogram's effective GFLOP/s (`N^2/2 * 2 * dim`
@@ -20,6 +23,7 @@ use rayon::prelude::*;
 use std::process::Command;
 use std::time::Instant;
 use wdd::config::Config;
+use wdd::histogram::{Kernel, KernelChoice};
 use wdd::mesh::synth;
 use wdd::pipeline::{self, Timings};
 
@@ -109,9 +113,16 @@ fn reps(n: usize) -> usize {
 }
 
 /// Runs one mesh in this process and prints one table row.
-fn one(spec: &str, sampled: bool, f32: bool) {
+fn one(spec: &str, sampled: bool, f32: bool, kernel: KernelChoice) {
     let mesh = mesh_for(spec);
     let mut cfg = Config::default();
+    cfg.histogram.kernel = kernel;
+    if let Some(t) = std::env::var("WDD_BENCH_TILE")
+        .ok()
+        .and_then(|t| t.parse().ok())
+    {
+        cfg.histogram.tile = t;
+    }
     if f32 {
         cfg.histogram.precision = wdd::histogram::Precision::F32;
     }
@@ -124,11 +135,13 @@ fn one(spec: &str, sampled: bool, f32: bool) {
     }
     // Peak memory is the first run's (later runs start with what the allocator kept).
     let mut peak = f64::NAN;
+    let mut ran = "-";
     let (tm, total, n_vertices, dims, sampled_pairs) = (0..reps(mesh.vertices.len()))
         .map(|r| {
             let t = Instant::now();
             let c = pipeline::compute(&mesh, &cfg, Timings::default()).expect("pipeline");
             let total = t.elapsed().as_secs_f64();
+            ran = c.kernel.map_or("-", |k| k.name());
             let pairs = c.curve.stats.n_pairs as f64;
             if r == 0 {
                 peak = peak_rss_mib();
@@ -169,7 +182,7 @@ fn one(spec: &str, sampled: bool, f32: bool) {
         )
     });
     println!(
-        "| {} {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.2e} | {} | {floor} | {re} | {rt} |",
+        "| {} {} | {} | {ran} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.2e} | {} | {floor} | {re} | {rt} |",
         spec.split(':').next().unwrap(),
         n_vertices,
         match (sampled, f32) {
@@ -200,30 +213,44 @@ fn main() {
         .filter(|a| !a.starts_with("--"))
         .collect();
     if let Ok(spec) = std::env::var("WDD_BENCH_ONE") {
+        let (spec, kernel) = match spec.split_once('@') {
+            Some((s, k)) => (s.to_string(), k.parse().expect("kernel")),
+            None => (spec.clone(), KernelChoice::Auto),
+        };
         let sampled = spec.ends_with(":sampled");
         let f32 = spec.ends_with(":f32");
         one(
             spec.trim_end_matches(":sampled").trim_end_matches(":f32"),
             sampled,
             f32,
+            kernel,
         );
         return;
     }
     let runs: Vec<String> = if args.is_empty() {
-        [
-            "torus:5000",
-            "torus:20000",
-            "torus:51200",
-            "torus:51200:f32",
-            "torus:200000",
-            "torus:200000:f32",
-            "torus:200000:sampled",
-            "sphere:5",
-            "sphere:6",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect()
+        let builds: Vec<&str> = Kernel::ALL
+            .into_iter()
+            .filter(|k| k.available())
+            .map(|k| k.name())
+            .collect();
+        let per_build = builds
+            .iter()
+            .flat_map(|k| [format!("torus:51200@{k}"), format!("torus:51200:f32@{k}")]);
+        ["torus:5000", "torus:20000"]
+            .into_iter()
+            .map(String::from)
+            .chain(per_build)
+            .chain(
+                [
+                    "torus:200000",
+                    "torus:200000:f32",
+                    "torus:200000:sampled",
+                    "sphere:5",
+                    "sphere:6",
+                ]
+                .map(String::from),
+            )
+            .collect()
     } else {
         args
     };
@@ -242,8 +269,8 @@ fn main() {
             )
             .unwrap_or_default()
     );
-    println!("| mesh | pairs | operators s | eigen s | embed s | histogram s | total s | peak MiB | pairs/s | hist GFLOP/s | hist / floor | eigen vs SciPy | total vs SciPy |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| mesh | pairs | kernel | operators s | eigen s | embed s | histogram s | total s | peak MiB | pairs/s | hist GFLOP/s | hist / floor | eigen vs SciPy | total vs SciPy |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let exe = std::env::current_exe().unwrap();
     for spec in runs {
         let status = Command::new(&exe)

@@ -219,6 +219,9 @@ impl Config {
             (16..=8192).contains(&h.tile),
             "must be in 16..=8192",
         )?;
+        if let Err(e) = h.kernel.resolve() {
+            range("histogram.kernel", false, e.to_string())?;
+        }
         if let PairMode::Sampled { eps, alpha, .. } = h.pairs {
             range(
                 "histogram.pairs.eps",
@@ -289,6 +292,8 @@ impl Config {
     pub fn params_hash(&self) -> String {
         let mut c = self.clone();
         c.pipeline = PipelineParams::default();
+        // Which build ran changes no result.
+        c.histogram.kernel = crate::histogram::KernelChoice::Auto;
         let json = serde_json::to_vec(&serde_json::to_value(&c).expect("config")).expect("json");
         blake3::hash(&json).to_hex()[..16].to_string()
     }
@@ -310,6 +315,8 @@ mod tests {
         assert_eq!(Config::default().params_hash(), "e65d0d722baff07c");
         let mut c = Config::default();
         c.pipeline.memory_budget = crate::budget::Budget::Bytes(1 << 30);
+        assert_eq!(c.params_hash(), "e65d0d722baff07c");
+        c.histogram.kernel = crate::histogram::KernelChoice::Portable;
         assert_eq!(c.params_hash(), "e65d0d722baff07c");
         c.histogram.precision = crate::histogram::Precision::F32;
         assert_ne!(c.params_hash(), "e65d0d722baff07c");

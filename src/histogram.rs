@@ -15,14 +15,18 @@
 //! bracket. Moments are accumulated in fixed point, so nothing depends on the order in which
 //! threads finish.
 //!
-//! The pass has four builds with the same counts: portable Rust, AVX2 (faer's product, then
-//! the tile binned column by column), on AVX-512 processors a fused kernel
-//! (`src/histogram/avx512.rs`) that bins each register block of the product before it leaves
-//! the registers, and for `f64` on processors with AMX-BF16 a pass on the tile unit
-//! (`src/histogram/amx.rs`): products of a six-part bfloat16 split, a rigorous bound on their
-//! error, and the pairs it leaves in doubt (under one per cent) recomputed directly in `f64`,
-//! so that its counts and extremes are those of `f64` distances and its mean and standard
-//! deviation within 1e-11 and 1e-9 of theirs, at twice the speed.
+//! The pass has four builds with the same counts ([`Kernel`]; `histogram.kernel` picks one,
+//! `auto` the fastest the processor has, and one it lacks is refused with the missing
+//! feature named): portable Rust (faer's product, then the tile binned column by column), AVX2
+//! (`src/histogram/certified.rs` for f64: faer's product in `f32`, a rigorous bound on its
+//! error, and the pairs it leaves in doubt recomputed directly in `f64`; for f32 the columns
+//! binned in AVX2), on AVX-512 processors a fused kernel (`src/histogram/avx512.rs`) that bins
+//! each register block of the product before it leaves the registers, and for `f64` on
+//! processors with AMX-BF16 a pass on the tile unit (`src/histogram/amx.rs`): products of a
+//! six-part bfloat16 split, a rigorous bound on their error, and the pairs it leaves in doubt
+//! (under one per cent) recomputed directly in `f64`. The certified builds' counts and
+//! extremes are those of `f64` distances; their mean and standard deviation are those of
+//! their low-precision products summed in `f64` (within about 1e-8).
 //!
 //! Sampled mode draws `ceil(ln(2/alpha) / (2 eps^2))` pairs uniformly with replacement; by the
 //! Dvoretzky–Kiefer–Wolfowitz–Massart inequality the empirical CDF of their distances is then
@@ -40,6 +44,8 @@ use serde::{Deserialize, Serialize};
 mod amx;
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+#[cfg(target_arch = "x86_64")]
+mod certified;
 #[cfg(target_arch = "x86_64")]
 use amx::Scratch as AmxScratch;
 #[cfg(target_arch = "x86_64")]
@@ -82,8 +88,8 @@ pub enum Precision {
     /// Double precision (the reference).
     #[default]
     F64,
-    /// Single precision: about twice as fast; every `F_i` within 1e-4 of f64 on the
-    /// benchmark meshes (docs/benchmarks.md).
+    /// Single precision: every `F_i` within 1e-4 of f64 on the benchmark meshes; faster
+    /// than f64 only on the builds whose f64 pass has no certificate (docs/benchmarks.md).
     F32,
 }
 
@@ -108,6 +114,10 @@ pub struct HistogramParams {
     /// versions stay valid).
     #[serde(skip_serializing_if = "Precision::is_f64")]
     pub precision: Precision,
+    /// Build of the exact pass (speed only: every build gives the same counts, so it is in
+    /// no cache key or parameter hash; left out when `auto`).
+    #[serde(skip_serializing_if = "KernelChoice::is_auto")]
+    pub kernel: KernelChoice,
 }
 
 impl Default for HistogramParams {
@@ -117,6 +127,7 @@ impl Default for HistogramParams {
             pairs: PairMode::Exact,
             tile: 512,
             precision: Precision::F64,
+            kernel: KernelChoice::Auto,
         }
     }
 }
@@ -187,6 +198,10 @@ pub struct PairHistogram {
     pub stats: DistanceStats,
     /// Present for sampled histograms.
     pub sample: Option<SampleBound>,
+    /// The build of the exact pass that computed the counts in this process (not stored in
+    /// the cache: `None` for a histogram read back from it, and for sampled ones).
+    #[serde(skip)]
+    pub kernel: Option<Kernel>,
 }
 
 impl PairHistogram {
@@ -220,6 +235,14 @@ pub enum HistogramError {
     /// A distance was NaN or infinite.
     #[error("non-finite spectral distance (embedding has NaN/Inf)")]
     NonFinite,
+    /// The requested build executes an instruction this processor lacks.
+    #[error("the {kernel} histogram kernel needs {feature}, which this processor lacks (histogram.kernel = \"auto\" picks the fastest it has)")]
+    KernelUnavailable {
+        /// The build asked for.
+        kernel: &'static str,
+        /// The first feature it needs that is missing.
+        feature: &'static str,
+    },
 }
 
 /// Fixed-point scale of the moment accumulators.
@@ -312,6 +335,42 @@ impl Binning {
     }
 }
 
+/// `ceil(t)` clamped to `[0, top]` (`top` a whole number; NaN gives 0), by truncation: on a
+/// processor without SSE4.1 `f64::ceil` is a library call per pair, which made the portable
+/// build 6x slower than the AVX2 one.
+#[inline(always)]
+fn ceil_bin(t: f64, top: f64) -> usize {
+    let c = t.clamp(0.0, top);
+    let i = c as usize;
+    i + ((i as f64) < c) as usize
+}
+
+/// [`ceil_bin`] in single precision.
+#[inline(always)]
+fn ceil_bin32(t: f32, top: f32) -> usize {
+    let c = t.clamp(0.0, top);
+    let i = c as u32;
+    (i + ((i as f32) < c) as u32) as usize
+}
+
+/// `|t - round(t)|`, the distance to the nearest whole number, exactly (`t - trunc(t)` and
+/// `1 - f` for `f >= 1/2` are exact), without a rounding instruction (see [`ceil_bin`]).
+#[inline(always)]
+fn edge_distance(t: f64) -> f64 {
+    let a = t.abs();
+    // Far beyond any bin (and NaN) the distance stays large (NaN).
+    let f = a - (a.min(1e15) as u64) as f64;
+    f.min(1.0 - f).abs()
+}
+
+/// [`edge_distance`] in single precision.
+#[inline(always)]
+fn edge_distance32(t: f32) -> f32 {
+    let a = t.abs();
+    let f = a - (a.min(1e7) as u32) as f32;
+    f.min(1.0 - f).abs()
+}
+
 /// Computes the pair histogram of an embedding.
 pub fn histogram(
     emb: &Embedding,
@@ -326,7 +385,10 @@ pub fn histogram(
         ));
     }
     match &params.pairs {
-        PairMode::Exact => exact(emb, params, true, Kernel::best()).map(|(h, _)| h),
+        PairMode::Exact => {
+            let kernel = params.kernel.resolve()?;
+            exact(emb, params, true, kernel).map(|(h, _)| h)
+        }
         PairMode::Sampled { eps, alpha, seed } => {
             if !(*eps > 0.0 && *eps < 1.0 && *alpha > 0.0 && *alpha < 1.0) {
                 return Err(HistogramError::BadParameter(format!(
@@ -338,54 +400,139 @@ pub fn histogram(
     }
 }
 
-/// Which build of the binning code a pass runs (all give the same counts and extremes).
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Kernel {
-    /// Plain Rust, pair by pair or in chunks the compiler may vectorise.
+/// A build of the exact pass. Every build gives the same counts and extremes; they differ in
+/// speed and in the instructions they execute.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kernel {
+    /// Plain Rust, pair by pair or in chunks the compiler may vectorise (every processor).
     Portable,
-    /// AVX2 and FMA, column by column.
+    /// x86-64 AVX2 and FMA: faer's product, then the tile binned column by column.
     Avx2,
-    /// AVX-512, a tile per call (the guess phase runs the AVX2 build).
+    /// x86-64 AVX-512 F/DQ/VL: the product and the binning fused, a tile per call.
     Avx512,
-    /// Double precision from bf16 products on AMX tiles with a certificate
-    /// (`src/histogram/amx.rs`): the counts and extremes of `f64` distances. Single-precision
+    /// x86-64 AMX-BF16 (with AVX-512): double precision from bf16 products on the tile unit,
+    /// with a certificate (the counts and extremes of `f64` distances). Single-precision
     /// passes run the AVX-512 build.
     Amx,
 }
 
-impl Kernel {
+/// Which build the exact pass runs: the fastest this processor has, or one named. Not part of
+/// any cache key or parameter hash (every build gives the same counts).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum KernelChoice {
     /// The fastest build this processor runs.
-    fn best() -> Kernel {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if amx::available() {
-                return Kernel::Amx;
-            }
-            if avx512::available() {
-                return Kernel::Avx512;
-            }
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                return Kernel::Avx2;
-            }
-        }
-        Kernel::Portable
+    #[default]
+    Auto,
+    /// [`Kernel::Portable`].
+    Portable,
+    /// [`Kernel::Avx2`].
+    Avx2,
+    /// [`Kernel::Avx512`].
+    Avx512,
+    /// [`Kernel::Amx`].
+    Amx,
+}
+
+impl KernelChoice {
+    /// Whether this is `auto`.
+    pub fn is_auto(&self) -> bool {
+        *self == KernelChoice::Auto
     }
 
-    /// Every build this processor runs.
-    #[cfg(test)]
-    fn all() -> Vec<Kernel> {
-        let best = Kernel::best();
-        [Kernel::Portable, Kernel::Avx2, Kernel::Avx512, Kernel::Amx]
+    /// The build this choice runs on this processor, or why it cannot run here.
+    pub fn resolve(self) -> Result<Kernel, HistogramError> {
+        let k = match self {
+            KernelChoice::Auto => return Ok(Kernel::best()),
+            KernelChoice::Portable => Kernel::Portable,
+            KernelChoice::Avx2 => Kernel::Avx2,
+            KernelChoice::Avx512 => Kernel::Avx512,
+            KernelChoice::Amx => Kernel::Amx,
+        };
+        k.check().map(|()| k)
+    }
+}
+
+impl std::str::FromStr for KernelChoice {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        serde_json::from_value(serde_json::Value::String(s.to_string()))
+            .map_err(|_| format!("unknown kernel {s:?} (auto, portable, avx2, avx512, amx)"))
+    }
+}
+
+impl Kernel {
+    /// Every build, slowest first.
+    pub const ALL: [Kernel; 4] = [Kernel::Portable, Kernel::Avx2, Kernel::Avx512, Kernel::Amx];
+
+    /// Its name in `pipeline.toml` and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Portable => "portable",
+            Kernel::Avx2 => "avx2",
+            Kernel::Avx512 => "avx512",
+            Kernel::Amx => "amx",
+        }
+    }
+
+    /// The fastest build this processor runs.
+    pub fn best() -> Kernel {
+        [Kernel::Amx, Kernel::Avx512, Kernel::Avx2]
             .into_iter()
-            .filter(|k| match best {
-                Kernel::Amx => true,
-                Kernel::Avx512 => *k != Kernel::Amx,
-                Kernel::Avx2 => *k != Kernel::Avx512,
-                Kernel::Portable => *k == Kernel::Portable,
-            })
-            .collect()
+            .find(|k| k.available())
+            .unwrap_or(Kernel::Portable)
+    }
+
+    /// `Ok` when this processor has every feature this build executes, otherwise the
+    /// error naming the first one it lacks.
+    pub fn check(self) -> Result<(), HistogramError> {
+        match self.missing() {
+            None => Ok(()),
+            Some(feature) => Err(HistogramError::KernelUnavailable {
+                kernel: self.name(),
+                feature,
+            }),
+        }
+    }
+
+    /// The first feature this build needs that this processor (or its operating system) lacks.
+    fn missing(self) -> Option<&'static str> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let has = |f: &'static str, ok: bool| (!ok).then_some(f);
+            let avx2 = || {
+                has("AVX2", std::arch::is_x86_feature_detected!("avx2"))
+                    .or_else(|| has("FMA", std::arch::is_x86_feature_detected!("fma")))
+            };
+            let avx512 = || {
+                avx2()
+                    .or_else(|| has("AVX-512F", std::arch::is_x86_feature_detected!("avx512f")))
+                    .or_else(|| has("AVX-512DQ", std::arch::is_x86_feature_detected!("avx512dq")))
+                    .or_else(|| has("AVX-512VL", std::arch::is_x86_feature_detected!("avx512vl")))
+            };
+            match self {
+                Kernel::Portable => None,
+                Kernel::Avx2 => avx2(),
+                Kernel::Avx512 => avx512(),
+                Kernel::Amx => avx512().or_else(|| {
+                    has(
+                        "AMX-BF16 (with the tile state enabled by the kernel)",
+                        amx::available(),
+                    )
+                }),
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        match self {
+            Kernel::Portable => None,
+            _ => Some("an x86-64 processor"),
+        }
+    }
+
+    /// Whether this processor has every feature this build executes.
+    pub fn available(self) -> bool {
+        self.missing().is_none()
     }
 }
 
@@ -396,6 +543,9 @@ fn exact(
     one_pass: bool,
     kernel: Kernel,
 ) -> Result<(PairHistogram, bool), HistogramError> {
+    // The one gate every pass goes through: no build runs on a processor that lacks one of
+    // its instructions (the builds below only fall back to ones whose features these imply).
+    kernel.check()?;
     match params.precision {
         Precision::F64 => exact_in::<f64>(emb, &emb.data, params, one_pass, kernel),
         Precision::F32 => {
@@ -443,6 +593,19 @@ fn exact_in<T: Real>(
     #[cfg(target_arch = "x86_64")]
     let tiles_bf16 = (kernel == Kernel::Amx)
         .then(|| amx::Packed::new(&emb.data, emb.dim, norms.iter().map(|v| v.wide()).collect()));
+    // The AVX2 build of the f64 pass: f32 products with a certificate.
+    #[cfg(target_arch = "x86_64")]
+    let single =
+        if kernel == Kernel::Avx2 && std::any::TypeId::of::<T>() == std::any::TypeId::of::<f64>() {
+            let wide: Vec<f64> = norms.iter().map(|v| v.wide()).collect();
+            certified::Single::new(&emb.data, emb.dim, &wide)
+        } else {
+            None
+        };
+    #[cfg(target_arch = "x86_64")]
+    let x32 = single
+        .as_ref()
+        .map(|s| MatRef::from_row_major_slice(&s.data, n, emb.dim));
     let block = |i0: usize, j0: usize| Block {
         i0,
         ni: t.min(n - i0),
@@ -465,12 +628,23 @@ fn exact_in<T: Real>(
         .collect();
     let bins = params.bins;
     #[cfg_attr(not(target_arch = "x86_64"), allow(unused_variables))]
-    let run = |tiles: &[Block], pass: Option<Pass>, kernel: Kernel, th: Thresholds| -> Acc {
+    // `certify`: the f64 AVX2 pass runs on f32 products with a certificate.
+    let run = |tiles: &[Block],
+               pass: Option<Pass>,
+               kernel: Kernel,
+               th: Thresholds,
+               certify: bool|
+     -> Acc {
         tiles
             .par_iter()
             .fold(
                 || {
-                    let scratch = (Scratch::<T>::default(), AmxScratch::default());
+                    let scratch = (
+                        Scratch::<T>::default(),
+                        AmxScratch::default(),
+                        None::<Mat<f32>>,
+                        Vec::<u64>::new(),
+                    );
                     (Acc::new(bins), None::<Mat<T>>, scratch)
                 },
                 |(mut acc, mut g, mut scratch), b| {
@@ -486,6 +660,36 @@ fn exact_in<T: Real>(
                         // `pk` packs this embedding.
                         unsafe {
                             amx::tile(&mut acc, &ex, pk, b, b.i0 == b.j0, p, th, &mut scratch.1)
+                        };
+                        return (acc, g, scratch);
+                    }
+                    #[cfg(target_arch = "x86_64")]
+                    if let (Kernel::Avx2, true, Some(p), Some(sg), Some(x32)) =
+                        (kernel, certify, pass, &single, x32)
+                    {
+                        let gm = scratch.2.get_or_insert_with(|| Mat::<f32>::zeros(t, t));
+                        let mut gv = gm.as_mut().submatrix_mut(0, 0, b.ni, b.nj);
+                        matmul(
+                            gv.as_mut(),
+                            Accum::Replace,
+                            x32.subrows(b.i0, b.ni),
+                            x32.subrows(b.j0, b.nj).transpose(),
+                            1.0f32,
+                            Par::Seq,
+                        );
+                        // SAFETY: `Kernel::Avx2` passed `check()`; `sg` is this embedding.
+                        unsafe {
+                            certified::tile(
+                                &mut acc,
+                                &ex,
+                                sg,
+                                gv.as_ref(),
+                                b,
+                                b.i0 == b.j0,
+                                p,
+                                th,
+                                &mut scratch.3,
+                            )
                         };
                         return (acc, g, scratch);
                     }
@@ -537,7 +741,7 @@ fn exact_in<T: Real>(
     } else {
         kernel
     };
-    let guess = run(&near, extremes, guess_kernel, Thresholds::NONE);
+    let guess = run(&near, extremes, guess_kernel, Thresholds::NONE, false);
     let far2 = farthest_pairs_probe(x, &norms);
     let near2 = closest_pairs_probe(data, emb.dim, &norms, &emb.data);
     let (lo2, hi2) = (guess.min2.min(near2), guess.max2.max(far2));
@@ -564,19 +768,28 @@ fn exact_in<T: Real>(
         hi: (hi2 * (1.0 - 1e-3)) as f32,
     };
     let mut kernel = kernel;
-    let mut acc = run(&tiles, Some(first), kernel, th);
-    // The AMX pass's certificate: a recomputed pair at or beyond each threshold (every other
-    // pair lies strictly between them).
-    if kernel == Kernel::Amx && !(acc.min2 <= th.lo as f64 && acc.max2 >= th.hi as f64) {
+    #[cfg(target_arch = "x86_64")]
+    let mut certify = single.is_some();
+    #[cfg(not(target_arch = "x86_64"))]
+    let mut certify = false;
+    let mut acc = run(&tiles, Some(first), kernel, th, certify);
+    // The certificate of the AMX and certified AVX2 passes: a recomputed pair at or beyond
+    // each threshold (every other pair lies strictly between them).
+    if (kernel == Kernel::Amx || certify) && !(acc.min2 <= th.lo as f64 && acc.max2 >= th.hi as f64)
+    {
         tracing::debug!(
             min2 = acc.min2,
             max2 = acc.max2,
             lo = th.lo,
             hi = th.hi,
-            "AMX pass without an extreme inside its thresholds; AVX-512 pass"
+            kernel = kernel.name(),
+            "certified pass without an extreme inside its thresholds; plain pass"
         );
-        kernel = Kernel::Avx512;
-        acc = run(&tiles, Some(first), kernel, th);
+        if kernel == Kernel::Amx {
+            kernel = Kernel::Avx512;
+        }
+        certify = false;
+        acc = run(&tiles, Some(first), kernel, th, certify);
     }
     if !(acc.min2.is_finite() && acc.max2.is_finite()) {
         return Err(HistogramError::NonFinite);
@@ -621,10 +834,16 @@ fn exact_in<T: Real>(
             guard: 0.0,
             scale,
         };
-        run(&tiles, Some(second), kernel, Thresholds::NONE).counts
+        run(&tiles, Some(second), kernel, Thresholds::NONE, certify).counts
     };
     let n_pairs = (n as u64) * (n as u64 - 1) / 2;
-    let h = finish(counts, acc.sum, acc.sum_sq, scale, n_pairs, min, max, None);
+    let mut h = finish(counts, acc.sum, acc.sum_sq, scale, n_pairs, min, max, None);
+    tracing::debug!(
+        kernel = kernel.name(),
+        one_pass = single,
+        "exact pair histogram"
+    );
+    h.kernel = Some(kernel);
     Ok((h, single))
 }
 
@@ -892,6 +1111,10 @@ fn tile<T: Real>(
     tile_body(acc, ex, g, ni, nj, diagonal, pass, false)
 }
 
+/// [`tile_body`] compiled for AVX2 and FMA.
+///
+/// # Safety
+/// The processor must have AVX2 and FMA ([`Kernel::Avx2`] passed `check`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn tile_avx2<T: Real>(
@@ -1010,7 +1233,7 @@ fn bin_column(
     let mut dv = [0.0f64; L];
     let near_edge = |d: f64| {
         let t = (d - b.min) * b.inv_delta;
-        (t - t.round_ties_even()).abs() < p.guard
+        edge_distance(t) < p.guard
     };
     let mut count = |acc: &mut Acc, idx: &mut [u32], dv: &[f64], near: bool| {
         if near {
@@ -1034,18 +1257,41 @@ fn bin_column(
     let full = rows / L * L;
     let mut nan = lo.is_nan() || hi.is_nan();
     for k in (0..full).step_by(L) {
+        // Branch-free lanes (so that they vectorise even on SSE2), cancelled pairs fixed up
+        // after: the same values as `d2_checked`.
+        let mut d2 = [0.0f64; L];
+        let mut cancel = false;
+        for l in 0..L {
+            let sum = ni[k + l] + rq;
+            d2[l] = sum - 2.0 * col[k + l];
+            cancel |= d2[l] < CLOSE as f64 * sum;
+        }
+        if cancel {
+            for (l, v) in d2.iter_mut().enumerate() {
+                if *v < CLOSE as f64 * (ni[k + l] + rq) {
+                    *v = ex.d2(ex.i0 + k + l, q);
+                }
+            }
+        }
         let mut near = false;
         for l in 0..L {
-            let d2 = <f64 as Real>::d2_checked(ni[k + l], rq, col[k + l], ex, ex.i0 + k + l, q);
-            nan |= d2.is_nan();
-            lo8[l] = lo8[l].min(d2);
-            hi8[l] = hi8[l].max(d2);
-            let d = d2.max(0.0).sqrt();
+            let v = d2[l];
+            nan |= v.is_nan();
+            // NaN is tracked by `nan`; plain comparisons vectorise where `f64::min` does not.
+            lo8[l] = if v < lo8[l] { v } else { lo8[l] };
+            hi8[l] = if v > hi8[l] { v } else { hi8[l] };
+            let d = (if v > 0.0 { v } else { 0.0 }).sqrt();
             cs[l] += d;
             cs2[l] += d * d;
-            let t = (d - b.min) * b.inv_delta;
-            near |= (t - t.round_ties_even()).abs() < p.guard;
-            idx[l] = t.ceil().clamp(0.0, top) as u32;
+            // Only pairs outside the provisional bracket have t outside [-1, top + 1], and then
+            // a second pass bins every pair: clamping there changes no result.
+            let t = ((d - b.min) * b.inv_delta).clamp(-1.0, top + 1.0);
+            let w = t as i32 as f64;
+            let f = (t - w).abs();
+            near |= f.min(1.0 - f) < p.guard;
+            let c = t.clamp(0.0, top);
+            let ci = c as i32;
+            idx[l] = (ci + ((ci as f64) < c) as i32) as u32;
             dv[l] = d;
         }
         count(acc, &mut idx, &dv, near);
@@ -1059,7 +1305,7 @@ fn bin_column(
         cs[0] += d;
         cs2[0] += d * d;
         let t = (d - b.min) * b.inv_delta;
-        let mut i = [t.ceil().clamp(0.0, top) as u32];
+        let mut i = [ceil_bin(t, top) as u32];
         count(acc, &mut i, &[d], near_edge(d));
     }
     *lo = lo8.iter().fold(*lo, |a, &b| a.min(b));
@@ -1074,6 +1320,10 @@ fn bin_column(
 /// `c - 2 g` rounds as the two scalar operations do, `2 g` being exact), so bins and extremes
 /// are identical (cancelled pairs recomputed directly too); a NaN anywhere makes the extremes
 /// NaN.
+///
+/// # Safety
+/// The processor must have AVX2 and FMA; `lanes` holds four copies of `stride > bins + 1`
+/// counts; `ni` and `col` have the same length; rows `ex.i0 + k` and `q` are rows of `ex`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
@@ -1090,93 +1340,95 @@ unsafe fn bin_column_avx2(
     ex: &Exact<'_>,
     q: usize,
 ) -> (f64, f64) {
-    use std::arch::x86_64::*;
-    let b = p.bin;
-    let rows = ni.len();
-    let full = rows / 4 * 4;
-    let (vrq, two, zero) = (_mm256_set1_pd(rq), _mm256_set1_pd(2.0), _mm256_setzero_pd());
-    let vclose = _mm256_set1_pd(CLOSE as f64);
-    let (vmin, vinv) = (_mm256_set1_pd(b.min), _mm256_set1_pd(b.inv_delta));
-    let (vtop, vguard, sign) = (
-        _mm256_set1_pd(b.bins as f64),
-        _mm256_set1_pd(p.guard),
-        _mm256_set1_pd(-0.0),
-    );
-    let was_nan = lo.is_nan() || hi.is_nan();
-    let (mut vlo, mut vhi) = (_mm256_set1_pd(*lo), _mm256_set1_pd(*hi));
-    let (mut vs, mut vs2, mut vnan) = (zero, zero, zero);
-    let skip = (b.bins + 1) as i32;
-    let mut idx = [0i32; 4];
-    let mut dv = [0.0f64; 4];
-    for k in (0..full).step_by(4) {
-        let rp = _mm256_loadu_pd(ni.as_ptr().add(k));
-        let g = _mm256_loadu_pd(col.as_ptr().add(k));
-        let sum = _mm256_add_pd(rp, vrq);
-        let mut d2 = _mm256_fnmadd_pd(two, g, sum);
-        let cancel =
-            _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(d2, _mm256_mul_pd(vclose, sum)));
-        if cancel != 0 {
-            let mut v = [0.0f64; 4];
-            _mm256_storeu_pd(v.as_mut_ptr(), d2);
-            for (l, v) in v.iter_mut().enumerate() {
-                if cancel & (1 << l) != 0 {
-                    *v = ex.d2(ex.i0 + k + l, q);
-                }
-            }
-            d2 = _mm256_loadu_pd(v.as_ptr());
-        }
-        vnan = _mm256_or_pd(vnan, _mm256_cmp_pd::<_CMP_UNORD_Q>(d2, d2));
-        vlo = _mm256_min_pd(vlo, d2);
-        vhi = _mm256_max_pd(vhi, d2);
-        let d = _mm256_sqrt_pd(_mm256_max_pd(d2, zero));
-        vs = _mm256_add_pd(vs, d);
-        vs2 = _mm256_add_pd(vs2, _mm256_mul_pd(d, d));
-        let t = _mm256_mul_pd(_mm256_sub_pd(d, vmin), vinv);
-        let r = _mm256_round_pd::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
-        let off = _mm256_andnot_pd(sign, _mm256_sub_pd(t, r));
-        let near = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(off, vguard));
-        let c = _mm256_min_pd(_mm256_max_pd(_mm256_ceil_pd(t), zero), vtop);
-        _mm_storeu_si128(idx.as_mut_ptr() as *mut __m128i, _mm256_cvttpd_epi32(c));
-        if near != 0 {
-            _mm256_storeu_pd(dv.as_mut_ptr(), d);
-            for l in 0..4 {
-                if near & (1 << l) != 0 {
-                    if acc.side.len() < SIDE_CAP {
-                        acc.side.push(dv[l]);
-                    } else {
-                        acc.side_full = true;
+    unsafe {
+        use std::arch::x86_64::*;
+        let b = p.bin;
+        let rows = ni.len();
+        let full = rows / 4 * 4;
+        let (vrq, two, zero) = (_mm256_set1_pd(rq), _mm256_set1_pd(2.0), _mm256_setzero_pd());
+        let vclose = _mm256_set1_pd(CLOSE as f64);
+        let (vmin, vinv) = (_mm256_set1_pd(b.min), _mm256_set1_pd(b.inv_delta));
+        let (vtop, vguard, sign) = (
+            _mm256_set1_pd(b.bins as f64),
+            _mm256_set1_pd(p.guard),
+            _mm256_set1_pd(-0.0),
+        );
+        let was_nan = lo.is_nan() || hi.is_nan();
+        let (mut vlo, mut vhi) = (_mm256_set1_pd(*lo), _mm256_set1_pd(*hi));
+        let (mut vs, mut vs2, mut vnan) = (zero, zero, zero);
+        let skip = (b.bins + 1) as i32;
+        let mut idx = [0i32; 4];
+        let mut dv = [0.0f64; 4];
+        for k in (0..full).step_by(4) {
+            let rp = _mm256_loadu_pd(ni.as_ptr().add(k));
+            let g = _mm256_loadu_pd(col.as_ptr().add(k));
+            let sum = _mm256_add_pd(rp, vrq);
+            let mut d2 = _mm256_fnmadd_pd(two, g, sum);
+            let cancel =
+                _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(d2, _mm256_mul_pd(vclose, sum)));
+            if cancel != 0 {
+                let mut v = [0.0f64; 4];
+                _mm256_storeu_pd(v.as_mut_ptr(), d2);
+                for (l, v) in v.iter_mut().enumerate() {
+                    if cancel & (1 << l) != 0 {
+                        *v = ex.d2(ex.i0 + k + l, q);
                     }
-                    idx[l] = skip;
+                }
+                d2 = _mm256_loadu_pd(v.as_ptr());
+            }
+            vnan = _mm256_or_pd(vnan, _mm256_cmp_pd::<_CMP_UNORD_Q>(d2, d2));
+            vlo = _mm256_min_pd(vlo, d2);
+            vhi = _mm256_max_pd(vhi, d2);
+            let d = _mm256_sqrt_pd(_mm256_max_pd(d2, zero));
+            vs = _mm256_add_pd(vs, d);
+            vs2 = _mm256_add_pd(vs2, _mm256_mul_pd(d, d));
+            let t = _mm256_mul_pd(_mm256_sub_pd(d, vmin), vinv);
+            let r = _mm256_round_pd::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
+            let off = _mm256_andnot_pd(sign, _mm256_sub_pd(t, r));
+            let near = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(off, vguard));
+            let c = _mm256_min_pd(_mm256_max_pd(_mm256_ceil_pd(t), zero), vtop);
+            _mm_storeu_si128(idx.as_mut_ptr() as *mut __m128i, _mm256_cvttpd_epi32(c));
+            if near != 0 {
+                _mm256_storeu_pd(dv.as_mut_ptr(), d);
+                for l in 0..4 {
+                    if near & (1 << l) != 0 {
+                        if acc.side.len() < SIDE_CAP {
+                            acc.side.push(dv[l]);
+                        } else {
+                            acc.side_full = true;
+                        }
+                        idx[l] = skip;
+                    }
                 }
             }
+            for (l, &i) in idx.iter().enumerate() {
+                // SAFETY: 0 <= i <= bins + 1 < stride.
+                *lanes.get_unchecked_mut(l * stride + i as usize) += 1;
+            }
         }
-        for (l, &i) in idx.iter().enumerate() {
-            // SAFETY: 0 <= i <= bins + 1 < stride.
-            *lanes.get_unchecked_mut(l * stride + i as usize) += 1;
+        let mut out = [0.0f64; 4];
+        _mm256_storeu_pd(out.as_mut_ptr(), vlo);
+        let mut l = out.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+        _mm256_storeu_pd(out.as_mut_ptr(), vhi);
+        let mut h = out.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b));
+        if was_nan || _mm256_movemask_pd(vnan) != 0 {
+            (l, h) = (f64::NAN, f64::NAN);
         }
+        _mm256_storeu_pd(out.as_mut_ptr(), vs);
+        let s: f64 = out.iter().sum();
+        _mm256_storeu_pd(out.as_mut_ptr(), vs2);
+        let s2: f64 = out.iter().sum();
+        *lo = l;
+        *hi = h;
+        // The last rows % 4 pairs as the portable code does them.
+        let tail = Exact {
+            i0: ex.i0 + full,
+            ..*ex
+        };
+        let (ni, col) = (&ni[full..], &col[full..]);
+        let (rs, rs2) = bin_column(acc, lanes, stride, ni, col, rq, p, lo, hi, &tail, q);
+        (s + rs, s2 + rs2)
     }
-    let mut out = [0.0f64; 4];
-    _mm256_storeu_pd(out.as_mut_ptr(), vlo);
-    let mut l = out.iter().fold(f64::INFINITY, |a, &b| a.min(b));
-    _mm256_storeu_pd(out.as_mut_ptr(), vhi);
-    let mut h = out.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b));
-    if was_nan || _mm256_movemask_pd(vnan) != 0 {
-        (l, h) = (f64::NAN, f64::NAN);
-    }
-    _mm256_storeu_pd(out.as_mut_ptr(), vs);
-    let s: f64 = out.iter().sum();
-    _mm256_storeu_pd(out.as_mut_ptr(), vs2);
-    let s2: f64 = out.iter().sum();
-    *lo = l;
-    *hi = h;
-    // The last rows % 4 pairs as the portable code does them.
-    let tail = Exact {
-        i0: ex.i0 + full,
-        ..*ex
-    };
-    let (ni, col) = (&ni[full..], &col[full..]);
-    let (rs, rs2) = bin_column(acc, lanes, stride, ni, col, rq, p, lo, hi, &tail, q);
-    (s + rs, s2 + rs2)
 }
 
 /// The arithmetic of an exact pass: `f64` (the reference) or `f32`.
@@ -1211,6 +1463,8 @@ trait Real: faer::traits::ComplexField + Copy + Default + Send + Sync + 'static 
     ///
     /// # Safety
     /// The processor must have the features `avx512::available` checks.
+    /// # Safety
+    /// As [`Real::fused_avx512`]: the processor has the features `avx512::available` checks.
     #[cfg(target_arch = "x86_64")]
     #[allow(clippy::too_many_arguments)]
     unsafe fn fused_avx512(
@@ -1268,6 +1522,8 @@ impl Real for f64 {
         let _ = simd;
         bin_column(acc, lanes, stride, ni, col, rq, p, lo, hi, ex, q)
     }
+    /// # Safety
+    /// As [`Real::fused_avx512`]: the processor has the features `avx512::available` checks.
     #[cfg(target_arch = "x86_64")]
     unsafe fn fused_avx512(
         acc: &mut Acc,
@@ -1278,7 +1534,7 @@ impl Real for f64 {
         p: Pass,
         s: &mut avx512::Scratch<f64>,
     ) {
-        avx512::tile_f64(acc, ex, x, ex.dim, norms, b, b.i0 == b.j0, p, s)
+        unsafe { avx512::tile_f64(acc, ex, x, ex.dim, norms, b, b.i0 == b.j0, p, s) }
     }
 }
 
@@ -1329,6 +1585,8 @@ impl Real for f32 {
         let _ = simd;
         bin_column_f32(acc, lanes, stride, ni, col, rq, p, lo, hi, ex, ex.i0, q)
     }
+    /// # Safety
+    /// As [`Real::fused_avx512`]: the processor has the features `avx512::available` checks.
     #[cfg(target_arch = "x86_64")]
     unsafe fn fused_avx512(
         acc: &mut Acc,
@@ -1339,7 +1597,7 @@ impl Real for f32 {
         p: Pass,
         s: &mut avx512::Scratch<f32>,
     ) {
-        avx512::tile_f32(acc, ex, x, ex.dim, norms, b, b.i0 == b.j0, p, s)
+        unsafe { avx512::tile_f32(acc, ex, x, ex.dim, norms, b, b.i0 == b.j0, p, s) }
     }
 }
 
@@ -1399,11 +1657,11 @@ fn bin_column_f32(
             s += d;
             s2 += d * d;
             let t = (d - b.min) * b.inv_delta;
-            if (t - t.round_ties_even()).abs() < p.guard {
+            if edge_distance(t) < p.guard {
                 set_aside(acc, d);
                 lanes[b.bins + 1] += 1;
             } else {
-                lanes[t.ceil().clamp(0.0, b.bins as f64) as usize] += 1;
+                lanes[ceil_bin(t, b.bins as f64)] += 1;
             }
             continue;
         }
@@ -1413,11 +1671,11 @@ fn bin_column_f32(
         s += d as f64;
         s2 += (d as f64) * (d as f64);
         let t = (d - min) * inv;
-        if (t - t.round_ties_even()).abs() < guard {
+        if edge_distance32(t) < guard {
             set_aside_f32(acc, d);
             lanes[b.bins + 1] += 1;
         } else {
-            lanes[t.ceil().clamp(0.0, top) as usize] += 1;
+            lanes[ceil_bin32(t, top)] += 1;
         }
     }
     if nan {
@@ -1428,6 +1686,9 @@ fn bin_column_f32(
 }
 
 /// [`bin_column_f32`] in AVX2 intrinsics, eight pairs per step, the same arithmetic.
+///
+/// # Safety
+/// As [`bin_column_avx2`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
@@ -1444,120 +1705,122 @@ unsafe fn bin_column_avx2_f32(
     ex: &Exact<'_>,
     q: usize,
 ) -> (f64, f64) {
-    use std::arch::x86_64::*;
-    let b = p.bin;
-    let rows = ni.len();
-    let full = rows / 8 * 8;
-    let close = _mm256_set1_ps(CLOSE);
-    let (mut cs, mut cs2) = (0.0f64, 0.0f64);
-    let (vrq, two, zero) = (_mm256_set1_ps(rq), _mm256_set1_ps(2.0), _mm256_setzero_ps());
-    let (vmin, vinv) = (
-        _mm256_set1_ps(b.min as f32),
-        _mm256_set1_ps(b.inv_delta as f32),
-    );
-    let (vtop, vguard, sign) = (
-        _mm256_set1_ps(b.bins as f32),
-        _mm256_set1_ps(p.guard as f32),
-        _mm256_set1_ps(-0.0),
-    );
-    let was_nan = lo.is_nan() || hi.is_nan();
-    let (mut vlo, mut vhi) = (
-        _mm256_set1_ps(f32::INFINITY),
-        _mm256_set1_ps(f32::NEG_INFINITY),
-    );
-    let (mut vs, mut vs2) = (_mm256_setzero_pd(), _mm256_setzero_pd());
-    let mut vnan = zero;
-    let skip = (b.bins + 1) as i32;
-    let mut idx = [0i32; 8];
-    let mut dv = [0.0f32; 8];
-    for k in (0..full).step_by(8) {
-        let rp = _mm256_loadu_ps(ni.as_ptr().add(k));
-        let g = _mm256_loadu_ps(col.as_ptr().add(k));
-        let sum = _mm256_add_ps(rp, vrq);
-        let d2 = _mm256_fnmadd_ps(two, g, sum);
-        if _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(d2, _mm256_mul_ps(close, sum))) != 0 {
-            // A cancelled pair among these eight: do them one by one.
-            let (a, b2) = bin_column_f32(
-                acc,
-                lanes,
-                stride,
-                &ni[k..k + 8],
-                &col[k..k + 8],
-                rq,
-                p,
-                lo,
-                hi,
-                ex,
-                ex.i0 + k,
-                q,
-            );
-            cs += a;
-            cs2 += b2;
-            continue;
-        }
-        vnan = _mm256_or_ps(vnan, _mm256_cmp_ps::<_CMP_UNORD_Q>(d2, d2));
-        vlo = _mm256_min_ps(vlo, d2);
-        vhi = _mm256_max_ps(vhi, d2);
-        let d = _mm256_sqrt_ps(_mm256_max_ps(d2, zero));
-        // Sums in double: the low and high four lanes widened.
-        let dl = _mm256_cvtps_pd(_mm256_castps256_ps128(d));
-        let dh = _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(d));
-        vs = _mm256_add_pd(vs, _mm256_add_pd(dl, dh));
-        vs2 = _mm256_add_pd(
-            vs2,
-            _mm256_add_pd(_mm256_mul_pd(dl, dl), _mm256_mul_pd(dh, dh)),
+    unsafe {
+        use std::arch::x86_64::*;
+        let b = p.bin;
+        let rows = ni.len();
+        let full = rows / 8 * 8;
+        let close = _mm256_set1_ps(CLOSE);
+        let (mut cs, mut cs2) = (0.0f64, 0.0f64);
+        let (vrq, two, zero) = (_mm256_set1_ps(rq), _mm256_set1_ps(2.0), _mm256_setzero_ps());
+        let (vmin, vinv) = (
+            _mm256_set1_ps(b.min as f32),
+            _mm256_set1_ps(b.inv_delta as f32),
         );
-        let t = _mm256_mul_ps(_mm256_sub_ps(d, vmin), vinv);
-        let r = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
-        let off = _mm256_andnot_ps(sign, _mm256_sub_ps(t, r));
-        let near = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(off, vguard));
-        let c = _mm256_min_ps(_mm256_max_ps(_mm256_ceil_ps(t), zero), vtop);
-        _mm256_storeu_si256(idx.as_mut_ptr() as *mut __m256i, _mm256_cvttps_epi32(c));
-        if near != 0 {
-            _mm256_storeu_ps(dv.as_mut_ptr(), d);
-            for l in 0..8 {
-                if near & (1 << l) != 0 {
-                    set_aside_f32(acc, dv[l]);
-                    idx[l] = skip;
+        let (vtop, vguard, sign) = (
+            _mm256_set1_ps(b.bins as f32),
+            _mm256_set1_ps(p.guard as f32),
+            _mm256_set1_ps(-0.0),
+        );
+        let was_nan = lo.is_nan() || hi.is_nan();
+        let (mut vlo, mut vhi) = (
+            _mm256_set1_ps(f32::INFINITY),
+            _mm256_set1_ps(f32::NEG_INFINITY),
+        );
+        let (mut vs, mut vs2) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+        let mut vnan = zero;
+        let skip = (b.bins + 1) as i32;
+        let mut idx = [0i32; 8];
+        let mut dv = [0.0f32; 8];
+        for k in (0..full).step_by(8) {
+            let rp = _mm256_loadu_ps(ni.as_ptr().add(k));
+            let g = _mm256_loadu_ps(col.as_ptr().add(k));
+            let sum = _mm256_add_ps(rp, vrq);
+            let d2 = _mm256_fnmadd_ps(two, g, sum);
+            if _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(d2, _mm256_mul_ps(close, sum))) != 0 {
+                // A cancelled pair among these eight: do them one by one.
+                let (a, b2) = bin_column_f32(
+                    acc,
+                    lanes,
+                    stride,
+                    &ni[k..k + 8],
+                    &col[k..k + 8],
+                    rq,
+                    p,
+                    lo,
+                    hi,
+                    ex,
+                    ex.i0 + k,
+                    q,
+                );
+                cs += a;
+                cs2 += b2;
+                continue;
+            }
+            vnan = _mm256_or_ps(vnan, _mm256_cmp_ps::<_CMP_UNORD_Q>(d2, d2));
+            vlo = _mm256_min_ps(vlo, d2);
+            vhi = _mm256_max_ps(vhi, d2);
+            let d = _mm256_sqrt_ps(_mm256_max_ps(d2, zero));
+            // Sums in double: the low and high four lanes widened.
+            let dl = _mm256_cvtps_pd(_mm256_castps256_ps128(d));
+            let dh = _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(d));
+            vs = _mm256_add_pd(vs, _mm256_add_pd(dl, dh));
+            vs2 = _mm256_add_pd(
+                vs2,
+                _mm256_add_pd(_mm256_mul_pd(dl, dl), _mm256_mul_pd(dh, dh)),
+            );
+            let t = _mm256_mul_ps(_mm256_sub_ps(d, vmin), vinv);
+            let r = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
+            let off = _mm256_andnot_ps(sign, _mm256_sub_ps(t, r));
+            let near = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(off, vguard));
+            let c = _mm256_min_ps(_mm256_max_ps(_mm256_ceil_ps(t), zero), vtop);
+            _mm256_storeu_si256(idx.as_mut_ptr() as *mut __m256i, _mm256_cvttps_epi32(c));
+            if near != 0 {
+                _mm256_storeu_ps(dv.as_mut_ptr(), d);
+                for l in 0..8 {
+                    if near & (1 << l) != 0 {
+                        set_aside_f32(acc, dv[l]);
+                        idx[l] = skip;
+                    }
                 }
             }
+            for (l, &i) in idx.iter().enumerate() {
+                // SAFETY: 0 <= i <= bins + 1 < stride, and (l % 4) * stride + i < 4 * stride.
+                *lanes.get_unchecked_mut((l & 3) * stride + i as usize) += 1;
+            }
         }
-        for (l, &i) in idx.iter().enumerate() {
-            // SAFETY: 0 <= i <= bins + 1 < stride, and (l % 4) * stride + i < 4 * stride.
-            *lanes.get_unchecked_mut((l & 3) * stride + i as usize) += 1;
+        let was_nan = was_nan || lo.is_nan() || hi.is_nan();
+        let mut out = [0.0f32; 8];
+        _mm256_storeu_ps(out.as_mut_ptr(), vlo);
+        let l = out.iter().fold(*lo, |a, &b| a.min(b as f64));
+        _mm256_storeu_ps(out.as_mut_ptr(), vhi);
+        let h = out.iter().fold(*hi, |a, &b| a.max(b as f64));
+        let mut sums = [0.0f64; 4];
+        _mm256_storeu_pd(sums.as_mut_ptr(), vs);
+        let s: f64 = sums.iter().sum();
+        _mm256_storeu_pd(sums.as_mut_ptr(), vs2);
+        let s2: f64 = sums.iter().sum();
+        *lo = l;
+        *hi = h;
+        if was_nan || _mm256_movemask_ps(vnan) != 0 {
+            (*lo, *hi) = (f64::NAN, f64::NAN);
         }
+        let (rs, rs2) = bin_column_f32(
+            acc,
+            lanes,
+            stride,
+            &ni[full..],
+            &col[full..],
+            rq,
+            p,
+            lo,
+            hi,
+            ex,
+            ex.i0 + full,
+            q,
+        );
+        (s + cs + rs, s2 + cs2 + rs2)
     }
-    let was_nan = was_nan || lo.is_nan() || hi.is_nan();
-    let mut out = [0.0f32; 8];
-    _mm256_storeu_ps(out.as_mut_ptr(), vlo);
-    let l = out.iter().fold(*lo, |a, &b| a.min(b as f64));
-    _mm256_storeu_ps(out.as_mut_ptr(), vhi);
-    let h = out.iter().fold(*hi, |a, &b| a.max(b as f64));
-    let mut sums = [0.0f64; 4];
-    _mm256_storeu_pd(sums.as_mut_ptr(), vs);
-    let s: f64 = sums.iter().sum();
-    _mm256_storeu_pd(sums.as_mut_ptr(), vs2);
-    let s2: f64 = sums.iter().sum();
-    *lo = l;
-    *hi = h;
-    if was_nan || _mm256_movemask_ps(vnan) != 0 {
-        (*lo, *hi) = (f64::NAN, f64::NAN);
-    }
-    let (rs, rs2) = bin_column_f32(
-        acc,
-        lanes,
-        stride,
-        &ni[full..],
-        &col[full..],
-        rq,
-        p,
-        lo,
-        hi,
-        ex,
-        ex.i0 + full,
-        q,
-    );
-    (s + cs + rs, s2 + cs2 + rs2)
 }
 
 /// The histogram from counts and fixed-point moments of `d * scale`.
@@ -1589,6 +1852,7 @@ fn finish(
             },
         },
         sample,
+        kernel: None,
     }
 }
 
@@ -1709,6 +1973,71 @@ mod tests {
         emb
     }
 
+    /// The builds this processor runs. For each of the others, asserts that running it is
+    /// refused with the missing feature named, by the pass itself and through the parameters,
+    /// so that a test over the builds never passes silently where one cannot run.
+    fn runnable_kernels() -> Vec<Kernel> {
+        let emb = random_embedding(50, 3, 1);
+        let mut ran = Vec::new();
+        for (k, choice) in Kernel::ALL.into_iter().zip([
+            KernelChoice::Portable,
+            KernelChoice::Avx2,
+            KernelChoice::Avx512,
+            KernelChoice::Amx,
+        ]) {
+            let params = HistogramParams {
+                kernel: choice,
+                ..Default::default()
+            };
+            match k.check() {
+                Ok(()) => {
+                    assert_eq!(choice.resolve(), Ok(k));
+                    ran.push(k)
+                }
+                Err(e) => {
+                    assert!(
+                        matches!(e, HistogramError::KernelUnavailable { kernel, .. } if kernel == k.name()),
+                        "{e}"
+                    );
+                    assert_eq!(exact(&emb, &params, true, k).unwrap_err(), e);
+                    assert_eq!(histogram(&emb, &params).unwrap_err(), e);
+                    eprintln!("{}: not run on this processor: {e}", k.name());
+                }
+            }
+        }
+        eprintln!(
+            "kernels run: {}",
+            ran.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
+        );
+        ran
+    }
+
+    /// What this processor runs is consistent (each build's features imply the slower
+    /// builds'; `auto` is the fastest), and, where CI runs the tests as another processor
+    /// (`qemu-x86_64 -cpu MODEL`), is what that model must run: `WDD_EXPECT_KERNELS`.
+    #[test]
+    fn dispatch_matches_the_processor() {
+        let ran: Vec<&str> = runnable_kernels().iter().map(|k| k.name()).collect();
+        let prefix: Vec<&str> = Kernel::ALL[..ran.len()].iter().map(|k| k.name()).collect();
+        assert_eq!(
+            ran, prefix,
+            "a build ran without the slower builds' features"
+        );
+        assert_eq!(
+            KernelChoice::Auto.resolve().unwrap().name(),
+            *ran.last().unwrap()
+        );
+        let emb = random_embedding(120, 4, 2);
+        let h = histogram(&emb, &HistogramParams::default()).unwrap();
+        assert_eq!(h.kernel, Some(Kernel::best()));
+        match std::env::var("WDD_EXPECT_KERNELS") {
+            Ok(expect) => assert_eq!(ran.join(","), expect),
+            Err(_) => eprintln!("WDD_EXPECT_KERNELS not set: checked consistency only"),
+        }
+        assert_eq!("avx2".parse::<KernelChoice>(), Ok(KernelChoice::Avx2));
+        assert!("sse9".parse::<KernelChoice>().unwrap_err().contains("sse9"));
+    }
+
     #[test]
     fn exact_tiles_agree_with_direct_pairs() {
         let emb = random_embedding(157, 7, 3);
@@ -1724,8 +2053,23 @@ mod tests {
         assert!((h.stats.min - min).abs() < 1e-7 && (h.stats.max - max).abs() < 1e-9);
         let mean = d.iter().sum::<f64>() / d.len() as f64;
         let std = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / d.len() as f64).sqrt();
-        assert!((h.stats.mean - mean).abs() < 1e-9 * mean);
-        assert!((h.stats.std - std).abs() < 1e-8 * std);
+        // Within 1e-9 for the f64 Gram builds; the certified AVX2 build's moments are those of
+        // the embedding rounded to f32 (2.5e-9 off for the mean here, 8.4e-9 for the std).
+        let rel = if h.kernel == Some(Kernel::Avx2) {
+            1e-8
+        } else {
+            1e-9
+        };
+        assert!(
+            (h.stats.mean - mean).abs() < rel * mean,
+            "{} vs {mean}",
+            h.stats.mean
+        );
+        assert!(
+            (h.stats.std - std).abs() < 2.0 * rel * std,
+            "{} vs {std}",
+            h.stats.std
+        );
         let f = h.cdf();
         assert_eq!(f.len(), 100);
         assert_eq!(*f.last().unwrap(), 1.0);
@@ -1912,7 +2256,7 @@ mod tests {
         }
         emb.data = data.into();
         let direct = direct_histogram(&emb, 99);
-        for kernel in Kernel::all() {
+        for kernel in runnable_kernels() {
             for precision in [Precision::F64, Precision::F32] {
                 let params = HistogramParams {
                     precision,
@@ -2001,7 +2345,7 @@ mod tests {
             (missed, 64, 99),
             (simplex(200, 4), 64, 99),
         ];
-        let kernels = Kernel::all();
+        let kernels = runnable_kernels();
         assert!(kernels.contains(&Kernel::best()));
         for (emb, tile, bins) in cases {
             let direct = direct_histogram(&emb, bins);
@@ -2016,13 +2360,23 @@ mod tests {
                 let close_to =
                     |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * b.abs().max(1e-300);
                 for &kernel in &kernels {
-                    // The AMX pass certifies the counts and extremes of the distances computed
-                    // directly in f64 (more accurate than the Gram form for close pairs); its
-                    // moments are those of its six-part bf16 products, summed in f64.
+                    // The AMX and AVX2 f64 passes certify the counts and extremes of the
+                    // distances computed directly in f64 (more accurate than the Gram form for
+                    // close pairs); their moments are those of their low-precision products
+                    // (six-part bf16, or f32), summed in f64.
                     let (reference, rel) = match (kernel, precision) {
+                        // AMX: within 1e-11 and 1e-9 measured on its machine. AVX2: the moments
+                        // of the embedding rounded to f32, up to 4.6e-9 (mean) and 8.4e-9 (std)
+                        // off on these clouds of 157 to 1000 points (the rounding of each
+                        // point's coordinates averages out over more points).
                         (Kernel::Amx, Precision::F64) => (&direct, 1e-9),
+                        (Kernel::Avx2, Precision::F64) => (&direct, 1e-8),
                         (_, Precision::F64) => (&reference, 1e-12),
                         (_, Precision::F32) => (&reference, 1e-6),
+                    };
+                    let std_rel = match (kernel, precision) {
+                        (Kernel::Avx2, Precision::F64) => 2.0 * rel,
+                        _ => 10.0 * rel,
                     };
                     // Extremes from the Gram form in f64 or directly: equal to 1e-12 of the
                     // largest.
@@ -2042,7 +2396,7 @@ mod tests {
                         let unit = if precision.is_f64() { 1e-14 } else { 1e-6 };
                         let cond = (reference.stats.mean / reference.stats.std).powi(2);
                         assert!(
-                            close_to(h.stats.std, reference.stats.std, 10.0 * rel + unit * cond),
+                            close_to(h.stats.std, reference.stats.std, std_rel + unit * cond),
                             "{what}"
                         );
                     }
@@ -2075,6 +2429,46 @@ mod tests {
                 std: var.sqrt(),
             },
             sample: None,
+            kernel: None,
+        }
+    }
+
+    /// The rounding-free bin and edge distance agree with `ceil` and `round` everywhere that
+    /// matters: on and beside whole numbers, halves, below zero, past the top, NaN.
+    #[test]
+    fn truncation_bins_equal_ceil_and_round() {
+        let mut ts = vec![f64::NAN, -1e300, 1e300, -0.0, 0.0, 99.0, 100.0, 1e16];
+        for i in -3..103 {
+            for dt in [-0.5, -1e-9, -1e-15, 0.0, 1e-15, 1e-9, 0.25, 0.5] {
+                ts.push(i as f64 + dt);
+            }
+        }
+        for &t in &ts {
+            let want = if t.is_nan() {
+                0
+            } else {
+                t.ceil().clamp(0.0, 99.0) as usize
+            };
+            assert_eq!(ceil_bin(t, 99.0), want, "{t}");
+            let e = (t - t.round_ties_even()).abs();
+            let got = edge_distance(t);
+            assert!(
+                got == e || (t.abs() > 1e15 && got >= 0.5) || (e.is_nan() && got.is_nan()),
+                "{t}: {got} vs {e}"
+            );
+            let t32 = t as f32;
+            let want = if t32.is_nan() {
+                0
+            } else {
+                t32.ceil().clamp(0.0, 99.0) as usize
+            };
+            assert_eq!(ceil_bin32(t32, 99.0), want, "{t32}");
+            let e = (t32 - t32.round_ties_even()).abs();
+            let got = edge_distance32(t32);
+            assert!(
+                got == e || (t32.abs() > 1e7 && got >= 0.5) || (e.is_nan() && got.is_nan()),
+                "{t32}: {got} vs {e}"
+            );
         }
     }
 

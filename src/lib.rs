@@ -36,6 +36,7 @@
 // Index loops mirror the math (rows, columns, corners); negated comparisons are NaN-aware on
 // purpose (`!(x > 0.0)` is true for NaN).
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
+#![deny(unsafe_op_in_unsafe_fn)]
 
 pub mod array;
 pub mod baselines;

@@ -135,6 +135,8 @@ pub struct Computed {
     pub curve: Curve,
     /// Per-stage seconds.
     pub timings: Timings,
+    /// The build of the exact pair pass that ran (`None` for sampled pairs).
+    pub kernel: Option<histogram::Kernel>,
 }
 
 fn timed<T>(slot: &mut f64, f: impl FnOnce() -> T) -> T {
@@ -190,7 +192,7 @@ pub fn curve_from_basis(
     basis: &Eigenbasis,
     cfg: &Config,
     timings: &mut Timings,
-) -> Result<(Vec<f64>, Curve), WddError> {
+) -> Result<(Vec<f64>, Curve, Option<histogram::Kernel>), WddError> {
     let emb = timed(&mut timings.embedding, || {
         embed::embed(basis, &cfg.embedding)
     })?;
@@ -200,15 +202,20 @@ pub fn curve_from_basis(
     tracing::info!(
         pairs = hist.stats.n_pairs,
         seconds = timings.histogram,
+        kernel = hist.kernel.map(|k| k.name()),
         "histogram"
     );
-    Ok((emb.weights, curve::curve(&hist, cfg.curve.axis)))
+    Ok((
+        emb.weights,
+        curve::curve(&hist, cfg.curve.axis),
+        hist.kernel,
+    ))
 }
 
 /// Runs stages 2–6 on a loaded mesh.
 pub fn compute(mesh: &Mesh, cfg: &Config, mut timings: Timings) -> Result<Computed, WddError> {
     let (ops, basis) = spectrum(mesh, cfg, &mut timings)?;
-    let (weights, curve) = curve_from_basis(&basis, cfg, &mut timings)?;
+    let (weights, curve, kernel) = curve_from_basis(&basis, cfg, &mut timings)?;
     Ok(Computed {
         n_vertices: mesh.n_vertices(),
         n_faces: mesh.faces.len(),
@@ -218,6 +225,7 @@ pub fn compute(mesh: &Mesh, cfg: &Config, mut timings: Timings) -> Result<Comput
         weights,
         curve,
         timings,
+        kernel,
     })
 }
 
@@ -340,6 +348,9 @@ pub struct MeshRecord {
     pub f: Option<Vec<f64>>,
     /// Stages computed for this mesh in this run (the rest came from the cache).
     pub computed: Vec<Stage>,
+    /// The build of the exact pair pass, when this run computed the histogram.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kernel: Option<histogram::Kernel>,
 }
 
 /// Per-stage counts of a run.
@@ -402,6 +413,7 @@ struct Work {
     basis: Option<Eigenbasis>,
     curve: Option<Curve>,
     computed: Vec<Stage>,
+    kernel: Option<histogram::Kernel>,
     failure: Option<(Stage, String)>,
 }
 
@@ -419,6 +431,7 @@ impl Work {
             basis: None,
             curve: None,
             computed: Vec::new(),
+            kernel: None,
             failure: None,
         }
     }
@@ -635,6 +648,7 @@ impl<'a> Ctx<'a> {
         let h = self.timed(w, Stage::Histogram, || {
             histogram::histogram(&e, &self.cfg.histogram)
         })?;
+        w.kernel = h.kernel;
         self.put(&k.histogram, &h);
         Ok(h)
     }
@@ -828,6 +842,7 @@ fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> MeshRecord {
         x: None,
         f: None,
         computed: w.computed.clone(),
+        kernel: w.kernel,
     };
     match (w.failure, w.curve) {
         (Some((stage, reason)), _) => {

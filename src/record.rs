@@ -62,6 +62,9 @@ pub struct CurveRecord {
     pub f: Vec<f64>,
     /// Seconds per stage.
     pub timings: Timings,
+    /// The build of the exact pair pass that ran (absent for sampled pairs or when nothing ran).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kernel: Option<crate::histogram::Kernel>,
 }
 
 impl CurveRecord {
@@ -94,6 +97,7 @@ impl CurveRecord {
             x: c.curve.x.clone(),
             f: c.curve.f.clone(),
             timings: c.timings.clone(),
+            kernel: c.kernel,
         }
     }
 

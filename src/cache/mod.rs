@@ -480,7 +480,13 @@ mod tests {
         let e: Embedding = cache.get(&k(4)).unwrap();
         assert!(e.data.is_mapped());
         assert_eq!(e.data, emb.data);
-        assert_eq!(cache.get::<PairHistogram>(&k(5)).unwrap(), hist);
+        // Everything but the build that ran in this process (not stored: it changes nothing).
+        assert!(hist.kernel.is_some());
+        let stored = PairHistogram {
+            kernel: None,
+            ..hist.clone()
+        };
+        assert_eq!(cache.get::<PairHistogram>(&k(5)).unwrap(), stored);
         assert_eq!(cache.get::<Curve>(&k(6)).unwrap(), curve);
         // A wrong key or stage is a miss, never another artifact.
         assert!(cache.get::<Curve>(&k(5)).is_none());

@@ -208,9 +208,14 @@ pub struct StageArgs {
     /// Sampled mode: seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Arithmetic of the exact all-pairs pass: f64 (reference) or f32 (about twice as fast).
+    /// Arithmetic of the exact all-pairs pass: f64 (reference) or f32 (F within 1e-4 of f64).
     #[arg(long, value_parser = parse_precision)]
     pub precision: Option<wdd::histogram::Precision>,
+    /// Build of the exact all-pairs pass: auto (the fastest this processor runs), portable,
+    /// avx2, avx512 or amx; one the processor lacks is an error. Every build gives the same
+    /// counts, so this changes no result and no cache key.
+    #[arg(long)]
+    pub kernel: Option<wdd::histogram::KernelChoice>,
     /// Refuse meshes whose estimated peak memory exceeds this: auto, unlimited, or a size
     /// such as 8GiB.
     #[arg(long, value_parser = wdd::budget::Budget::parse)]
@@ -280,6 +285,9 @@ impl StageArgs {
         }
         if let Some(p) = self.precision {
             cfg.histogram.precision = p;
+        }
+        if let Some(k) = self.kernel {
+            cfg.histogram.kernel = k;
         }
         if let Some(b) = self.memory_budget {
             cfg.pipeline.memory_budget = b;

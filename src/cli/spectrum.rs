@@ -37,6 +37,7 @@ pub fn run(a: SpectrumArgs) -> Result<ExitCode> {
             "max_residual": basis.max_residual(),
             "certificate": basis.certificate,
             "solver": basis.stats,
+            "kernel": wdd::eigen::factor::solve_kernel(),
             "timings": t,
         });
         println!("{}", serde_json::to_string_pretty(&out)?);

@@ -296,8 +296,7 @@ impl Cholesky {
             }
         }
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
+        if solve_kernel() == "avx2" {
             // SAFETY: the features were just detected; `new` checked the nodes against the
             // pattern, the values and `n = y.len()`.
             unsafe { sweeps_avx2(&self.nodes, &self.pattern, &self.values, y) };
@@ -317,6 +316,16 @@ impl Cholesky {
             }
         }
     }
+}
+
+/// The build of the triangular solves this processor runs: `"avx2"` (AVX2 and FMA detected)
+/// or `"portable"`.
+pub fn solve_kernel() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        return "avx2";
+    }
+    "portable"
 }
 
 /// [`sweeps`] compiled for AVX2 and FMA.

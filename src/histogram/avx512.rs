@@ -105,14 +105,19 @@ pub(super) fn finish_tile(acc: &mut Acc, lo: f64, hi: f64, s: f64, s2: f64, p: P
 
 /// The 16-lane binning constants: lane `l`'s count copy at `l * stride`, the dropped slot
 /// `bins + 1` and the top bin `bins`.
+///
+/// # Safety
+/// The processor has AVX-512F.
 #[inline(always)]
 pub(super) unsafe fn lanes16(stride: usize, bins: usize) -> (__m512i, __m512i, __m512i) {
-    let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-    (
-        _mm512_mullo_epi32(iota, _mm512_set1_epi32(stride as i32)),
-        _mm512_set1_epi32((bins + 1) as i32),
-        _mm512_set1_epi32(bins as i32),
-    )
+    unsafe {
+        let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+        (
+            _mm512_mullo_epi32(iota, _mm512_set1_epi32(stride as i32)),
+            _mm512_set1_epi32((bins + 1) as i32),
+            _mm512_set1_epi32(bins as i32),
+        )
+    }
 }
 
 /// Sets aside the lanes of `near` (rare: out of the hot loop, so that its registers stay put).
@@ -162,18 +167,23 @@ fn cancelled(
 
 /// `d2` with the lanes of `mask` (pairs `(p0 + l, q)`) recomputed directly in `f64`: their
 /// Gram distances cancelled.
+///
+/// # Safety
+/// The processor has AVX-512F; the lanes of `mask` are pairs of rows of `ex`.
 #[cold]
 #[inline(never)]
 #[target_feature(enable = "avx512f")]
 unsafe fn direct(ex: &Exact<'_>, d2: __m512d, (p0, q): (usize, usize), mask: u8) -> __m512d {
-    let mut v = [0.0f64; 8];
-    _mm512_storeu_pd(v.as_mut_ptr(), d2);
-    for (l, v) in v.iter_mut().enumerate() {
-        if mask & (1 << l) != 0 {
-            *v = ex.d2(p0 + l, q);
+    unsafe {
+        let mut v = [0.0f64; 8];
+        _mm512_storeu_pd(v.as_mut_ptr(), d2);
+        for (l, v) in v.iter_mut().enumerate() {
+            if mask & (1 << l) != 0 {
+                *v = ex.d2(p0 + l, q);
+            }
         }
+        _mm512_loadu_pd(v.as_ptr())
     }
-    _mm512_loadu_pd(v.as_ptr())
 }
 
 /// Bins pair `(p, q)` from its squared distance computed directly in `f64` (extremes and sums
@@ -219,15 +229,20 @@ pub(super) fn bin_exact(
 }
 
 /// Issues up to `per` pending increments (from the end of `pend`).
+///
+/// # Safety
+/// Every index in `pend[..npend]` lies inside `lanes`.
 #[inline(always)]
 unsafe fn drain(lanes: &mut [u64], pend: &[u32], npend: &mut usize, per: usize) {
-    for _ in 0..per {
-        if *npend == 0 {
-            return;
+    unsafe {
+        for _ in 0..per {
+            if *npend == 0 {
+                return;
+            }
+            *npend -= 1;
+            // SAFETY: every pending index is l * stride + j with l < copies and j <= bins + 1.
+            *lanes.get_unchecked_mut(*pend.get_unchecked(*npend) as usize) += 1;
         }
-        *npend -= 1;
-        // SAFETY: every pending index is l * stride + j with l < copies and j <= bins + 1.
-        *lanes.get_unchecked_mut(*pend.get_unchecked(*npend) as usize) += 1;
     }
 }
 
@@ -240,6 +255,9 @@ macro_rules! gram {
     ($name:ident, $t:ty, $v:ty, $mov:literal, $fma:literal, $ptr:literal, $bc:literal,
      [$o0:literal, $o1:literal, $o2:literal, $o3:literal,
       $o4:literal, $o5:literal, $o6:literal, $o7:literal], [$($inc:ident)*]) => {
+        /// # Safety
+        /// The processor has AVX-512F; `ap` (three row vectors `panel` bytes apart) and `bp`
+        /// are readable for `dim` steps of 64 bytes; `pend[..npend]` index inside `lanes`.
         #[inline]
         #[target_feature(enable = "avx512f")]
         #[allow(clippy::too_many_arguments)]
@@ -252,7 +270,7 @@ macro_rules! gram {
             lanes: *mut u64,
             pend: *const u32,
             npend: &mut usize,
-        ) {
+        ) { unsafe {
             debug_assert!(dim >= 1);
             std::arch::asm!(
                 "2:",
@@ -332,7 +350,7 @@ macro_rules! gram {
                 out("zmm26") _,
                 options(nostack),
             );
-        }
+        }}
     };
 }
 
@@ -377,145 +395,154 @@ pub(super) unsafe fn tile_f64(
     p: Pass,
     s: &mut Scratch<f64>,
 ) {
-    const L: usize = 8;
-    const MR: usize = V * L;
-    // Blocks start on panels, and the last row block's loads, and the last column's, stay in
-    // the packed buffer.
-    assert!(
-        blk.i0.is_multiple_of(L)
-            && blk.j0.is_multiple_of(NR)
-            && ((blk.i0 + (blk.ni - 1) / MR * MR) / L + V) * dim * L <= x.len()
-            && (blk.j0 + blk.nj).div_ceil(L) * dim * L <= x.len(),
-        "tile off the packed panels or past the packed embedding"
-    );
-    let bn = p.bin;
-    let stride = bn.bins + 2;
-    s.lanes.clear();
-    s.lanes.resize(L * stride, 0);
-    let lanes = &mut s.lanes[..];
-    let offs = _mm256_mullo_epi32(
-        _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
-        _mm256_set1_epi32(stride as i32),
-    );
-    let (skip, top) = (
-        _mm256_set1_epi32((bn.bins + 1) as i32),
-        _mm256_set1_epi32(bn.bins as i32),
-    );
-    let (two, zero) = (_mm512_set1_pd(2.0), _mm512_setzero_pd());
-    let close = _mm512_set1_pd(CLOSE as f64);
-    let (vmin, vinv, vguard) = (
-        _mm512_set1_pd(bn.min),
-        _mm512_set1_pd(bn.inv_delta),
-        _mm512_set1_pd(p.guard),
-    );
-    let (mut vlo, mut vhi) = (
-        _mm512_set1_pd(f64::INFINITY),
-        _mm512_set1_pd(f64::NEG_INFINITY),
-    );
-    let (mut vs, mut vs2) = (zero, zero);
-    let mut pend = [0u32; MR * NR];
-    let mut npend = 0usize;
-    let mut dv = [0.0f64; L];
-    for ib in 0..blk.ni.div_ceil(MR) {
-        let r0 = ib * MR;
-        // Row vector v of this block: panel (i0 + r0) / L + v.
-        let ap = x.as_ptr().add((blk.i0 + r0) * dim);
-        let mut rows = [0u32; V];
-        let mut rp = [zero; V];
-        for v in 0..V {
-            rows[v] = first(blk.ni as isize - (r0 + v * L) as isize, L as u32);
-            rp[v] = _mm512_maskz_loadu_pd(
-                rows[v] as u8,
-                norms.as_ptr().wrapping_add(blk.i0 + r0 + v * L),
-            );
-        }
-        for jb in 0..blk.nj.div_ceil(NR) {
-            let c0 = jb * NR;
-            if diagonal && r0 + 1 >= c0 + NR {
-                continue; // every row at or below every column: no pair p < q
+    unsafe {
+        const L: usize = 8;
+        const MR: usize = V * L;
+        // Blocks start on panels, and the last row block's loads, and the last column's, stay in
+        // the packed buffer.
+        assert!(
+            blk.i0.is_multiple_of(L)
+                && blk.j0.is_multiple_of(NR)
+                && ((blk.i0 + (blk.ni - 1) / MR * MR) / L + V) * dim * L <= x.len()
+                && (blk.j0 + blk.nj).div_ceil(L) * dim * L <= x.len(),
+            "tile off the packed panels or past the packed embedding"
+        );
+        let bn = p.bin;
+        let stride = bn.bins + 2;
+        s.lanes.clear();
+        s.lanes.resize(L * stride, 0);
+        let lanes = &mut s.lanes[..];
+        let offs = _mm256_mullo_epi32(
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+            _mm256_set1_epi32(stride as i32),
+        );
+        let (skip, top) = (
+            _mm256_set1_epi32((bn.bins + 1) as i32),
+            _mm256_set1_epi32(bn.bins as i32),
+        );
+        let (two, zero) = (_mm512_set1_pd(2.0), _mm512_setzero_pd());
+        let close = _mm512_set1_pd(CLOSE as f64);
+        let (vmin, vinv, vguard) = (
+            _mm512_set1_pd(bn.min),
+            _mm512_set1_pd(bn.inv_delta),
+            _mm512_set1_pd(p.guard),
+        );
+        let (mut vlo, mut vhi) = (
+            _mm512_set1_pd(f64::INFINITY),
+            _mm512_set1_pd(f64::NEG_INFINITY),
+        );
+        let (mut vs, mut vs2) = (zero, zero);
+        let mut pend = [0u32; MR * NR];
+        let mut npend = 0usize;
+        let mut dv = [0.0f64; L];
+        for ib in 0..blk.ni.div_ceil(MR) {
+            let r0 = ib * MR;
+            // Row vector v of this block: panel (i0 + r0) / L + v.
+            let ap = x.as_ptr().add((blk.i0 + r0) * dim);
+            let mut rows = [0u32; V];
+            let mut rp = [zero; V];
+            for v in 0..V {
+                rows[v] = first(blk.ni as isize - (r0 + v * L) as isize, L as u32);
+                rp[v] = _mm512_maskz_loadu_pd(
+                    rows[v] as u8,
+                    norms.as_ptr().wrapping_add(blk.i0 + r0 + v * L),
+                );
             }
-            // Column c of this block: lane (j0 + c0) % L + c of panel (j0 + c0) / L.
-            let q0 = blk.j0 + c0;
-            let bp = x.as_ptr().add(q0 / L * L * dim + q0 % L);
-            let mut g = [zero; V * NR];
-            let panel = dim * 64;
-            gram_f64(
-                ap,
-                panel,
-                bp,
-                dim,
-                &mut g,
-                lanes.as_mut_ptr(),
-                pend.as_ptr(),
-                &mut npend,
-            );
-            drain(lanes, &pend, &mut npend, MR * NR);
-            for c in 0..NR {
-                let q = c0 + c;
-                if q >= blk.nj {
-                    break;
+            for jb in 0..blk.nj.div_ceil(NR) {
+                let c0 = jb * NR;
+                if diagonal && r0 + 1 >= c0 + NR {
+                    continue; // every row at or below every column: no pair p < q
                 }
-                let vrq = _mm512_set1_pd(*norms.get_unchecked(blk.j0 + q));
-                for v in 0..V {
-                    let mut valid = rows[v];
-                    if diagonal {
-                        valid &= first(q as isize - (r0 + v * L) as isize, L as u32);
+                // Column c of this block: lane (j0 + c0) % L + c of panel (j0 + c0) / L.
+                let q0 = blk.j0 + c0;
+                let bp = x.as_ptr().add(q0 / L * L * dim + q0 % L);
+                let mut g = [zero; V * NR];
+                let panel = dim * 64;
+                gram_f64(
+                    ap,
+                    panel,
+                    bp,
+                    dim,
+                    &mut g,
+                    lanes.as_mut_ptr(),
+                    pend.as_ptr(),
+                    &mut npend,
+                );
+                drain(lanes, &pend, &mut npend, MR * NR);
+                for c in 0..NR {
+                    let q = c0 + c;
+                    if q >= blk.nj {
+                        break;
                     }
-                    if valid == 0 {
-                        continue;
-                    }
-                    let valid = valid as u8;
-                    let sum = _mm512_add_pd(rp[v], vrq);
-                    let mut d2 = _mm512_fnmadd_pd(two, g[c * V + v], sum);
-                    let cancel =
-                        _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(valid, d2, _mm512_mul_pd(close, sum));
-                    if cancel != 0 {
-                        d2 = direct(ex, d2, (blk.i0 + r0 + v * L, blk.j0 + q), cancel);
-                    }
-                    vlo = _mm512_mask_min_pd(vlo, valid, vlo, d2);
-                    vhi = _mm512_mask_max_pd(vhi, valid, vhi, d2);
-                    let d2 = _mm512_max_pd(d2, zero);
-                    let d = _mm512_sqrt_pd(d2);
-                    vs = _mm512_mask_add_pd(vs, valid, vs, d);
-                    vs2 = _mm512_mask_add_pd(vs2, valid, vs2, d2);
-                    let t = _mm512_mul_pd(_mm512_sub_pd(d, vmin), vinv);
-                    // t - round(t), exactly.
-                    let off =
-                        _mm512_reduce_pd::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
-                    let near =
-                        _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(valid, _mm512_abs_pd(off), vguard);
-                    let i = _mm512_cvt_roundpd_epi32::<{ _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC }>(
-                        t,
-                    );
-                    // Clamped to the top bin; t <= -1 (only when the provisional bracket
-                    // missed, and those counts are dropped) wraps and lands there too.
-                    let i = _mm256_min_epu32(i, top);
-                    let i = _mm256_mask_mov_epi32(skip, valid & !near, i);
-                    _mm256_storeu_si256(
-                        pend.as_mut_ptr().add(npend) as *mut __m256i,
-                        _mm256_add_epi32(i, offs),
-                    );
-                    npend += L;
-                    if near != 0 {
-                        _mm512_storeu_pd(dv.as_mut_ptr(), d);
-                        aside(acc, &dv, near as u32);
+                    let vrq = _mm512_set1_pd(*norms.get_unchecked(blk.j0 + q));
+                    for v in 0..V {
+                        let mut valid = rows[v];
+                        if diagonal {
+                            valid &= first(q as isize - (r0 + v * L) as isize, L as u32);
+                        }
+                        if valid == 0 {
+                            continue;
+                        }
+                        let valid = valid as u8;
+                        let sum = _mm512_add_pd(rp[v], vrq);
+                        let mut d2 = _mm512_fnmadd_pd(two, g[c * V + v], sum);
+                        let cancel = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(
+                            valid,
+                            d2,
+                            _mm512_mul_pd(close, sum),
+                        );
+                        if cancel != 0 {
+                            d2 = direct(ex, d2, (blk.i0 + r0 + v * L, blk.j0 + q), cancel);
+                        }
+                        vlo = _mm512_mask_min_pd(vlo, valid, vlo, d2);
+                        vhi = _mm512_mask_max_pd(vhi, valid, vhi, d2);
+                        let d2 = _mm512_max_pd(d2, zero);
+                        let d = _mm512_sqrt_pd(d2);
+                        vs = _mm512_mask_add_pd(vs, valid, vs, d);
+                        vs2 = _mm512_mask_add_pd(vs2, valid, vs2, d2);
+                        let t = _mm512_mul_pd(_mm512_sub_pd(d, vmin), vinv);
+                        // t - round(t), exactly.
+                        let off = _mm512_reduce_pd::<
+                            { _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC },
+                        >(t);
+                        let near = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(
+                            valid,
+                            _mm512_abs_pd(off),
+                            vguard,
+                        );
+                        let i = _mm512_cvt_roundpd_epi32::<
+                            { _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC },
+                        >(t);
+                        // Clamped to the top bin; t <= -1 (only when the provisional bracket
+                        // missed, and those counts are dropped) wraps and lands there too.
+                        let i = _mm256_min_epu32(i, top);
+                        let i = _mm256_mask_mov_epi32(skip, valid & !near, i);
+                        _mm256_storeu_si256(
+                            pend.as_mut_ptr().add(npend) as *mut __m256i,
+                            _mm256_add_epi32(i, offs),
+                        );
+                        npend += L;
+                        if near != 0 {
+                            _mm512_storeu_pd(dv.as_mut_ptr(), d);
+                            aside(acc, &dv, near as u32);
+                        }
                     }
                 }
             }
         }
+        drain(lanes, &pend, &mut npend, MR * NR);
+        merge_lanes(acc, lanes, stride, L);
+        let lo = _mm512_reduce_min_pd(vlo);
+        let hi = _mm512_reduce_max_pd(vhi);
+        finish_tile(
+            acc,
+            lo,
+            hi,
+            _mm512_reduce_add_pd(vs),
+            _mm512_reduce_add_pd(vs2),
+            p,
+        );
     }
-    drain(lanes, &pend, &mut npend, MR * NR);
-    merge_lanes(acc, lanes, stride, L);
-    let lo = _mm512_reduce_min_pd(vlo);
-    let hi = _mm512_reduce_max_pd(vhi);
-    finish_tile(
-        acc,
-        lo,
-        hi,
-        _mm512_reduce_add_pd(vs),
-        _mm512_reduce_add_pd(vs2),
-        p,
-    );
 }
 
 /// [`tile_f64`] in single precision: 16 lanes; a Gram distance below `CLOSE` of
@@ -537,164 +564,173 @@ pub(super) unsafe fn tile_f32(
     p: Pass,
     s: &mut Scratch<f32>,
 ) {
-    const L: usize = 16;
-    const MR: usize = V * L;
-    // Blocks start on panels, and the last row block's loads, and the last column's, stay in
-    // the packed buffer.
-    assert!(
-        blk.i0.is_multiple_of(L)
-            && blk.j0.is_multiple_of(NR)
-            && ((blk.i0 + (blk.ni - 1) / MR * MR) / L + V) * dim * L <= x.len()
-            && (blk.j0 + blk.nj).div_ceil(L) * dim * L <= x.len(),
-        "tile off the packed panels or past the packed embedding"
-    );
-    let bn = p.bin;
-    let stride = bn.bins + 2;
-    s.lanes.clear();
-    s.lanes.resize(L * stride, 0);
-    let lanes = &mut s.lanes[..];
-    let (offs, skip, top) = lanes16(stride, bn.bins);
-    let (two, zero, close) = (
-        _mm512_set1_ps(2.0),
-        _mm512_setzero_ps(),
-        _mm512_set1_ps(CLOSE),
-    );
-    let (vmin, vinv, vguard) = (
-        _mm512_set1_ps(bn.min as f32),
-        _mm512_set1_ps(bn.inv_delta as f32),
-        _mm512_set1_ps(p.guard as f32),
-    );
-    let (mut vlo, mut vhi) = (
-        _mm512_set1_ps(f32::INFINITY),
-        _mm512_set1_ps(f32::NEG_INFINITY),
-    );
-    let (mut vs, mut vs2) = (_mm512_setzero_pd(), _mm512_setzero_pd());
-    // The cancelled pairs' extremes and sums, in double precision.
-    let mut lohi = (f64::INFINITY, f64::NEG_INFINITY);
-    let mut sums = (0.0f64, 0.0f64);
-    let mut pend = [0u32; MR * NR];
-    let mut npend = 0usize;
-    let mut dv = [0.0f32; L];
-    let wide = |v: __m512| {
-        _mm512_add_pd(
-            _mm512_cvtps_pd(_mm512_castps512_ps256(v)),
-            _mm512_cvtps_pd(_mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(
-                _mm512_castps_pd(v),
-            ))),
-        )
-    };
-    for ib in 0..blk.ni.div_ceil(MR) {
-        let r0 = ib * MR;
-        // Row vector v of this block: panel (i0 + r0) / L + v.
-        let ap = x.as_ptr().add((blk.i0 + r0) * dim);
-        let mut rows = [0u32; V];
-        let mut rp = [zero; V];
-        for v in 0..V {
-            rows[v] = first(blk.ni as isize - (r0 + v * L) as isize, L as u32);
-            rp[v] = _mm512_maskz_loadu_ps(
-                rows[v] as u16,
-                norms.as_ptr().wrapping_add(blk.i0 + r0 + v * L),
-            );
-        }
-        for jb in 0..blk.nj.div_ceil(NR) {
-            let c0 = jb * NR;
-            if diagonal && r0 + 1 >= c0 + NR {
-                continue; // every row at or below every column: no pair p < q
+    unsafe {
+        const L: usize = 16;
+        const MR: usize = V * L;
+        // Blocks start on panels, and the last row block's loads, and the last column's, stay in
+        // the packed buffer.
+        assert!(
+            blk.i0.is_multiple_of(L)
+                && blk.j0.is_multiple_of(NR)
+                && ((blk.i0 + (blk.ni - 1) / MR * MR) / L + V) * dim * L <= x.len()
+                && (blk.j0 + blk.nj).div_ceil(L) * dim * L <= x.len(),
+            "tile off the packed panels or past the packed embedding"
+        );
+        let bn = p.bin;
+        let stride = bn.bins + 2;
+        s.lanes.clear();
+        s.lanes.resize(L * stride, 0);
+        let lanes = &mut s.lanes[..];
+        let (offs, skip, top) = lanes16(stride, bn.bins);
+        let (two, zero, close) = (
+            _mm512_set1_ps(2.0),
+            _mm512_setzero_ps(),
+            _mm512_set1_ps(CLOSE),
+        );
+        let (vmin, vinv, vguard) = (
+            _mm512_set1_ps(bn.min as f32),
+            _mm512_set1_ps(bn.inv_delta as f32),
+            _mm512_set1_ps(p.guard as f32),
+        );
+        let (mut vlo, mut vhi) = (
+            _mm512_set1_ps(f32::INFINITY),
+            _mm512_set1_ps(f32::NEG_INFINITY),
+        );
+        let (mut vs, mut vs2) = (_mm512_setzero_pd(), _mm512_setzero_pd());
+        // The cancelled pairs' extremes and sums, in double precision.
+        let mut lohi = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut sums = (0.0f64, 0.0f64);
+        let mut pend = [0u32; MR * NR];
+        let mut npend = 0usize;
+        let mut dv = [0.0f32; L];
+        let wide = |v: __m512| {
+            _mm512_add_pd(
+                _mm512_cvtps_pd(_mm512_castps512_ps256(v)),
+                _mm512_cvtps_pd(_mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(
+                    _mm512_castps_pd(v),
+                ))),
+            )
+        };
+        for ib in 0..blk.ni.div_ceil(MR) {
+            let r0 = ib * MR;
+            // Row vector v of this block: panel (i0 + r0) / L + v.
+            let ap = x.as_ptr().add((blk.i0 + r0) * dim);
+            let mut rows = [0u32; V];
+            let mut rp = [zero; V];
+            for v in 0..V {
+                rows[v] = first(blk.ni as isize - (r0 + v * L) as isize, L as u32);
+                rp[v] = _mm512_maskz_loadu_ps(
+                    rows[v] as u16,
+                    norms.as_ptr().wrapping_add(blk.i0 + r0 + v * L),
+                );
             }
-            // Column c of this block: lane (j0 + c0) % L + c of panel (j0 + c0) / L.
-            let q0 = blk.j0 + c0;
-            let bp = x.as_ptr().add(q0 / L * L * dim + q0 % L);
-            let mut g = [zero; V * NR];
-            let panel = dim * 64;
-            gram_f32(
-                ap,
-                panel,
-                bp,
-                dim,
-                &mut g,
-                lanes.as_mut_ptr(),
-                pend.as_ptr(),
-                &mut npend,
-            );
-            drain(lanes, &pend, &mut npend, MR * NR);
-            let (mut cs, mut cs2) = (zero, zero);
-            for c in 0..NR {
-                let q = c0 + c;
-                if q >= blk.nj {
-                    break;
+            for jb in 0..blk.nj.div_ceil(NR) {
+                let c0 = jb * NR;
+                if diagonal && r0 + 1 >= c0 + NR {
+                    continue; // every row at or below every column: no pair p < q
                 }
-                let rq = *norms.get_unchecked(blk.j0 + q);
-                let vrq = _mm512_set1_ps(rq);
-                for v in 0..V {
-                    let mut valid = rows[v];
-                    if diagonal {
-                        valid &= first(q as isize - (r0 + v * L) as isize, L as u32);
+                // Column c of this block: lane (j0 + c0) % L + c of panel (j0 + c0) / L.
+                let q0 = blk.j0 + c0;
+                let bp = x.as_ptr().add(q0 / L * L * dim + q0 % L);
+                let mut g = [zero; V * NR];
+                let panel = dim * 64;
+                gram_f32(
+                    ap,
+                    panel,
+                    bp,
+                    dim,
+                    &mut g,
+                    lanes.as_mut_ptr(),
+                    pend.as_ptr(),
+                    &mut npend,
+                );
+                drain(lanes, &pend, &mut npend, MR * NR);
+                let (mut cs, mut cs2) = (zero, zero);
+                for c in 0..NR {
+                    let q = c0 + c;
+                    if q >= blk.nj {
+                        break;
                     }
-                    if valid == 0 {
-                        continue;
-                    }
-                    let mut valid = valid as u16;
-                    let sum = _mm512_add_ps(rp[v], vrq);
-                    let d2 = _mm512_fnmadd_ps(two, g[c * V + v], sum);
-                    let cancel =
-                        _mm512_mask_cmp_ps_mask::<_CMP_LT_OQ>(valid, d2, _mm512_mul_ps(close, sum));
-                    if cancel != 0 {
-                        cancelled(
-                            acc,
-                            lanes,
-                            ex,
-                            p,
-                            (blk.i0 + r0 + v * L, blk.j0 + q),
-                            cancel as u32,
-                            &mut lohi,
-                            &mut sums,
+                    let rq = *norms.get_unchecked(blk.j0 + q);
+                    let vrq = _mm512_set1_ps(rq);
+                    for v in 0..V {
+                        let mut valid = rows[v];
+                        if diagonal {
+                            valid &= first(q as isize - (r0 + v * L) as isize, L as u32);
+                        }
+                        if valid == 0 {
+                            continue;
+                        }
+                        let mut valid = valid as u16;
+                        let sum = _mm512_add_ps(rp[v], vrq);
+                        let d2 = _mm512_fnmadd_ps(two, g[c * V + v], sum);
+                        let cancel = _mm512_mask_cmp_ps_mask::<_CMP_LT_OQ>(
+                            valid,
+                            d2,
+                            _mm512_mul_ps(close, sum),
                         );
-                        valid &= !cancel;
-                    }
-                    vlo = _mm512_mask_min_ps(vlo, valid, vlo, d2);
-                    vhi = _mm512_mask_max_ps(vhi, valid, vhi, d2);
-                    let d2 = _mm512_max_ps(d2, zero);
-                    let d = _mm512_sqrt_ps(d2);
-                    cs = _mm512_mask_add_ps(cs, valid, cs, d);
-                    cs2 = _mm512_mask_add_ps(cs2, valid, cs2, d2);
-                    let t = _mm512_mul_ps(_mm512_sub_ps(d, vmin), vinv);
-                    let off =
-                        _mm512_reduce_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
-                    let near =
-                        _mm512_mask_cmp_ps_mask::<_CMP_LT_OQ>(valid, _mm512_abs_ps(off), vguard);
-                    let i = _mm512_cvt_roundps_epi32::<{ _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC }>(
-                        t,
-                    );
-                    // Clamped to the top bin; t <= -1 (only when the provisional bracket
-                    // missed, and those counts are dropped) wraps and lands there too.
-                    let i = _mm512_min_epu32(i, top);
-                    let i = _mm512_mask_mov_epi32(skip, valid & !near, i);
-                    _mm512_storeu_si512(
-                        pend.as_mut_ptr().add(npend) as *mut __m512i,
-                        _mm512_add_epi32(i, offs),
-                    );
-                    npend += L;
-                    if near != 0 {
-                        _mm512_storeu_ps(dv.as_mut_ptr(), d);
-                        aside_f32(acc, &dv, near as u32);
+                        if cancel != 0 {
+                            cancelled(
+                                acc,
+                                lanes,
+                                ex,
+                                p,
+                                (blk.i0 + r0 + v * L, blk.j0 + q),
+                                cancel as u32,
+                                &mut lohi,
+                                &mut sums,
+                            );
+                            valid &= !cancel;
+                        }
+                        vlo = _mm512_mask_min_ps(vlo, valid, vlo, d2);
+                        vhi = _mm512_mask_max_ps(vhi, valid, vhi, d2);
+                        let d2 = _mm512_max_ps(d2, zero);
+                        let d = _mm512_sqrt_ps(d2);
+                        cs = _mm512_mask_add_ps(cs, valid, cs, d);
+                        cs2 = _mm512_mask_add_ps(cs2, valid, cs2, d2);
+                        let t = _mm512_mul_ps(_mm512_sub_ps(d, vmin), vinv);
+                        let off = _mm512_reduce_ps::<
+                            { _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC },
+                        >(t);
+                        let near = _mm512_mask_cmp_ps_mask::<_CMP_LT_OQ>(
+                            valid,
+                            _mm512_abs_ps(off),
+                            vguard,
+                        );
+                        let i = _mm512_cvt_roundps_epi32::<
+                            { _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC },
+                        >(t);
+                        // Clamped to the top bin; t <= -1 (only when the provisional bracket
+                        // missed, and those counts are dropped) wraps and lands there too.
+                        let i = _mm512_min_epu32(i, top);
+                        let i = _mm512_mask_mov_epi32(skip, valid & !near, i);
+                        _mm512_storeu_si512(
+                            pend.as_mut_ptr().add(npend) as *mut __m512i,
+                            _mm512_add_epi32(i, offs),
+                        );
+                        npend += L;
+                        if near != 0 {
+                            _mm512_storeu_ps(dv.as_mut_ptr(), d);
+                            aside_f32(acc, &dv, near as u32);
+                        }
                     }
                 }
+                vs = _mm512_add_pd(vs, wide(cs));
+                vs2 = _mm512_add_pd(vs2, wide(cs2));
             }
-            vs = _mm512_add_pd(vs, wide(cs));
-            vs2 = _mm512_add_pd(vs2, wide(cs2));
         }
+        drain(lanes, &pend, &mut npend, MR * NR);
+        merge_lanes(acc, lanes, stride, L);
+        let lo = lohi.0.min(_mm512_reduce_min_ps(vlo) as f64);
+        let hi = lohi.1.max(_mm512_reduce_max_ps(vhi) as f64);
+        let lo = if lohi.0.is_nan() { f64::NAN } else { lo };
+        finish_tile(
+            acc,
+            lo,
+            hi,
+            sums.0 + _mm512_reduce_add_pd(vs),
+            sums.1 + _mm512_reduce_add_pd(vs2),
+            p,
+        );
     }
-    drain(lanes, &pend, &mut npend, MR * NR);
-    merge_lanes(acc, lanes, stride, L);
-    let lo = lohi.0.min(_mm512_reduce_min_ps(vlo) as f64);
-    let hi = lohi.1.max(_mm512_reduce_max_ps(vhi) as f64);
-    let lo = if lohi.0.is_nan() { f64::NAN } else { lo };
-    finish_tile(
-        acc,
-        lo,
-        hi,
-        sums.0 + _mm512_reduce_add_pd(vs),
-        sums.1 + _mm512_reduce_add_pd(vs2),
-        p,
-    );
 }
