@@ -35,8 +35,6 @@
 use crate::embed::Embedding;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -46,10 +44,15 @@ mod amx;
 mod avx512;
 #[cfg(target_arch = "x86_64")]
 mod certified;
+mod probe;
+mod sampled;
 #[cfg(target_arch = "x86_64")]
 use amx::Scratch as AmxScratch;
 #[cfg(target_arch = "x86_64")]
 use avx512::Scratch;
+use probe::{closest_pairs_probe, farthest_pairs_probe};
+pub use sampled::sample_distances;
+use sampled::sampled;
 /// Buffers of the fused pass (none off x86-64).
 #[cfg(not(target_arch = "x86_64"))]
 struct Scratch<T>(std::marker::PhantomData<T>);
@@ -845,183 +848,6 @@ fn exact_in<T: Real>(
     );
     h.kernel = Some(kernel);
     Ok((h, single))
-}
-
-/// Smallest squared distance among pairs likely to hold the closest one that the near tiles
-/// miss, computed as the tiles compute it: the points sorted along the coordinate of largest
-/// spread, each against the next [`WINDOW`] in that order (a pair at distance `d` is at most
-/// `d` apart along it). Catches close pairs far apart in vertex order, such as mirror images
-/// near the symmetry plane of a symmetric shape; a miss only costs the second pass.
-fn closest_pairs_probe<T: Real>(x: &[T], dim: usize, norms: &[T], data: &[f64]) -> f64 {
-    const WINDOW: usize = 8;
-    let n = norms.len();
-    if n < 2 || dim == 0 {
-        return f64::INFINITY;
-    }
-    // Spread of every coordinate, in one pass over the rows.
-    let (mut s, mut s2) = (vec![0.0f64; dim], vec![0.0f64; dim]);
-    for row in x.chunks_exact(dim) {
-        for ((a, b), &v) in s.iter_mut().zip(&mut s2).zip(row) {
-            let v = v.wide();
-            *a += v;
-            *b += v * v;
-        }
-    }
-    let axis = (0..dim)
-        .map(|c| (s2[c] - s[c] * s[c] / n as f64, c))
-        .max_by(|a, b| a.0.total_cmp(&b.0))
-        .map_or(0, |(_, c)| c);
-    let key: Vec<T> = x.iter().skip(axis).step_by(dim).copied().collect();
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_unstable_by(|&p, &q| key[p].wide().total_cmp(&key[q].wide()));
-    let ex = Exact {
-        data,
-        dim,
-        i0: 0,
-        j0: 0,
-    };
-    let row = |p: usize| &x[p * dim..(p + 1) * dim];
-    order
-        .par_windows(WINDOW + 1)
-        .map(|w| {
-            let p = w[0];
-            w[1..]
-                .iter()
-                .map(|&q| T::d2_checked(norms[p], norms[q], dot(row(p), row(q)), &ex, p, q))
-                .fold(f64::INFINITY, f64::min)
-        })
-        .reduce(|| f64::INFINITY, f64::min)
-}
-
-/// `a . b` in eight partial sums (so that it vectorises).
-fn dot<T: Real>(a: &[T], b: &[T]) -> T {
-    let mut acc = [T::of(0.0); 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let mut tail = T::of(0.0);
-    for (&u, &v) in ca.remainder().iter().zip(cb.remainder()) {
-        tail += u * v;
-    }
-    for (u, v) in ca.zip(cb) {
-        for l in 0..8 {
-            acc[l] += u[l] * v[l];
-        }
-    }
-    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
-}
-
-/// Largest squared distance between the points most likely to hold the diameter and all
-/// points, computed as the tiles compute it (Gram products): the points farthest from the
-/// centroid (`n / 64`, at least 64 and at most 1024: a few per cent of the pass), and
-/// farthest-point chains of 3 steps from the 16 farthest of them.
-fn farthest_pairs_probe<T: Real>(x: MatRef<'_, T>, norms: &[T]) -> f64 {
-    let (n, dim) = (x.nrows(), x.ncols());
-    let row = |p: usize| (0..dim).map(move |c| x[(p, c)].wide());
-    let mut centroid = vec![0.0; dim];
-    for p in 0..n {
-        for (c, v) in centroid.iter_mut().zip(row(p)) {
-            *c += v / n as f64;
-        }
-    }
-    let dist2 =
-        |p: usize, q: &[f64]| -> f64 { row(p).zip(q).map(|(a, b)| (a - b) * (a - b)).sum() };
-    let from_centroid: Vec<f64> = (0..n)
-        .into_par_iter()
-        .map(|p| dist2(p, &centroid))
-        .collect();
-    let mut order: Vec<usize> = (0..n).collect();
-    let top = (n / 64).clamp(64, 1024).min(n);
-    let farther = |&p: &usize, &q: &usize| from_centroid[q].total_cmp(&from_centroid[p]);
-    order.select_nth_unstable_by(top - 1, farther);
-    let mut probe: Vec<usize> = order[..top].to_vec();
-    probe.sort_unstable_by(farther);
-    // Farthest-point chains, all 16 a step at a time: the squared distances from the chains'
-    // current points to all points are one product with the 16 points (Gram form, in `T`).
-    let mut ends: Vec<usize> = probe.iter().copied().take(16).collect();
-    for _ in 0..3 {
-        let mut here = Mat::<T>::zeros(dim, ends.len());
-        for (j, &p) in ends.iter().enumerate() {
-            for c in 0..dim {
-                here[(c, j)] = x[(p, c)];
-            }
-        }
-        const ROWS: usize = 4096;
-        ends = (0..n.div_ceil(ROWS))
-            .into_par_iter()
-            .map(|blk| {
-                let (i0, ni) = (blk * ROWS, ROWS.min(n - blk * ROWS));
-                let mut g = Mat::<T>::zeros(ni, ends.len());
-                matmul(
-                    g.as_mut(),
-                    Accum::Replace,
-                    x.subrows(i0, ni),
-                    here.as_ref(),
-                    T::of(1.0),
-                    Par::Seq,
-                );
-                ends.iter()
-                    .enumerate()
-                    .map(|(j, &p)| {
-                        (0..ni)
-                            .map(|r| (T::d2(norms[i0 + r], norms[p], g[(r, j)]), i0 + r))
-                            .fold((f64::NEG_INFINITY, 0), |a, b| if b.0 > a.0 { b } else { a })
-                    })
-                    .collect::<Vec<_>>()
-            })
-            .reduce(
-                || vec![(f64::NEG_INFINITY, 0); ends.len()],
-                |a, b| {
-                    a.into_iter()
-                        .zip(b)
-                        .map(|(a, b)| {
-                            if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
-                                b
-                            } else {
-                                a
-                            }
-                        })
-                        .collect()
-                },
-            )
-            .into_iter()
-            .map(|(_, q)| q)
-            .collect();
-        probe.extend(&ends);
-    }
-    probe.sort_unstable();
-    probe.dedup();
-    let mut rows = Mat::<T>::zeros(probe.len(), dim);
-    for (r, &p) in probe.iter().enumerate() {
-        for c in 0..dim {
-            rows[(r, c)] = x[(p, c)];
-        }
-    }
-    let probe_norms: Vec<T> = probe.iter().map(|&p| norms[p]).collect();
-    // Column blocks of the probe's Gram rows, so memory stays a few MiB at any `n`.
-    const COLS: usize = 2048;
-    (0..n.div_ceil(COLS))
-        .into_par_iter()
-        .map(|blk| {
-            let (j0, nj) = (blk * COLS, COLS.min(n - blk * COLS));
-            let mut g = Mat::<T>::zeros(probe.len(), nj);
-            matmul(
-                g.as_mut(),
-                Accum::Replace,
-                rows.as_ref(),
-                x.subrows(j0, nj).transpose(),
-                T::of(1.0),
-                Par::Seq,
-            );
-            let mut best = f64::NEG_INFINITY;
-            for q in 0..nj {
-                let col = g.col(q).try_as_col_major().expect("contiguous").as_slice();
-                let rq = norms[j0 + q];
-                for (&rp, &gpq) in probe_norms.iter().zip(col) {
-                    best = best.max(T::d2(rp, rq, gpq));
-                }
-            }
-            best
-        })
-        .reduce(|| f64::NEG_INFINITY, f64::max)
 }
 
 /// The embedding in double precision and where a tile starts, so that single-precision
@@ -1856,75 +1682,6 @@ fn finish(
     }
 }
 
-fn sampled(
-    emb: &Embedding,
-    bins: usize,
-    eps: f64,
-    alpha: f64,
-    seed: u64,
-) -> Result<PairHistogram, HistogramError> {
-    let total = dkw_pairs(eps, alpha);
-    let d = sample_distances(emb, total, seed);
-    let (min, max) = d
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-            (a.min(x), b.max(x))
-        });
-    if !(min.is_finite() && max.is_finite()) {
-        return Err(HistogramError::NonFinite);
-    }
-    let b = Binning::new(min, max, bins);
-    let scale = if max > 0.0 { 1.0 / max } else { 0.0 };
-    let mut counts = vec![0u64; bins + 1];
-    let (mut s, mut s2) = (0u128, 0u128);
-    for &x in &d {
-        counts[b.index(x)] += 1;
-        let u = x * scale;
-        s += (u * FIXED) as u128;
-        s2 += (u * u * FIXED) as u128;
-    }
-    Ok(finish(
-        counts,
-        s,
-        s2,
-        scale,
-        total,
-        min,
-        max,
-        Some(SampleBound { eps, alpha, seed }),
-    ))
-}
-
-/// Distances of `count` vertex pairs drawn uniformly with replacement (`p != q`), in a
-/// deterministic order for a given `seed` whatever the thread count.
-pub fn sample_distances(emb: &Embedding, count: u64, seed: u64) -> Vec<f64> {
-    let n = emb.n;
-    const CHUNK: u64 = 1 << 16;
-    (0..count.div_ceil(CHUNK))
-        .into_par_iter()
-        .flat_map_iter(|c| {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            rng.set_stream(c);
-            let len = CHUNK.min(count - c * CHUNK);
-            (0..len)
-                .map(|_| {
-                    let p = rng.gen_range(0..n);
-                    let mut q = rng.gen_range(0..n - 1);
-                    if q >= p {
-                        q += 1;
-                    }
-                    emb.row(p)
-                        .iter()
-                        .zip(emb.row(q))
-                        .map(|(a, b)| (a - b) * (a - b))
-                        .sum::<f64>()
-                        .sqrt()
-                })
-                .collect::<Vec<_>>()
-        })
-        .collect()
-}
-
 /// All pair distances of an embedding, directly (`O(N^2)` memory; for tests on small meshes).
 pub fn all_distances(emb: &Embedding) -> Vec<f64> {
     let mut out = Vec::with_capacity(emb.n * (emb.n - 1) / 2);
@@ -1946,6 +1703,8 @@ pub fn all_distances(emb: &Embedding) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
     fn random_embedding(n: usize, dim: usize, seed: u64) -> Embedding {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
