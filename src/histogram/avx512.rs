@@ -142,13 +142,13 @@ fn aside_f32(acc: &mut Acc, d: &[f32], near: u32) {
     }
 }
 
-/// Bins the pairs of one `f32` vector whose Gram distance cancelled (lane `l` is the pair
-/// `(p0 + l, q)`), in double precision from the embedding, as the other builds do; counts go
-/// to copy 0.
+/// Bins the pairs of one vector (up to 16 lanes) whose Gram distance cancelled or is in
+/// doubt (lane `l` is the pair `(p0 + l, q)`), in double precision from the embedding, as the
+/// other builds do; counts go to copy 0.
 #[cold]
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
-fn cancelled(
+pub(super) fn cancelled(
     acc: &mut Acc,
     lanes: &mut [u64],
     ex: &Exact<'_>,

@@ -19,7 +19,7 @@
 //! root by one Newton step from the `f32` one (`d + (e2 - d^2) / 2d`, the reciprocal refined
 //! once): within about 1e-10 of those of the `f64` pass on the test clouds.
 
-use super::avx512::{bin_exact, finish_tile, merge_lanes};
+use super::avx512::{cancelled as recompute, finish_tile, merge_lanes};
 use super::{Acc, Block, Exact, Pass, Thresholds, CLOSE};
 use faer::MatRef;
 use std::arch::x86_64::*;
@@ -243,26 +243,5 @@ pub(super) unsafe fn tile(
         _mm256_storeu_pd(out.as_mut_ptr(), vs2);
         let s2: f64 = out.iter().sum();
         finish_tile(acc, lohi.0, lohi.1, sums.0 + s1, sums.1 + s2, p);
-    }
-}
-
-/// Recomputes in `f64` and bins the pairs `(p0 + l, q)` for the lanes `l` of `mask`.
-#[cold]
-#[inline(never)]
-#[allow(clippy::too_many_arguments)]
-fn recompute(
-    acc: &mut Acc,
-    lanes: &mut [u64],
-    ex: &Exact<'_>,
-    p: Pass,
-    (p0, q): (usize, usize),
-    mask: u32,
-    lohi: &mut (f64, f64),
-    sums: &mut (f64, f64),
-) {
-    for l in 0..32 {
-        if mask & (1 << l) != 0 {
-            bin_exact(acc, lanes, p, ex.d2(p0 + l, q), lohi, sums);
-        }
     }
 }
