@@ -343,17 +343,19 @@ impl Binning {
 /// build 6x slower than the AVX2 one.
 #[inline(always)]
 fn ceil_bin(t: f64, top: f64) -> usize {
+    // `bins` is at most 100000 (config), so `i32` holds every bin; its conversion is one
+    // instruction (and a vector one), where `usize`'s is a branchy sequence.
     let c = t.clamp(0.0, top);
-    let i = c as usize;
-    i + ((i as f64) < c) as usize
+    let i = c as i32;
+    (i + ((i as f64) < c) as i32) as usize
 }
 
 /// [`ceil_bin`] in single precision.
 #[inline(always)]
 fn ceil_bin32(t: f32, top: f32) -> usize {
     let c = t.clamp(0.0, top);
-    let i = c as u32;
-    (i + ((i as f32) < c) as u32) as usize
+    let i = c as i32;
+    (i + ((i as f32) < c) as i32) as usize
 }
 
 /// `|t - round(t)|`, the distance to the nearest whole number, exactly (`t - trunc(t)` and
@@ -362,7 +364,7 @@ fn ceil_bin32(t: f32, top: f32) -> usize {
 fn edge_distance(t: f64) -> f64 {
     let a = t.abs();
     // Far beyond any bin (and NaN) the distance stays large (NaN).
-    let f = a - (a.min(1e15) as u64) as f64;
+    let f = a - (a.min(1e9) as i32) as f64;
     f.min(1.0 - f).abs()
 }
 
@@ -370,7 +372,7 @@ fn edge_distance(t: f64) -> f64 {
 #[inline(always)]
 fn edge_distance32(t: f32) -> f32 {
     let a = t.abs();
-    let f = a - (a.min(1e7) as u32) as f32;
+    let f = a - (a.min(1e7) as i32) as f32;
     f.min(1.0 - f).abs()
 }
 
@@ -598,7 +600,7 @@ fn exact_in<T: Real>(
         .then(|| amx::Packed::new(&emb.data, emb.dim, norms.iter().map(|v| v.wide()).collect()));
     // The AVX2 build of the f64 pass: f32 products with a certificate.
     #[cfg(target_arch = "x86_64")]
-    let single =
+    let operands32 =
         if kernel == Kernel::Avx2 && std::any::TypeId::of::<T>() == std::any::TypeId::of::<f64>() {
             let wide: Vec<f64> = norms.iter().map(|v| v.wide()).collect();
             certified::Single::new(&emb.data, emb.dim, &wide)
@@ -606,7 +608,7 @@ fn exact_in<T: Real>(
             None
         };
     #[cfg(target_arch = "x86_64")]
-    let x32 = single
+    let x32 = operands32
         .as_ref()
         .map(|s| MatRef::from_row_major_slice(&s.data, n, emb.dim));
     let block = |i0: usize, j0: usize| Block {
@@ -668,7 +670,7 @@ fn exact_in<T: Real>(
                     }
                     #[cfg(target_arch = "x86_64")]
                     if let (Kernel::Avx2, true, Some(p), Some(sg), Some(x32)) =
-                        (kernel, certify, pass, &single, x32)
+                        (kernel, certify, pass, &operands32, x32)
                     {
                         let gm = scratch.2.get_or_insert_with(|| Mat::<f32>::zeros(t, t));
                         let mut gv = gm.as_mut().submatrix_mut(0, 0, b.ni, b.nj);
@@ -772,7 +774,7 @@ fn exact_in<T: Real>(
     };
     let mut kernel = kernel;
     #[cfg(target_arch = "x86_64")]
-    let mut certify = single.is_some();
+    let mut certify = operands32.is_some();
     #[cfg(not(target_arch = "x86_64"))]
     let mut certify = false;
     let mut acc = run(&tiles, Some(first), kernel, th, certify);
@@ -1109,15 +1111,9 @@ fn bin_column(
             let d = (if v > 0.0 { v } else { 0.0 }).sqrt();
             cs[l] += d;
             cs2[l] += d * d;
-            // Only pairs outside the provisional bracket have t outside [-1, top + 1], and then
-            // a second pass bins every pair: clamping there changes no result.
-            let t = ((d - b.min) * b.inv_delta).clamp(-1.0, top + 1.0);
-            let w = t as i32 as f64;
-            let f = (t - w).abs();
-            near |= f.min(1.0 - f) < p.guard;
-            let c = t.clamp(0.0, top);
-            let ci = c as i32;
-            idx[l] = (ci + ((ci as f64) < c) as i32) as u32;
+            let t = (d - b.min) * b.inv_delta;
+            near |= edge_distance(t) < p.guard;
+            idx[l] = ceil_bin(t, top) as u32;
             dv[l] = d;
         }
         count(acc, &mut idx, &dv, near);
@@ -2196,7 +2192,7 @@ mod tests {
     /// matters: on and beside whole numbers, halves, below zero, past the top, NaN.
     #[test]
     fn truncation_bins_equal_ceil_and_round() {
-        let mut ts = vec![f64::NAN, -1e300, 1e300, -0.0, 0.0, 99.0, 100.0, 1e16];
+        let mut ts = vec![f64::NAN, -1e300, 1e300, -0.0, 0.0, 99.0, 100.0, 3e9 + 0.5, 1e16];
         for i in -3..103 {
             for dt in [-0.5, -1e-9, -1e-15, 0.0, 1e-15, 1e-9, 0.25, 0.5] {
                 ts.push(i as f64 + dt);
@@ -2212,7 +2208,7 @@ mod tests {
             let e = (t - t.round_ties_even()).abs();
             let got = edge_distance(t);
             assert!(
-                got == e || (t.abs() > 1e15 && got >= 0.5) || (e.is_nan() && got.is_nan()),
+                got == e || (t.abs() > 1e9 && got >= 0.5) || (e.is_nan() && got.is_nan()),
                 "{t}: {got} vs {e}"
             );
             let t32 = t as f32;
