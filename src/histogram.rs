@@ -2192,7 +2192,17 @@ mod tests {
     /// matters: on and beside whole numbers, halves, below zero, past the top, NaN.
     #[test]
     fn truncation_bins_equal_ceil_and_round() {
-        let mut ts = vec![f64::NAN, -1e300, 1e300, -0.0, 0.0, 99.0, 100.0, 3e9 + 0.5, 1e16];
+        let mut ts = vec![
+            f64::NAN,
+            -1e300,
+            1e300,
+            -0.0,
+            0.0,
+            99.0,
+            100.0,
+            3e9 + 0.5,
+            1e16,
+        ];
         for i in -3..103 {
             for dt in [-0.5, -1e-9, -1e-15, 0.0, 1e-15, 1e-9, 0.25, 0.5] {
                 ts.push(i as f64 + dt);

@@ -152,3 +152,51 @@ fn failures_exit_non_zero_with_one_line() {
         .unwrap()
         .contains("histogram.bins"));
 }
+
+/// `--kernel` picks the build of the all-pairs pass: every build this processor has gives the
+/// same curve, the record says which one ran, and one it lacks (or an unknown name) is refused
+/// before anything runs, with the missing feature named.
+#[test]
+fn kernel_flag_runs_the_named_build_or_refuses_it() {
+    use wdd::histogram::Kernel;
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = meshes(dir.path());
+    let mut curves = Vec::new();
+    for k in Kernel::ALL {
+        let out = dir.path().join(format!("{}.json", k.name()));
+        let args = [
+            "curve",
+            a.to_str().unwrap(),
+            "--kernel",
+            k.name(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if k.available() {
+            ok(&args);
+            let v: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+            assert_eq!(v["kernel"], k.name());
+            curves.push((k, v["F"].clone(), v["x"].clone()));
+        } else {
+            let res = wdd(&args);
+            assert!(!res.status.success(), "{k:?} ran on a processor without it");
+            let err = String::from_utf8_lossy(&res.stderr);
+            assert!(
+                err.contains("histogram.kernel") && err.contains("lacks"),
+                "{err}"
+            );
+            assert!(!out.exists());
+        }
+    }
+    for (k, f, x) in &curves[1..] {
+        assert_eq!(
+            (f, x),
+            (&curves[0].1, &curves[0].2),
+            "{k:?} against portable"
+        );
+    }
+    let res = wdd(&["curve", a.to_str().unwrap(), "--kernel", "sse9"]);
+    assert!(!res.status.success());
+    assert!(String::from_utf8_lossy(&res.stderr).contains("sse9"));
+}
