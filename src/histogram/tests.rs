@@ -1,0 +1,546 @@
+//! The histogram's tests: every build against the direct pairs and against each other,
+//! the one-pass bracket, cancellation, dispatch.
+
+use super::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn random_embedding(n: usize, dim: usize, seed: u64) -> Embedding {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    Embedding {
+        n,
+        dim,
+        data: (0..n * dim)
+            .map(|_| rng.gen::<f64>())
+            .collect::<Vec<_>>()
+            .into(),
+        weights: vec![1.0; dim],
+    }
+}
+
+/// The corners of a simplex, jittered by 1e-4: every distance is `sqrt 2` to within 1e-4,
+/// so the minimum is thousands of bins from zero and single-precision `t` is off by a
+/// sizeable part of a bin.
+fn simplex(n: usize, seed: u64) -> Embedding {
+    let mut emb = random_embedding(n, n, seed);
+    let mut data = emb.data.to_vec();
+    for (i, v) in data.iter_mut().enumerate() {
+        *v = if i % (n + 1) == 0 { 1.0 } else { 0.0 } + 1e-4 * (*v - 0.5);
+    }
+    emb.data = data.into();
+    emb
+}
+
+/// The builds this processor runs. For each of the others, asserts that running it is
+/// refused with the missing feature named, by the pass itself and through the parameters,
+/// so that a test over the builds never passes silently where one cannot run.
+fn runnable_kernels() -> Vec<Kernel> {
+    let emb = random_embedding(50, 3, 1);
+    let mut ran = Vec::new();
+    for (k, choice) in Kernel::ALL.into_iter().zip([
+        KernelChoice::Portable,
+        KernelChoice::Avx2,
+        KernelChoice::Avx512,
+        KernelChoice::Amx,
+    ]) {
+        let params = HistogramParams {
+            kernel: choice,
+            ..Default::default()
+        };
+        match k.check() {
+            Ok(()) => {
+                assert_eq!(choice.resolve(), Ok(k));
+                ran.push(k)
+            }
+            Err(e) => {
+                assert!(
+                    matches!(e, HistogramError::KernelUnavailable { kernel, .. } if kernel == k.name()),
+                    "{e}"
+                );
+                assert_eq!(exact(&emb, &params, true, k).unwrap_err(), e);
+                assert_eq!(histogram(&emb, &params).unwrap_err(), e);
+                eprintln!("{}: not run on this processor: {e}", k.name());
+            }
+        }
+    }
+    eprintln!(
+        "kernels run: {}",
+        ran.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
+    );
+    ran
+}
+
+/// What this processor runs is consistent (each build's features imply the slower
+/// builds'; `auto` is the fastest), and, where CI runs the tests as another processor
+/// (`qemu-x86_64 -cpu MODEL`), is what that model must run: `WDD_EXPECT_KERNELS`.
+#[test]
+fn dispatch_matches_the_processor() {
+    let ran: Vec<&str> = runnable_kernels().iter().map(|k| k.name()).collect();
+    let prefix: Vec<&str> = Kernel::ALL[..ran.len()].iter().map(|k| k.name()).collect();
+    assert_eq!(
+        ran, prefix,
+        "a build ran without the slower builds' features"
+    );
+    assert_eq!(
+        KernelChoice::Auto.resolve().unwrap().name(),
+        *ran.last().unwrap()
+    );
+    let emb = random_embedding(120, 4, 2);
+    let h = histogram(&emb, &HistogramParams::default()).unwrap();
+    assert_eq!(h.kernel, Some(Kernel::best()));
+    match std::env::var("WDD_EXPECT_KERNELS") {
+        Ok(expect) => assert_eq!(ran.join(","), expect),
+        Err(_) => eprintln!("WDD_EXPECT_KERNELS not set: checked consistency only"),
+    }
+    assert_eq!("avx2".parse::<KernelChoice>(), Ok(KernelChoice::Avx2));
+    assert!("sse9".parse::<KernelChoice>().unwrap_err().contains("sse9"));
+}
+
+#[test]
+fn exact_tiles_agree_with_direct_pairs() {
+    let emb = random_embedding(157, 7, 3);
+    let params = HistogramParams {
+        tile: 512,
+        ..Default::default()
+    };
+    let h = histogram(&emb, &params).unwrap();
+    let d = all_distances(&emb);
+    assert_eq!(h.stats.n_pairs as usize, d.len());
+    let min = d.iter().cloned().fold(f64::INFINITY, f64::min);
+    let max = d.iter().cloned().fold(0.0, f64::max);
+    assert!((h.stats.min - min).abs() < 1e-7 && (h.stats.max - max).abs() < 1e-9);
+    let mean = d.iter().sum::<f64>() / d.len() as f64;
+    let std = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / d.len() as f64).sqrt();
+    // Within 1e-9 for the f64 Gram builds; the certified AVX2 build's moments are those of
+    // the embedding rounded to f32 (2.5e-9 off for the mean here, 8.4e-9 for the std).
+    let rel = if h.kernel == Some(Kernel::Avx2) {
+        1e-8
+    } else {
+        1e-9
+    };
+    assert!(
+        (h.stats.mean - mean).abs() < rel * mean,
+        "{} vs {mean}",
+        h.stats.mean
+    );
+    assert!(
+        (h.stats.std - std).abs() < 2.0 * rel * std,
+        "{} vs {std}",
+        h.stats.std
+    );
+    let f = h.cdf();
+    assert_eq!(f.len(), 100);
+    assert_eq!(*f.last().unwrap(), 1.0);
+    let delta = (max - min) / 99.0;
+    for (i, fi) in f.iter().enumerate() {
+        let edge = min + i as f64 * delta;
+        let direct = d.iter().filter(|&&x| x <= edge).count() as f64 / d.len() as f64;
+        // Pairs within rounding of an edge may fall either side.
+        assert!(
+            (fi - direct).abs() <= 2.0 / d.len() as f64,
+            "F_{i}: {fi} vs {direct}"
+        );
+    }
+    // Tile size changes nothing.
+    let h2 = histogram(
+        &emb,
+        &HistogramParams {
+            tile: 16,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(h2.counts, h.counts);
+}
+
+/// A random cloud in which every third row has a near-duplicate next to it (single-precision
+/// Gram distances of those pairs cancel). `n` must be a multiple of 3.
+fn near_duplicates(n: usize, dim: usize, seed: u64) -> Embedding {
+    let mut emb = random_embedding(n, dim, seed);
+    let mut data = emb.data.to_vec();
+    for p in (0..n).step_by(3) {
+        for c in 0..dim {
+            data[(p + 1) * dim + c] = data[p * dim + c] + 1e-6 * c as f64;
+        }
+    }
+    emb.data = data.into();
+    emb
+}
+
+/// A spread-out cloud (40 dimensions) with its two closest points far apart in vertex order
+/// (in different tiles, so no near tile holds them) and 0.1 apart along every coordinate
+/// (dozens of points lie between them along any axis, more than the closest-pair probe's
+/// window): the guessed minimum misses.
+fn close_pair_across_tiles() -> Embedding {
+    let mut emb = random_embedding(400, 40, 9);
+    let mut data = emb.data.to_vec();
+    for c in 0..40 {
+        data[350 * 40 + c] = data[3 * 40 + c] + 0.1;
+    }
+    emb.data = data.into();
+    emb
+}
+
+fn lattice(n: usize) -> Embedding {
+    Embedding {
+        n,
+        dim: 1,
+        data: (0..n).map(|i| i as f64).collect::<Vec<_>>().into(),
+        weights: vec![1.0],
+    }
+}
+
+/// One pass gives exactly the counts of two, where the guess holds, where it misses, and
+/// where every pair sits on an edge.
+#[test]
+fn one_pass_equals_two_passes() {
+    let cases = [
+        (random_embedding(700, 5, 1), 64, 99),
+        (random_embedding(1000, 12, 2), 512, 99),
+        (random_embedding(333, 3, 3), 16, 7),
+        // Integer distances 1..=N-1 on bins of width 1: every pair lies on an edge.
+        (lattice(300), 32, 298),
+        (lattice(300), 512, 298),
+    ];
+    let mut one_pass_seen = 0;
+    for (emb, tile, bins) in cases {
+        let params = HistogramParams {
+            tile,
+            bins,
+            ..Default::default()
+        };
+        let (one, single) = exact(&emb, &params, true, Kernel::best()).unwrap();
+        let (two, forced) = exact(&emb, &params, false, Kernel::best()).unwrap();
+        assert!(!forced);
+        assert_eq!(one, two, "tile {tile}, bins {bins}");
+        one_pass_seen += single as usize;
+    }
+    assert!(
+        one_pass_seen >= 3,
+        "the one-pass path was taken {one_pass_seen} times"
+    );
+    // Tiles of 112 rows in single precision: the near tiles shifted by half a tile must
+    // start on the fused kernel's 16-row panels (they did not: it read other rows).
+    let params = HistogramParams {
+        tile: 100,
+        precision: Precision::F32,
+        ..Default::default()
+    };
+    let emb = random_embedding(1000, 30, 6);
+    let (one, _) = exact(&emb, &params, true, Kernel::best()).unwrap();
+    let (two, _) = exact(&emb, &params, false, Kernel::best()).unwrap();
+    assert_eq!(one, two);
+}
+
+/// The guess misses when the closest pair is in no diagonal tile: two points placed
+/// together in different tiles of a spread-out cloud.
+#[test]
+fn a_missed_guess_falls_back_to_the_exact_bracket() {
+    let emb = close_pair_across_tiles();
+    let params = HistogramParams {
+        tile: 64,
+        ..Default::default()
+    };
+    let (h, single) = exact(&emb, &params, true, Kernel::best()).unwrap();
+    assert!(!single, "the provisional bracket cannot have held");
+    assert!(
+        (h.stats.min - 0.1 * 40f64.sqrt()).abs() < 1e-9,
+        "{}",
+        h.stats.min
+    );
+    let d = all_distances(&emb);
+    let delta = (h.stats.max - h.stats.min) / 99.0;
+    let f = h.cdf();
+    for (i, fi) in f.iter().enumerate() {
+        let edge = h.stats.min + i as f64 * delta;
+        let direct = d.iter().filter(|&&x| x <= edge).count() as f64 / d.len() as f64;
+        assert!((fi - direct).abs() <= 2.0 / d.len() as f64, "F_{i}");
+    }
+}
+
+/// Two points nearly on top of each other but far apart in vertex order (different tiles):
+/// the closest-pair probe finds them, so the guess holds and one pass suffices.
+#[test]
+fn the_closest_pair_probe_finds_pairs_far_apart_in_vertex_order() {
+    let mut emb = random_embedding(400, 4, 9);
+    let mut data = emb.data.to_vec();
+    for c in 0..4 {
+        data[350 * 4 + c] = data[3 * 4 + c] + 1e-4;
+    }
+    emb.data = data.into();
+    for precision in [Precision::F64, Precision::F32] {
+        let params = HistogramParams {
+            tile: 64,
+            precision,
+            ..Default::default()
+        };
+        let (h, single) = exact(&emb, &params, true, Kernel::best()).unwrap();
+        assert!(single, "{precision:?}: the probe missed the closest pair");
+        assert!((h.stats.min - 2e-4).abs() < 1e-9, "{}", h.stats.min);
+    }
+}
+
+#[test]
+fn a_nan_anywhere_is_an_error() {
+    for at in [0, 5, 333, 699] {
+        let mut emb = random_embedding(700, 5, 4);
+        let mut data = emb.data.to_vec();
+        data[at * 5 + 2] = f64::NAN;
+        emb.data = data.into();
+        let params = HistogramParams {
+            tile: 64,
+            ..Default::default()
+        };
+        assert_eq!(
+            histogram(&emb, &params),
+            Err(HistogramError::NonFinite),
+            "{at}"
+        );
+    }
+}
+
+/// Rows 1e-9 apart: the Gram form loses every digit of their distance even in `f64` (its
+/// square is 1e-15 of the norms), so every build recomputes such pairs directly and reports
+/// the true closest distance (the Gram form's was noise, often 0).
+#[test]
+fn the_closest_distance_survives_cancellation_in_every_build() {
+    let (n, dim) = (300, 20);
+    let mut emb = random_embedding(n, dim, 3);
+    let mut data = emb.data.to_vec();
+    for p in (0..n).step_by(3) {
+        for c in 0..dim {
+            data[(p + 1) * dim + c] = data[p * dim + c] + 1e-9 * (c + 1) as f64;
+        }
+    }
+    emb.data = data.into();
+    let direct = direct_histogram(&emb, 99);
+    for kernel in runnable_kernels() {
+        for precision in [Precision::F64, Precision::F32] {
+            let params = HistogramParams {
+                precision,
+                ..Default::default()
+            };
+            let (h, _) = exact(&emb, &params, true, kernel).unwrap();
+            let what = format!("{kernel:?} {precision:?}");
+            let min = direct.stats.min;
+            assert!(
+                (h.stats.min - min).abs() <= 1e-6 * min,
+                "{what}: {} against {min}",
+                h.stats.min
+            );
+            if precision.is_f64() {
+                assert_eq!(h.counts, direct.counts, "{what}");
+            }
+        }
+    }
+}
+
+/// Single precision stays within 1e-4 of double everywhere, including clouds with very
+/// close pairs (where the Gram trick cancels and pairs are recomputed in f64), and a NaN
+/// is still an error.
+#[test]
+fn f32_curves_are_within_1e4_of_f64() {
+    let close = near_duplicates(900, 20, 5);
+    for (emb, tile) in [(random_embedding(1000, 30, 6), 128), (close, 100)] {
+        let p64 = HistogramParams {
+            tile,
+            ..Default::default()
+        };
+        let p32 = HistogramParams {
+            precision: Precision::F32,
+            ..p64.clone()
+        };
+        let (a, b) = (
+            histogram(&emb, &p64).unwrap(),
+            histogram(&emb, &p32).unwrap(),
+        );
+        let worst = a
+            .cdf()
+            .iter()
+            .zip(b.cdf())
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(worst <= 1e-4, "F differs by {worst}");
+        assert!((a.stats.min - b.stats.min).abs() <= 1e-5 * a.stats.max);
+        assert!((a.stats.max - b.stats.max).abs() <= 1e-6 * a.stats.max);
+        assert!((a.stats.mean - b.stats.mean).abs() <= 1e-6 * a.stats.mean);
+    }
+    let mut bad = random_embedding(300, 4, 7);
+    let mut data = bad.data.to_vec();
+    data[77] = f64::NAN;
+    bad.data = data.into();
+    let p32 = HistogramParams {
+        precision: Precision::F32,
+        tile: 64,
+        ..Default::default()
+    };
+    assert_eq!(histogram(&bad, &p32), Err(HistogramError::NonFinite));
+    // The default's cache key parameters are those of earlier versions.
+    assert_eq!(
+        HistogramParams::default().effective(),
+        serde_json::json!({"bins": 99, "pairs": {"mode": "exact"}})
+    );
+    assert_ne!(p32.effective(), HistogramParams::default().effective());
+}
+
+/// Every build of the pass (portable, AVX2, fused AVX-512, as far as this processor runs
+/// them) gives the same counts, in both precisions, in one pass or two: clouds of several
+/// sizes and dimensions (the default's 99 too), tiles that are not multiples of the fused
+/// kernels' blocks, a lattice whose pairs all sit on edges, near-duplicate rows (cancelled
+/// single-precision Gram distances), a cloud whose provisional bracket misses, and one whose
+/// distances all lie within 1e-4 of each other.
+#[test]
+fn every_kernel_gives_the_same_histogram() {
+    let (close, missed) = (near_duplicates(702, 20, 5), close_pair_across_tiles());
+    let cases = [
+        (random_embedding(157, 7, 3), 512, 99),
+        (random_embedding(1000, 30, 6), 100, 99),
+        (random_embedding(333, 3, 3), 16, 7),
+        (random_embedding(517, 99, 8), 512, 99),
+        (random_embedding(1000, 9, 11), 512, 99),
+        (lattice(300), 32, 298),
+        (close, 64, 99),
+        (missed, 64, 99),
+        (simplex(200, 4), 64, 99),
+    ];
+    let kernels = runnable_kernels();
+    assert!(kernels.contains(&Kernel::best()));
+    for (emb, tile, bins) in cases {
+        let direct = direct_histogram(&emb, bins);
+        for precision in [Precision::F64, Precision::F32] {
+            let params = HistogramParams {
+                tile,
+                bins,
+                precision,
+                ..Default::default()
+            };
+            let (reference, _) = exact(&emb, &params, false, Kernel::Portable).unwrap();
+            let close_to = |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * b.abs().max(1e-300);
+            for &kernel in &kernels {
+                // The AMX and AVX2 f64 passes certify the counts and extremes of the
+                // distances computed directly in f64 (more accurate than the Gram form for
+                // close pairs); their moments are those of their low-precision products
+                // (six-part bf16, or f32), summed in f64.
+                let (reference, rel) = match (kernel, precision) {
+                    // AMX: within 1e-11 and 1e-9 measured on its machine. AVX2: the moments
+                    // of the embedding rounded to f32, up to 4.6e-9 (mean) and 8.4e-9 (std)
+                    // off on these clouds of 157 to 1000 points (the rounding of each
+                    // point's coordinates averages out over more points).
+                    (Kernel::Amx, Precision::F64) => (&direct, 1e-9),
+                    (Kernel::Avx2, Precision::F64) => (&direct, 1e-8),
+                    (_, Precision::F64) => (&reference, 1e-12),
+                    (_, Precision::F32) => (&reference, 1e-6),
+                };
+                let std_rel = match (kernel, precision) {
+                    (Kernel::Avx2, Precision::F64) => 2.0 * rel,
+                    _ => 10.0 * rel,
+                };
+                // Extremes from the Gram form in f64 or directly: equal to 1e-12 of the
+                // largest.
+                let extreme = |a: f64, b: f64| (a - b).abs() <= 1e-12 * reference.stats.max;
+                for one_pass in [true, false] {
+                    let (h, _s) = exact(&emb, &params, one_pass, kernel).unwrap();
+                    let what = format!(
+                        "{kernel:?} {precision:?} n {} tile {tile} one_pass {one_pass} {_s}",
+                        emb.n
+                    );
+                    assert_eq!(h.counts, reference.counts, "{what}");
+                    assert!(extreme(h.stats.min, reference.stats.min), "{what}");
+                    assert!(extreme(h.stats.max, reference.stats.max), "{what}");
+                    assert!(close_to(h.stats.mean, reference.stats.mean, rel), "{what}");
+                    // The standard deviation comes from the sums of d and d^2: the rounding
+                    // of each d (1e-16 or 1e-7) grows by (mean / std)^2 (1e9 for the simplex).
+                    let unit = if precision.is_f64() { 1e-14 } else { 1e-6 };
+                    let cond = (reference.stats.mean / reference.stats.std).powi(2);
+                    assert!(
+                        close_to(h.stats.std, reference.stats.std, std_rel + unit * cond),
+                        "{what}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// The histogram of [`all_distances`], binned in `f64` (moments from the same distances).
+fn direct_histogram(emb: &Embedding, bins: usize) -> PairHistogram {
+    let d = all_distances(emb);
+    let (min, max) = d
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let bin = Binning::new(min, max, bins);
+    let mut counts = vec![0u64; bins + 1];
+    d.iter().for_each(|&v| counts[bin.index(v)] += 1);
+    let total = d.len() as f64;
+    let mean = d.iter().sum::<f64>() / total;
+    let var = d.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / total;
+    PairHistogram {
+        counts,
+        stats: DistanceStats {
+            n_pairs: d.len() as u64,
+            min,
+            max,
+            mean,
+            std: var.sqrt(),
+        },
+        sample: None,
+        kernel: None,
+    }
+}
+
+/// The rounding-free bin and edge distance agree with `ceil` and `round` everywhere that
+/// matters: on and beside whole numbers, halves, below zero, past the top, NaN.
+#[test]
+fn truncation_bins_equal_ceil_and_round() {
+    let mut ts = vec![
+        f64::NAN,
+        -1e300,
+        1e300,
+        -0.0,
+        0.0,
+        99.0,
+        100.0,
+        3e9 + 0.5,
+        1e16,
+    ];
+    for i in -3..103 {
+        for dt in [-0.5, -1e-9, -1e-15, 0.0, 1e-15, 1e-9, 0.25, 0.5] {
+            ts.push(i as f64 + dt);
+        }
+    }
+    for &t in &ts {
+        let want = if t.is_nan() {
+            0
+        } else {
+            t.ceil().clamp(0.0, 99.0) as usize
+        };
+        assert_eq!(ceil_bin(t, 99.0), want, "{t}");
+        let e = (t - t.round_ties_even()).abs();
+        let got = edge_distance(t);
+        assert!(
+            got == e || (t.abs() > 1e9 && got >= 0.5) || (e.is_nan() && got.is_nan()),
+            "{t}: {got} vs {e}"
+        );
+        let t32 = t as f32;
+        let want = if t32.is_nan() {
+            0
+        } else {
+            t32.ceil().clamp(0.0, 99.0) as usize
+        };
+        assert_eq!(ceil_bin32(t32, 99.0), want, "{t32}");
+        let e = (t32 - t32.round_ties_even()).abs();
+        let got = edge_distance32(t32);
+        assert!(
+            got == e || (t32.abs() > 1e7 && got >= 0.5) || (e.is_nan() && got.is_nan()),
+            "{t32}: {got} vs {e}"
+        );
+    }
+}
+
+#[test]
+fn dkw_pair_count() {
+    assert_eq!(dkw_pairs(1e-3, 1e-3), 3_800_452);
+    assert_eq!(dkw_pairs(0.1, 0.05), 185);
+}
