@@ -84,17 +84,7 @@ const SCIPY: [(usize, f64, f64); 3] = [
 ];
 
 fn mesh_for(spec: &str) -> wdd::mesh::Mesh {
-    let (kind, size) = spec.split_once(':').expect("kind:size");
-    match kind {
-        "torus" => {
-            let n: usize = size.parse().unwrap();
-            let nv = ((n / 2) as f64).sqrt().round() as usize;
-            let nu = n / nv;
-            synth::jitter(&synth::torus(2.0, 0.8, nu, nv), 2e-3, 42)
-        }
-        "sphere" => synth::jitter(&synth::icosphere(size.parse().unwrap()), 1e-3, 42),
-        _ => panic!("unknown mesh kind {kind}"),
-    }
+    synth::benchmark_mesh(spec).unwrap_or_else(|| panic!("unknown mesh {spec:?}"))
 }
 
 /// Runs per mesh (the fastest is reported): `WDD_BENCH_REPS`, else 5 below 10k vertices (a
