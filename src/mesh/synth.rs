@@ -341,6 +341,23 @@ pub fn union(meshes: &[Mesh]) -> Mesh {
     out
 }
 
+/// The benchmark meshes, by name: `torus:N` (a torus of about `N` vertices on a 2:1 grid,
+/// jittered by 2e-3) or `sphere:S` (an icosphere of subdivision `S`, jittered by 1e-3), with
+/// fixed seeds, so that `cargo bench` and the SciPy timing script measure the same surfaces.
+pub fn benchmark_mesh(spec: &str) -> Option<Mesh> {
+    let (kind, size) = spec.split_once(':')?;
+    match kind {
+        "torus" => {
+            let n: usize = size.parse().ok()?;
+            let nv = ((n / 2) as f64).sqrt().round().max(3.0) as usize;
+            let nu = (n / nv).max(3);
+            Some(jitter(&torus(2.0, 0.8, nu, nv), 2e-3, 42))
+        }
+        "sphere" => Some(jitter(&icosphere(size.parse().ok()?), 1e-3, 42)),
+        _ => None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -374,22 +391,5 @@ mod tests {
         let t = torus(2.0, 0.5, 30, 12);
         assert_eq!(t.edge_counts(), (0, 0));
         assert_eq!(t.components().1, 1);
-    }
-}
-
-/// The benchmark meshes, by name: `torus:N` (a torus of about `N` vertices on a 2:1 grid,
-/// jittered by 2e-3) or `sphere:S` (an icosphere of subdivision `S`, jittered by 1e-3), with
-/// fixed seeds, so that `cargo bench` and the SciPy timing script measure the same surfaces.
-pub fn benchmark_mesh(spec: &str) -> Option<Mesh> {
-    let (kind, size) = spec.split_once(':')?;
-    match kind {
-        "torus" => {
-            let n: usize = size.parse().ok()?;
-            let nv = ((n / 2) as f64).sqrt().round().max(3.0) as usize;
-            let nu = (n / nv).max(3);
-            Some(jitter(&torus(2.0, 0.8, nu, nv), 2e-3, 42))
-        }
-        "sphere" => Some(jitter(&icosphere(size.parse().ok()?), 1e-3, 42)),
-        _ => None,
     }
 }
