@@ -51,7 +51,7 @@ fn one(spec: &str) {
         let t = Instant::now();
         let s = pipeline::ingest(inputs, &cfg, &cache, &IngestOptions::default(), |_| {});
         assert!(s.failed.is_empty(), "{:?}", s.failed);
-        (t.elapsed().as_secs_f64(), s.meshes)
+        (t.elapsed().as_secs_f64(), s.counts.inputs)
     };
     let (cold, n) = run();
     let (warm, _) = run();

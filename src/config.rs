@@ -43,6 +43,10 @@ pub struct PipelineParams {
     /// (Left out of serialisations when `auto`, so parameter hashes of earlier versions hold.)
     #[serde(skip_serializing_if = "crate::budget::Budget::is_auto")]
     pub memory_budget: crate::budget::Budget,
+    /// Treat degenerate-input warnings ([`crate::degenerate`]) as failures. (Left out of
+    /// serialisations when off.)
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub strict: bool,
 }
 
 impl Default for PipelineParams {
@@ -53,6 +57,7 @@ impl Default for PipelineParams {
             threads: 0,
             channel_capacity: 2,
             memory_budget: crate::budget::Budget::Auto,
+            strict: false,
         }
     }
 }

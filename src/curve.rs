@@ -20,6 +20,16 @@ pub enum Axis {
     Unit,
 }
 
+impl Axis {
+    /// The name used in files and flags.
+    pub fn name(self) -> &'static str {
+        match self {
+            Axis::Zscore => "zscore",
+            Axis::Unit => "unit",
+        }
+    }
+}
+
 impl std::str::FromStr for Axis {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {

@@ -48,8 +48,9 @@ pub struct Skipped {
     pub path: String,
     /// Why.
     pub reason: String,
-    /// A mesh the user asked for was lost (an unreadable manifest row), as opposed to a
-    /// folder entry passed over (a symbolic-link loop): the run then counts it as failed.
+    /// A mesh the user asked for may be lost (an unreadable manifest row, a dangling link, a
+    /// folder or entry that cannot be read), as opposed to an entry passed over on purpose (a
+    /// symbolic-link loop, whose files were listed once already): the run counts it as failed.
     pub lost: bool,
 }
 
@@ -123,14 +124,24 @@ fn walk(
         Err(e) => {
             skipped.push(Skipped {
                 path: dir.display().to_string(),
-                reason: e.to_string(),
-                lost: false,
+                reason: format!("cannot read folder: {e}"),
+                lost: true,
             });
             return;
         }
     };
-    for entry in entries.flatten() {
-        let path = entry.path();
+    for entry in entries {
+        let path = match entry {
+            Ok(e) => e.path(),
+            Err(e) => {
+                skipped.push(Skipped {
+                    path: dir.display().to_string(),
+                    reason: format!("cannot read a folder entry: {e}"),
+                    lost: true,
+                });
+                continue;
+            }
+        };
         match std::fs::metadata(&path) {
             Ok(m) if m.is_dir() => walk(root, &path, out, skipped, seen),
             Ok(m) if m.is_file() && Format::from_path(&path).is_some() => {
@@ -145,8 +156,13 @@ fn walk(
             Ok(_) => {}
             Err(e) => skipped.push(Skipped {
                 path: path.display().to_string(),
-                reason: format!("cannot stat: {e}"),
-                lost: false,
+                reason: match std::fs::symlink_metadata(&path) {
+                    Ok(m) if m.file_type().is_symlink() => {
+                        format!("dangling symbolic link: {e}")
+                    }
+                    _ => format!("cannot read: {e}"),
+                },
+                lost: true,
             }),
         }
     }

@@ -87,9 +87,24 @@ pub enum WddError {
         /// Budget bytes.
         budget: u64,
     },
+    /// A stop was asked for before or during this stage ([`crate::cancel`]).
+    #[error("{} stage interrupted", .0.name())]
+    Interrupted(Stage),
 }
 
 impl WddError {
+    /// Whether the stage stopped because a stop was asked for ([`crate::cancel`]), rather
+    /// than failed.
+    pub fn is_interrupted(&self) -> bool {
+        matches!(
+            self,
+            WddError::Eigen(eigen::EigenError::Lanczos(
+                eigen::lanczos::LanczosError::Interrupted
+            )) | WddError::Histogram(histogram::HistogramError::Interrupted)
+                | WddError::Interrupted(_)
+        )
+    }
+
     /// The stage that failed.
     pub fn stage(&self) -> Stage {
         match self {
@@ -98,6 +113,7 @@ impl WddError {
             WddError::Eigen(_) | WddError::OverBudget { .. } => Stage::Eigen,
             WddError::Embedding(_) => Stage::Embedding,
             WddError::Histogram(_) => Stage::Histogram,
+            WddError::Interrupted(s) => *s,
         }
     }
 }
@@ -346,6 +362,9 @@ pub struct MeshRecord {
     /// Curve CDF values.
     #[serde(rename = "F")]
     pub f: Option<Vec<f64>>,
+    /// What is unusual about this mesh's result ([`crate::degenerate`]); under
+    /// `pipeline.strict` a mesh with warnings fails instead.
+    pub warnings: Vec<crate::degenerate::Warning>,
     /// Stages computed for this mesh in this run (the rest came from the cache).
     pub computed: Vec<Stage>,
     /// The build of the exact pair pass, when this run computed the histogram.
@@ -375,18 +394,39 @@ pub struct Failure {
     pub reason: String,
 }
 
+/// What became of every input item; the four outcomes add up to `inputs`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Counts {
+    /// Items of the input: every listed mesh, plus every entry that lost one (a manifest row
+    /// without a path, a dangling link) or was passed over (a symbolic-link loop).
+    pub inputs: usize,
+    /// Meshes with a curve.
+    pub ok: usize,
+    /// Meshes and entries that failed.
+    pub failed: usize,
+    /// Entries passed over without losing a mesh.
+    pub skipped: usize,
+    /// Meshes not finished because the run was stopped (never started, or stopped in flight).
+    pub not_started: usize,
+}
+
 /// The end-of-run summary (`--summary FILE.json`).
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct Summary {
-    /// Meshes in the collection that were processed.
-    pub meshes: usize,
+    /// The outcome of every input item (see [`Summary::recount`]).
+    pub counts: Counts,
     /// Meshes with a curve.
     pub ok: usize,
-    /// Meshes that failed.
+    /// Meshes and input entries that failed.
     pub failed: Vec<Failure>,
-    /// Entries of the input passed over while listing it (symbolic-link loops, unreadable
-    /// manifest rows); the ones that lost a mesh are also in `failed`.
+    /// Entries of the input passed over while listing it without losing a mesh (symbolic-link
+    /// loops).
     pub skipped: Vec<Failure>,
+    /// Meshes not finished because the run was stopped, in input order.
+    pub not_started: Vec<String>,
+    /// How many of `not_started` were in flight (started, stopped inside a stage; the stages
+    /// they finished are cached).
+    pub stopped_in_flight: usize,
     /// Per stage.
     pub stages: BTreeMap<Stage, StageCount>,
     /// Cache writes that failed (the run went on without caching them).
@@ -397,6 +437,58 @@ pub struct Summary {
     pub seconds: f64,
     /// [`Config::params_hash`].
     pub params_hash: String,
+}
+
+impl Summary {
+    /// Adds what listing the input found: entries that lost a mesh fail, the others are
+    /// skipped. Call before [`Summary::recount`].
+    pub fn add_listing(&mut self, skipped: Vec<crate::inputs::Skipped>) {
+        for s in skipped {
+            let f = Failure {
+                path: s.path,
+                stage: Stage::Mesh,
+                reason: s.reason,
+            };
+            if s.lost {
+                self.failed.push(f);
+            } else {
+                self.skipped.push(f);
+            }
+        }
+        self.recount();
+    }
+
+    /// Sets [`Summary::counts`] from the lists.
+    pub fn recount(&mut self) {
+        let (failed, skipped, not_started) = (
+            self.failed.len(),
+            self.skipped.len(),
+            self.not_started.len(),
+        );
+        self.counts = Counts {
+            inputs: self.ok + failed + skipped + not_started,
+            ok: self.ok,
+            failed,
+            skipped,
+            not_started,
+        };
+    }
+
+    /// `N inputs: a ok, b failed, c skipped, d not started`.
+    pub fn line(&self) -> String {
+        let c = &self.counts;
+        let mut s = format!(
+            "{} inputs: {} ok, {} failed, {} skipped, {} not started",
+            c.inputs, c.ok, c.failed, c.skipped, c.not_started
+        );
+        if self.stopped_in_flight > 0 {
+            s.push_str(&format!(
+                " ({} of them stopped in flight; their finished stages are cached)",
+                self.stopped_in_flight
+            ));
+        }
+        s
+    }
 }
 
 /// One mesh on its way through the stage threads.
@@ -415,6 +507,8 @@ struct Work {
     computed: Vec<Stage>,
     kernel: Option<histogram::Kernel>,
     failure: Option<(Stage, String)>,
+    /// The failure is a stop, not a fault of the mesh.
+    interrupted: bool,
 }
 
 impl Work {
@@ -433,6 +527,7 @@ impl Work {
             computed: Vec::new(),
             kernel: None,
             failure: None,
+            interrupted: false,
         }
     }
 }
@@ -500,12 +595,21 @@ impl<'a> Ctx<'a> {
         }
     }
 
-    fn timed<T>(&self, w: &mut Work, stage: Stage, f: impl FnOnce() -> T) -> T {
+    /// Runs one stage's computation, timed; refused once a stop was asked for.
+    fn timed<T, E: Into<WddError>>(
+        &self,
+        w: &mut Work,
+        stage: Stage,
+        f: impl FnOnce() -> Result<T, E>,
+    ) -> Result<T, WddError> {
+        if crate::cancel::requested() {
+            return Err(WddError::Interrupted(stage));
+        }
         let t = Instant::now();
         let out = f();
         *self.seconds.lock().unwrap().entry(stage).or_default() += t.elapsed().as_secs_f64();
         w.computed.push(stage);
-        out
+        out.map_err(Into::into)
     }
 
     /// Parses the file (stage 1) and stores the mesh and the source index.
@@ -659,12 +763,15 @@ impl<'a> Ctx<'a> {
             return Ok(c);
         }
         let h = self.histogram(w)?;
-        let c = self.timed(w, Stage::Curve, || curve::curve(&h, self.cfg.curve.axis));
+        let c = self.timed(w, Stage::Curve, || {
+            Ok::<_, WddError>(curve::curve(&h, self.cfg.curve.axis))
+        })?;
         self.put(&k.curve, &c);
         Ok(c)
     }
 
     fn fail(w: &mut Work, e: WddError) {
+        w.interrupted = e.is_interrupted();
         let stage = e.stage();
         w.failure = Some((stage, e.to_string()));
         w.mesh = None;
@@ -676,8 +783,22 @@ impl<'a> Ctx<'a> {
 /// Options of [`ingest`].
 #[derive(Clone, Default)]
 pub struct IngestOptions {
-    /// Set to stop taking new meshes (Ctrl-C); meshes in flight finish.
+    /// Set to stop taking new meshes. Meshes in flight finish unless [`crate::cancel`] is
+    /// requested too (the CLI's Ctrl-C does both), in which case they stop in their stage.
     pub stop: Arc<AtomicBool>,
+    /// Meshes the loader has taken so far.
+    pub started: Arc<AtomicUsize>,
+    /// Meshes whose record has been emitted (or that were stopped).
+    pub finished: Arc<AtomicUsize>,
+}
+
+impl IngestOptions {
+    /// Meshes taken but not finished.
+    pub fn in_flight(&self) -> usize {
+        self.started
+            .load(Ordering::SeqCst)
+            .saturating_sub(self.finished.load(Ordering::SeqCst))
+    }
 }
 
 /// Runs a collection through every stage: a loader thread (stage 1 and the keys), spectrum
@@ -696,6 +817,7 @@ pub fn ingest(
     mut on_record: impl FnMut(&MeshRecord),
 ) -> Summary {
     let start = Instant::now();
+    let names: Vec<String> = inputs.iter().map(|i| i.name.clone()).collect();
     let cap = cfg.pipeline.channel_capacity.max(1);
     let ctx = Ctx::new(cache, cfg);
     let mut summary = Summary {
@@ -712,9 +834,10 @@ pub fn ingest(
     std::thread::scope(|s| {
         s.spawn(move || {
             for (index, input) in inputs.into_iter().enumerate() {
-                if opts.stop.load(Ordering::Relaxed) {
+                if opts.stop.load(Ordering::Relaxed) || crate::cancel::requested() {
                     break;
                 }
+                opts.started.fetch_add(1, Ordering::SeqCst);
                 let mut w = Work::new(index, input);
                 let _span = tracing::info_span!("mesh", path = %w.input.name).entered();
                 if let Err(e) = ctx.locate(&mut w) {
@@ -791,8 +914,10 @@ pub fn ingest(
         for w in done {
             waiting.insert(w.index, w);
             while let Some(w) = waiting.remove(&next) {
-                let record = finish(&mut summary, cfg, w);
-                on_record(&record);
+                if let Some(record) = finish(&mut summary, cfg, w) {
+                    on_record(&record);
+                }
+                opts.finished.fetch_add(1, Ordering::SeqCst);
                 next += 1;
             }
         }
@@ -802,14 +927,23 @@ pub fn ingest(
         summary.stages.get_mut(stage).unwrap().seconds = *t;
     }
     summary.cache_write_failures = ctx.write_failures.load(Ordering::Relaxed);
-    summary.interrupted = opts.stop.load(Ordering::Relaxed);
+    summary.interrupted = opts.stop.load(Ordering::Relaxed) || crate::cancel::requested();
+    // Meshes after the last one taken never started; the stopped ones are already listed.
+    let taken = opts.started.load(Ordering::SeqCst).min(names.len());
+    summary.not_started.extend(names.into_iter().skip(taken));
     summary.seconds = start.elapsed().as_secs_f64();
+    summary.recount();
     summary
 }
 
-/// Counts a finished mesh into the summary and builds its record.
-fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> MeshRecord {
-    summary.meshes += 1;
+/// Counts a finished mesh into the summary and builds its record; a mesh stopped in flight
+/// has none (it is listed as not started).
+fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> Option<MeshRecord> {
+    if w.interrupted {
+        summary.not_started.push(w.input.name);
+        summary.stopped_in_flight += 1;
+        return None;
+    }
     let failed_at = w.failure.as_ref().map(|(s, _)| *s);
     for s in Stage::ALL {
         if let Some(f) = failed_at {
@@ -841,10 +975,30 @@ fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> MeshRecord {
         params_hash: summary.params_hash.clone(),
         x: None,
         f: None,
+        warnings: Vec::new(),
         computed: w.computed.clone(),
         kernel: w.kernel,
     };
-    match (w.failure, w.curve) {
+    let components = w.report.as_ref().map_or(1, |r| r.components);
+    let warnings = w.curve.as_ref().map_or_else(Vec::new, |c| {
+        crate::degenerate::check(w.n_vertices, components, cfg.eigen.k, &c.stats)
+    });
+    let failure = match w.failure {
+        None if cfg.pipeline.strict && !warnings.is_empty() => Some((
+            Stage::Curve,
+            format!(
+                "strict: {}",
+                warnings
+                    .iter()
+                    .map(|w| w.to_string())
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ),
+        )),
+        f => f,
+    };
+    rec.warnings = warnings;
+    match (failure, w.curve) {
         (Some((stage, reason)), _) => {
             rec.status = "error";
             rec.stage = Some(stage);
@@ -864,7 +1018,7 @@ fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> MeshRecord {
         }
         (None, None) => unreachable!("a mesh without failure has a curve"),
     }
-    rec
+    Some(rec)
 }
 
 /// What the retrieval baselines need of one mesh, through the cache.
@@ -897,4 +1051,46 @@ pub fn shape_artifacts(
         eigenvalues: basis.eigenvalues,
         n_zero: basis.n_zero,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every input item lands in exactly one count, and the line says the same figures.
+    #[test]
+    fn summary_counts_add_up() {
+        let mut s = Summary {
+            ok: 3,
+            failed: vec![Failure {
+                path: "bad.off".into(),
+                stage: Stage::Mesh,
+                reason: "x".into(),
+            }],
+            not_started: vec!["late.off".into()],
+            ..Default::default()
+        };
+        s.add_listing(vec![
+            crate::inputs::Skipped {
+                path: "m.csv:3".into(),
+                reason: "row has no path".into(),
+                lost: true,
+            },
+            crate::inputs::Skipped {
+                path: "loop".into(),
+                reason: "folder already visited".into(),
+                lost: false,
+            },
+        ]);
+        let c = s.counts;
+        assert_eq!(
+            (c.inputs, c.ok, c.failed, c.skipped, c.not_started),
+            (7, 3, 2, 1, 1)
+        );
+        assert_eq!(c.ok + c.failed + c.skipped + c.not_started, c.inputs);
+        assert_eq!(
+            s.line(),
+            "7 inputs: 3 ok, 2 failed, 1 skipped, 1 not started"
+        );
+    }
 }

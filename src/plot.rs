@@ -27,6 +27,15 @@ pub enum PlotError {
     /// Nothing to draw.
     #[error("nothing to plot: {0}")]
     Empty(String),
+    /// The output file cannot be created.
+    #[error("cannot create {path}: {source}")]
+    Create {
+        /// Output.
+        path: String,
+        /// Cause (shown in the message, not repeated as a source).
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 const FONT_PATHS: &[&str] = &[
@@ -96,6 +105,14 @@ macro_rules! with_backend {
         let ext = path
             .extension()
             .map(|e| e.to_string_lossy().to_ascii_lowercase());
+        if !matches!(ext.as_deref(), Some("svg" | "png")) {
+            return Err(PlotError::Format(path.display().to_string()));
+        }
+        // The backends report an unwritable path as a debug dump: try the file first.
+        std::fs::File::create(path).map_err(|source| PlotError::Create {
+            path: path.display().to_string(),
+            source,
+        })?;
         let result: Result<(), String> = match ext.as_deref() {
             Some("svg") => {
                 let $root = SVGBackend::new(path, $size).into_drawing_area();

@@ -1,6 +1,12 @@
 //! Curve files, the contract with downstream matchers: a JSON record per mesh (the curve plus
 //! the metadata that produced it; `json.loads` / `serde_json::from_str` in one line) and a
-//! two-column CSV (`x,F`; `numpy.loadtxt(f, delimiter=",", skiprows=1)`).
+//! two-column CSV: the header `x,F`, then one metadata comment
+//! `# wdd VERSION axis=unit mode=exact params_hash=HASH`, then the points
+//! (`numpy.loadtxt(f, delimiter=",", skiprows=1)` or `pandas.read_csv(f, comment="#")`).
+//!
+//! Both formats read back to the same curve bit for bit (floats are written in Rust's shortest
+//! round-trip form), with the axis and the parameter hash; a CSV without the metadata line is
+//! refused rather than guessed at.
 
 use crate::config::Config;
 use crate::curve::{Axis, Curve};
@@ -50,6 +56,9 @@ pub struct CurveRecord {
     pub axis: Axis,
     /// The parameters of every stage.
     pub params: Config,
+    /// [`Config::params_hash`] of `params`: two curves are comparable when these agree.
+    #[serde(default)]
+    pub params_hash: String,
     /// Raw distance extremes and moments.
     pub stats: DistanceStats,
     /// Sampling bound for sampled curves.
@@ -60,6 +69,9 @@ pub struct CurveRecord {
     /// Curve CDF values.
     #[serde(rename = "F")]
     pub f: Vec<f64>,
+    /// What is unusual about this mesh's result (empty for an ordinary mesh).
+    #[serde(default)]
+    pub warnings: Vec<crate::degenerate::Warning>,
     /// Seconds per stage.
     pub timings: Timings,
     /// The build of the exact pair pass that ran (absent for sampled pairs or when nothing ran).
@@ -75,6 +87,12 @@ impl CurveRecord {
         cfg: &Config,
         path: Option<String>,
     ) -> Self {
+        let warnings = crate::degenerate::check(
+            c.n_vertices,
+            report.as_ref().map_or(c.basis.n_zero, |r| r.components),
+            cfg.eigen.k,
+            &c.curve.stats,
+        );
         CurveRecord {
             wdd_version: env!("CARGO_PKG_VERSION").to_string(),
             path,
@@ -92,10 +110,12 @@ impl CurveRecord {
             mode: c.curve.mode.clone(),
             axis: c.curve.axis,
             params: cfg.clone(),
+            params_hash: cfg.params_hash(),
             stats: c.curve.stats.clone(),
             sample: c.curve.sample.clone(),
             x: c.curve.x.clone(),
             f: c.curve.f.clone(),
+            warnings,
             timings: c.timings.clone(),
             kernel: c.kernel,
         }
@@ -135,17 +155,51 @@ pub enum RecordError {
     },
 }
 
-/// Writes `x,F` rows with a header.
-pub fn write_csv(curve: &Curve, w: &mut impl Write) -> std::io::Result<()> {
+/// A curve read from a file, with what is needed to compare it safely.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CurveFile {
+    /// The curve (its distance stats are unknown unless the file is a JSON record).
+    pub curve: Curve,
+    /// The parameter hash it was computed with, when the file says.
+    pub params_hash: Option<String>,
+}
+
+/// The CSV metadata line's prefix.
+const CSV_META: &str = "# wdd ";
+
+/// Writes the `x,F` header, the metadata line and the rows.
+pub fn write_csv(curve: &Curve, params_hash: &str, w: &mut impl Write) -> std::io::Result<()> {
     writeln!(w, "x,F")?;
+    writeln!(
+        w,
+        "{CSV_META}{} axis={} mode={} params_hash={params_hash}",
+        env!("CARGO_PKG_VERSION"),
+        curve.axis.name(),
+        curve.mode
+    )?;
     for (x, f) in curve.x.iter().zip(&curve.f) {
         writeln!(w, "{x:?},{f:?}")?;
     }
     Ok(())
 }
 
-/// Reads a curve from a JSON record (needs `x` and `F`) or an `x,F` CSV file.
-pub fn read_curve(path: &Path) -> Result<Curve, RecordError> {
+/// The `axis`, `mode` and `params_hash` of a CSV metadata line (after [`CSV_META`]).
+fn parse_csv_meta(line: &str) -> Result<(Axis, String, Option<String>), String> {
+    let (mut axis, mut mode, mut hash) = (None, "exact".to_string(), None);
+    for field in line.split_whitespace().skip(1) {
+        match field.split_once('=') {
+            Some(("axis", v)) => axis = Some(v.parse::<Axis>()?),
+            Some(("mode", v)) => mode = v.to_string(),
+            Some(("params_hash", v)) if !v.is_empty() => hash = Some(v.to_string()),
+            _ => {}
+        }
+    }
+    let axis = axis.ok_or("the metadata line has no axis=")?;
+    Ok((axis, mode, hash))
+}
+
+/// Reads a curve from a JSON record (needs `x` and `F`) or a CSV written by [`write_csv`].
+pub fn read_curve(path: &Path) -> Result<CurveFile, RecordError> {
     let p = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| RecordError::Io {
         path: p.clone(),
@@ -158,12 +212,18 @@ pub fn read_curve(path: &Path) -> Result<Curve, RecordError> {
     let is_csv = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
-    let (x, f, axis, mode) = if is_csv {
+    let (x, f, axis, mode, params_hash) = if is_csv {
         let mut x = Vec::new();
         let mut f = Vec::new();
+        let mut meta = None;
         for (i, line) in text.lines().enumerate() {
             let line = line.trim();
-            if line.is_empty() || (i == 0 && line.starts_with('x')) {
+            if let Some(rest) = line.strip_prefix(CSV_META) {
+                let m = parse_csv_meta(rest).map_err(|e| bad(format!("line {}: {e}", i + 1)))?;
+                meta = Some(m);
+                continue;
+            }
+            if line.is_empty() || line.starts_with('#') || (i == 0 && line.starts_with('x')) {
                 continue;
             }
             let (a, b) = line
@@ -177,7 +237,14 @@ pub fn read_curve(path: &Path) -> Result<Curve, RecordError> {
             x.push(parse(a)?);
             f.push(parse(b)?);
         }
-        (x, f, Axis::Zscore, "exact".to_string())
+        let (axis, mode, hash) = meta.ok_or_else(|| {
+            bad(format!(
+                "no metadata line `{CSV_META}... axis=...`, so its x-axis is unknown (the file \
+                 is from an older wdd or made by hand): add `{CSV_META}- axis=unit` (or \
+                 axis=zscore) as its second line"
+            ))
+        })?;
+        (x, f, axis, mode, hash)
     } else {
         #[derive(Deserialize)]
         struct Minimal {
@@ -188,9 +255,20 @@ pub fn read_curve(path: &Path) -> Result<Curve, RecordError> {
             axis: Axis,
             #[serde(default)]
             mode: Option<String>,
+            #[serde(default)]
+            params_hash: Option<String>,
+            #[serde(default)]
+            params: Option<serde_json::Value>,
         }
         let m: Minimal = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
-        (m.x, m.f, m.axis, m.mode.unwrap_or_else(|| "exact".into()))
+        // Records written before `params_hash` was stored carry the parameters themselves.
+        let hash = m.params_hash.filter(|h| !h.is_empty()).or_else(|| {
+            m.params
+                .and_then(|v| serde_json::from_value::<Config>(v).ok())
+                .map(|c| c.params_hash())
+        });
+        let mode = m.mode.unwrap_or_else(|| "exact".into());
+        (m.x, m.f, m.axis, mode, hash)
     };
     if x.len() != f.len() || x.len() < 2 {
         return Err(bad(format!(
@@ -202,19 +280,18 @@ pub fn read_curve(path: &Path) -> Result<Curve, RecordError> {
     if x.iter().chain(&f).any(|v| !v.is_finite()) {
         return Err(bad("non-finite value".into()));
     }
-    Ok(Curve::from_points(x, f, axis, mode))
+    Ok(CurveFile {
+        curve: Curve::from_points(x, f, axis, mode),
+        params_hash,
+    })
 }
 
-/// Writes a record as pretty JSON, or its curve as CSV when `path` ends in `.csv`.
-pub fn save(record: &CurveRecord, path: &Path) -> std::io::Result<()> {
-    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
-    if path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("csv"))
-    {
-        write_csv(&record.curve(), &mut w)?;
+/// Writes a record as pretty JSON, or its curve as CSV when `format` is `"csv"`.
+pub fn write(record: &CurveRecord, format: &str, w: &mut impl Write) -> std::io::Result<()> {
+    if format == "csv" {
+        write_csv(&record.curve(), &record.params_hash, w)?;
     } else {
-        serde_json::to_writer_pretty(&mut w, record)?;
+        serde_json::to_writer_pretty(&mut *w, record)?;
         writeln!(w)?;
     }
     w.flush()
@@ -229,6 +306,14 @@ pub struct LabelledCurve {
     pub class: Option<String>,
     /// Its curve.
     pub curve: Curve,
+    /// The parameter hash it was computed with.
+    pub params_hash: Option<String>,
+    /// The filter's name.
+    pub filter: Option<String>,
+    /// The mesh's content key.
+    pub key: Option<String>,
+    /// The curve's key.
+    pub curve_key: Option<String>,
 }
 
 /// Reads the `status: ok` records of a `wdd ingest` JSONL file (error records are counted).
@@ -258,6 +343,14 @@ pub fn parse_jsonl(text: &str, name: &str) -> Result<(Vec<LabelledCurve>, usize)
         axis: Axis,
         #[serde(default)]
         mode: Option<String>,
+        #[serde(default)]
+        params_hash: Option<String>,
+        #[serde(default)]
+        key: Option<String>,
+        #[serde(default)]
+        curve_key: Option<String>,
+        #[serde(default)]
+        filter: Option<String>,
     }
     let mut out = Vec::new();
     let mut errors = 0;
@@ -281,10 +374,214 @@ pub fn parse_jsonl(text: &str, name: &str) -> Result<(Vec<LabelledCurve>, usize)
                         l.axis,
                         l.mode.unwrap_or_else(|| "exact".into()),
                     ),
+                    params_hash: l.params_hash,
+                    filter: l.filter,
+                    key: l.key,
+                    curve_key: l.curve_key,
                 })
             }
             _ => errors += 1,
         }
     }
     Ok((out, errors))
+}
+
+/// Why a set of records cannot be compared as one collection.
+#[derive(Debug, thiserror::Error)]
+pub enum CollectionError {
+    /// Records computed with different parameters.
+    #[error(
+        "the records hold {n} parameter settings ({list}): their curves are not comparable; \
+             compare the records of one setting"
+    )]
+    MixedParameters {
+        /// Settings.
+        n: usize,
+        /// Each setting with its record count and an example path.
+        list: String,
+    },
+    /// Records on different x-axes.
+    #[error("the records use both x-axes ({0}); recompute one part with --axis")]
+    MixedAxes(String),
+    /// The same mesh twice.
+    #[error(
+        "{what}; each would be the other's nearest neighbour at distance 0 \
+             (--allow-duplicates keeps them)"
+    )]
+    Duplicates {
+        /// Which, and how many.
+        what: String,
+    },
+}
+
+/// Checks that records form one collection: one parameter setting (records without a hash
+/// count as their own setting), one x-axis, and each mesh once. A record repeated exactly
+/// (same path, same curve: the same file read twice) is merged, and `merged` counts it;
+/// other duplicates (one path with two curves, one mesh under two paths) are refused unless
+/// `allow_duplicates`.
+pub fn check_collection(
+    curves: Vec<LabelledCurve>,
+    allow_duplicates: bool,
+) -> Result<(Vec<LabelledCurve>, usize), CollectionError> {
+    use std::collections::{BTreeMap, HashMap};
+    let mut settings: BTreeMap<String, (usize, &LabelledCurve)> = BTreeMap::new();
+    for c in &curves {
+        let h = c.params_hash.clone().unwrap_or_else(|| "unknown".into());
+        settings.entry(h).or_insert((0, c)).0 += 1;
+    }
+    if settings.len() > 1 {
+        let list = settings
+            .iter()
+            .map(|(h, (n, c))| {
+                let filter = c.filter.as_deref().unwrap_or("?");
+                let axis = c.curve.axis.name();
+                format!(
+                    "params_hash {h} (filter {filter}, axis {axis}): {n} records, e.g. {}",
+                    c.path
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("; ");
+        return Err(CollectionError::MixedParameters {
+            n: settings.len(),
+            list,
+        });
+    }
+    let axes: std::collections::BTreeSet<&str> =
+        curves.iter().map(|c| c.curve.axis.name()).collect();
+    if axes.len() > 1 {
+        let mut counts = BTreeMap::<&str, usize>::new();
+        for c in &curves {
+            *counts.entry(c.curve.axis.name()).or_default() += 1;
+        }
+        let list = counts
+            .iter()
+            .map(|(a, n)| format!("{a}: {n} records"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        return Err(CollectionError::MixedAxes(list));
+    }
+    if allow_duplicates {
+        return Ok((curves, 0));
+    }
+    let mut by_path: HashMap<String, usize> = HashMap::new();
+    let mut by_key: HashMap<String, String> = HashMap::new();
+    let (mut out, mut merged) = (Vec::with_capacity(curves.len()), 0);
+    let (mut conflicts, mut first) = (0usize, None::<String>);
+    for c in curves {
+        if let Some(&i) = by_path.get(&c.path) {
+            let same: &LabelledCurve = &out[i];
+            if same.curve.x == c.curve.x && same.curve.f == c.curve.f {
+                merged += 1;
+            } else {
+                conflicts += 1;
+                first.get_or_insert(format!("{} has two different curves", c.path));
+            }
+            continue;
+        }
+        if let Some(k) = &c.key {
+            if let Some(other) = by_key.get(k) {
+                conflicts += 1;
+                first.get_or_insert(format!(
+                    "{other} and {} are the same mesh (key {})",
+                    c.path,
+                    &k[..k.len().min(16)]
+                ));
+                continue;
+            }
+            by_key.insert(k.clone(), c.path.clone());
+        }
+        by_path.insert(c.path.clone(), out.len());
+        out.push(c);
+    }
+    if let Some(f) = first {
+        return Err(CollectionError::Duplicates {
+            what: if conflicts > 1 {
+                format!("{f} ({conflicts} duplicates in all)")
+            } else {
+                f
+            },
+        });
+    }
+    Ok((out, merged))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn labelled(path: &str, hash: &str, key: &str, f0: f64) -> LabelledCurve {
+        LabelledCurve {
+            path: path.into(),
+            class: None,
+            curve: Curve::from_points(vec![0.0, 1.0], vec![f0, 1.0], Axis::Unit, "exact"),
+            params_hash: Some(hash.into()),
+            filter: Some("wave".into()),
+            key: Some(key.into()),
+            curve_key: None,
+        }
+    }
+
+    /// A CSV curve reads back bit for bit, with its axis, mode and hash, for awkward floats.
+    #[test]
+    fn csv_curves_round_trip_exactly() {
+        let x = vec![-1.234_567_890_123_456_7e-300, 0.1 + 0.2, 1.0 / 3.0, 7.0e300];
+        let f = vec![0.0, 1e-17, 0.999_999_999_999_999_9, 1.0];
+        for axis in [Axis::Unit, Axis::Zscore] {
+            let c = Curve::from_points(x.clone(), f.clone(), axis, "sampled");
+            let dir = tempfile::tempdir().unwrap();
+            let p = dir.path().join("c.csv");
+            let mut w = Vec::new();
+            write_csv(&c, "abc123", &mut w).unwrap();
+            std::fs::write(&p, w).unwrap();
+            let back = read_curve(&p).unwrap();
+            assert_eq!(back.params_hash.as_deref(), Some("abc123"));
+            assert_eq!(back.curve.axis, axis);
+            assert_eq!(back.curve.mode, "sampled");
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&back.curve.x), bits(&x));
+            assert_eq!(bits(&back.curve.f), bits(&f));
+        }
+    }
+
+    #[test]
+    fn collections_of_one_setting_pass_and_mixtures_do_not() {
+        let ok = vec![labelled("a", "h", "ka", 0.1), labelled("b", "h", "kb", 0.2)];
+        let paths = |r: Result<(Vec<LabelledCurve>, usize), CollectionError>| {
+            let (c, merged) = r.unwrap();
+            (
+                c.into_iter().map(|c| c.path).collect::<Vec<String>>(),
+                merged,
+            )
+        };
+        assert_eq!(
+            paths(check_collection(ok.clone(), false)),
+            (vec!["a".into(), "b".into()], 0)
+        );
+        let mixed = vec![labelled("a", "h", "ka", 0.1), labelled("b", "g", "kb", 0.2)];
+        let e = check_collection(mixed, false).unwrap_err().to_string();
+        assert!(
+            e.contains("2 parameter settings") && e.contains("params_hash g"),
+            "{e}"
+        );
+        // An exact repeat is merged; one path with another curve, or one mesh under two
+        // paths, is refused unless allowed.
+        let repeat = vec![ok[0].clone(), ok[1].clone(), ok[0].clone()];
+        assert_eq!(
+            paths(check_collection(repeat, false)),
+            (vec!["a".into(), "b".into()], 1)
+        );
+        let other = vec![ok[0].clone(), labelled("a", "h", "ka", 0.3)];
+        let e = check_collection(other, false).unwrap_err().to_string();
+        assert!(e.contains("a has two different curves"), "{e}");
+        let renamed = vec![ok[0].clone(), labelled("c", "h", "ka", 0.1)];
+        let e = check_collection(renamed.clone(), false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("a and c are the same mesh"), "{e}");
+        assert_eq!(
+            paths(check_collection(renamed, true)),
+            (vec!["a".into(), "c".into()], 0)
+        );
+    }
 }

@@ -336,6 +336,67 @@ pub fn read_csv(path: &Path) -> io::Result<DistanceMatrix> {
     Ok(DistanceMatrix { labels, values })
 }
 
+/// Reads a matrix written by `wdd matrix`: a labelled `.csv`, or a `.npy` with its labels in
+/// the `.paths.txt` beside it; any other extension is refused by name.
+pub fn read_matrix(path: &Path) -> io::Result<DistanceMatrix> {
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    let with_path = |e: io::Error| io::Error::new(e.kind(), format!("{}: {e}", path.display()));
+    match ext.as_deref() {
+        Some("csv") => read_csv(path),
+        Some("npy") => {
+            let labels_path = path.with_extension("paths.txt");
+            let labels: Vec<String> = std::fs::read_to_string(&labels_path)
+                .map_err(|e| {
+                    io::Error::new(
+                        e.kind(),
+                        format!(
+                            "{}: the labels of {} ({e})",
+                            labels_path.display(),
+                            path.display()
+                        ),
+                    )
+                })?
+                .lines()
+                .map(str::to_string)
+                .collect();
+            let values = read_npy(&mut io::BufReader::new(
+                std::fs::File::open(path).map_err(with_path)?,
+            ))
+            .map_err(with_path)?;
+            if values.len() != labels.len() * labels.len() {
+                return Err(with_path(io::Error::new(
+                    io::ErrorKind::InvalidData,
+                    format!(
+                        "{} values for the {} labels of {}",
+                        values.len(),
+                        labels.len(),
+                        labels_path.display()
+                    ),
+                )));
+            }
+            Ok(DistanceMatrix { labels, values })
+        }
+        _ => Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!(
+                "{}: not a matrix file (wdd matrix writes .csv or .npy)",
+                path.display()
+            ),
+        )),
+    }
+}
+
+/// The first label that occurs twice.
+pub fn first_duplicate(labels: &[String]) -> Option<&str> {
+    let mut seen = std::collections::HashSet::new();
+    labels
+        .iter()
+        .find(|l| !seen.insert(l.as_str()))
+        .map(String::as_str)
+}
+
 /// Writes an `n x n` little-endian `f64` NumPy array (`numpy.load` reads it).
 pub fn write_npy(d: &DistanceMatrix, w: &mut impl Write) -> io::Result<()> {
     let n = d.n();

@@ -99,8 +99,9 @@ fn curve_json_and_csv_contracts() {
     let text = std::fs::read_to_string(&csv).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines[0], "x,F");
-    assert_eq!(lines.len(), 51);
-    assert!(lines[50].ends_with(",1.0"));
+    assert!(lines[1].starts_with("# wdd ") && lines[1].contains("axis=unit"));
+    assert_eq!(lines.len(), 52);
+    assert!(lines[51].ends_with(",1.0"));
     // Sampled mode is recorded as such.
     let v: serde_json::Value = serde_json::from_str(&ok(&[
         "curve",

@@ -17,7 +17,7 @@ fn warm_reruns_and_parameter_changes_reuse_what_they_can() {
     let cache = dir.path().join("cache");
     let cold = ingest(&input, &cache, &dir.path().join("cold.jsonl"), &[]);
     assert!(cold.ok);
-    assert_eq!(cold.summary["meshes"], 6);
+    assert_eq!(cold.summary["counts"]["inputs"], 6);
     assert_eq!(cold.records.len(), 6);
     let names: Vec<_> = cold
         .records
@@ -242,9 +242,13 @@ fn two_concurrent_ingests_agree() {
 fn an_unwritable_cache_is_reported_and_the_run_goes_on() {
     let dir = tempfile::tempdir().unwrap();
     let input = collection(dir.path());
-    // A regular file where the cache folder should be: every write fails (also as root).
-    let cache = dir.path().join("not-a-dir");
-    std::fs::write(&cache, "x").unwrap();
+    // A regular file where each stage's folder should be: every write fails (also as root),
+    // while the cache itself opens (a cache path that is a file is refused at once, exit 2).
+    let cache = dir.path().join("blocked");
+    std::fs::create_dir(&cache).unwrap();
+    for stage in wdd::cache::STAGES {
+        std::fs::write(cache.join(stage), "x").unwrap();
+    }
     let run = ingest(&input, &cache, &dir.path().join("o.jsonl"), &[]);
     assert!(run.ok, "{}", run.stderr);
     assert!(

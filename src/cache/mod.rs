@@ -352,6 +352,10 @@ pub fn open_store(location: &str, local: &str) -> Result<Arc<dyn Store>, OpenErr
         store.check()?;
         return Ok(Arc::new(store));
     }
+    let path = std::path::Path::new(location);
+    if path.exists() && !path.is_dir() {
+        return Err(OpenError::NotAFolder(location.to_string()));
+    }
     Ok(Arc::new(FileStore::new(location)))
 }
 

@@ -28,6 +28,9 @@ use std::time::{Duration, Instant};
 /// Why an object-store cache could not be opened.
 #[derive(Debug, thiserror::Error)]
 pub enum OpenError {
+    /// A local cache path that is something other than a folder.
+    #[error("cache {0}: exists and is not a folder")]
+    NotAFolder(String),
     /// Not a URL this build understands.
     #[error("{url}: {reason}")]
     Url {

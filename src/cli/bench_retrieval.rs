@@ -213,7 +213,7 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
             &serde_json::json!({"meshes": labels.len(), "k": cfg.eigen.k, "rows": rows}),
         )? + "\n",
     )?;
-    print!("{md}");
+    outln!("{}", md.trim_end());
     eprintln!("written to {}", a.out.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -51,6 +51,10 @@ fn parse_bytes(s: &str) -> Result<u64, String> {
 }
 
 pub fn run(a: CacheArgs) -> Result<ExitCode> {
+    // Opening a folder cache creates it: a misspelt path must not read as an empty cache.
+    if !cache::is_url(&a.cache) && !std::path::Path::new(&a.cache).is_dir() {
+        anyhow::bail!("{}: no cache there (not a folder)", a.cache);
+    }
     let c = super::open_cache(&wdd::config::PipelineParams {
         cache: a.cache.clone(),
         local_cache: a.local_cache.clone(),
@@ -65,43 +69,39 @@ pub fn run(a: CacheArgs) -> Result<ExitCode> {
                     .iter()
                     .map(|(s, u)| (s.clone(), serde_json::to_value(u).unwrap()))
                     .collect();
-                println!("{}", serde_json::to_string_pretty(&map)?);
+                outln!("{}", serde_json::to_string_pretty(&map)?);
             } else {
-                println!("{:>10} {:>9} {:>14}", "stage", "entries", "bytes");
+                outln!("{:>10} {:>9} {:>14}", "stage", "entries", "bytes");
                 let (mut n, mut b) = (0, 0);
                 for (s, u) in &stats {
-                    println!("{s:>10} {:>9} {:>14}", u.entries, u.bytes);
+                    outln!("{s:>10} {:>9} {:>14}", u.entries, u.bytes);
                     n += u.entries;
                     b += u.bytes;
                 }
-                println!("{:>10} {n:>9} {b:>14}", "total");
+                outln!("{:>10} {n:>9} {b:>14}", "total");
             }
             Ok(ExitCode::SUCCESS)
         }
         CacheCommand::Verify => {
-            if !cache::is_url(&a.cache) && !std::path::Path::new(&a.cache).exists() {
-                println!("no cache at {} (nothing to verify)", a.cache);
-                return Ok(ExitCode::SUCCESS);
-            }
             let r = cache::verify_all(store)?;
             for (stage, key, why) in &r.removed {
-                println!("unusable {stage}/{key}: {why} (removed)");
+                outln!("unusable {stage}/{key}: {why} (removed)");
             }
-            println!(
+            outln!(
                 "{} entries verified, {} corrupt removed, {} stale temporary files removed",
                 r.ok,
                 r.removed.len(),
                 r.temporaries
             );
-            Ok(if r.removed.is_empty() {
-                ExitCode::SUCCESS
+            Ok(ExitCode::from(if r.removed.is_empty() {
+                super::exit::OK
             } else {
-                ExitCode::FAILURE
-            })
+                super::exit::FAILED_ITEMS
+            }))
         }
         CacheCommand::Gc { max_bytes } => {
             let (n, freed) = cache::gc(store, max_bytes)?;
-            println!("removed {n} entries, freed {freed} bytes");
+            outln!("removed {n} entries, freed {freed} bytes");
             Ok(ExitCode::SUCCESS)
         }
     }

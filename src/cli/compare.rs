@@ -1,14 +1,16 @@
 //! `wdd compare A B`: the distance between two meshes or curve files.
 
-use super::{DistanceArg, StageArgs};
+use super::output::check_mesh_input;
+use super::{item_failed, DistanceArg, StageArgs};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use wdd::config::Config;
-use wdd::curve::{self, Curve};
+use wdd::curve;
 use wdd::mesh::Format;
 use wdd::pipeline::{self, Timings};
+use wdd::record::CurveFile;
 
 #[derive(Args, Debug)]
 pub struct CompareArgs {
@@ -23,13 +25,21 @@ pub struct CompareArgs {
     pub stages: StageArgs,
 }
 
-fn curve_of(path: &Path, cfg: &Config) -> Result<Curve> {
+/// The curve of a mesh (computed with `cfg`) or of a curve file, with its parameter hash.
+fn curve_of(path: &Path, cfg: &Config) -> Result<CurveFile> {
     if Format::from_path(path).is_some() {
         let mut t = Timings::default();
-        let (mesh, _) = pipeline::load(path, &mut t)?;
-        Ok(pipeline::compute(&mesh, cfg, t)
-            .with_context(|| path.display().to_string())?
-            .curve)
+        let (mesh, report) = pipeline::load(path, &mut t).map_err(item_failed)?;
+        let c = pipeline::compute(&mesh, cfg, t)
+            .with_context(|| path.display().to_string())
+            .map_err(item_failed)?;
+        let warnings =
+            wdd::degenerate::check(c.n_vertices, report.components, cfg.eigen.k, &c.curve.stats);
+        super::report_warnings(path, &warnings, cfg.pipeline.strict)?;
+        Ok(CurveFile {
+            curve: c.curve,
+            params_hash: Some(cfg.params_hash()),
+        })
     } else {
         Ok(wdd::record::read_curve(path)?)
     }
@@ -38,16 +48,31 @@ fn curve_of(path: &Path, cfg: &Config) -> Result<Curve> {
 pub fn run(a: CompareArgs) -> Result<ExitCode> {
     let cfg = a.stages.config()?;
     let kind = a.distance.map_or(cfg.curve.distance, |d| d.0);
-    let (ca, cb) = rayon::join(|| curve_of(&a.a, &cfg), || curve_of(&a.b, &cfg));
-    let (ca, cb) = (ca?, cb?);
+    check_mesh_input(&a.a)?;
+    check_mesh_input(&a.b)?;
+    let (fa, fb) = rayon::join(|| curve_of(&a.a, &cfg), || curve_of(&a.b, &cfg));
+    let (fa, fb) = (fa?, fb?);
+    let (ca, cb) = (&fa.curve, &fb.curve);
     if ca.axis != cb.axis {
         bail!(
-            "the curves use different x-axes ({:?} and {:?}); recompute one with --axis",
-            ca.axis,
-            cb.axis
+            "{} is on the {} axis and {} on the {} axis; recompute one with --axis",
+            a.a.display(),
+            ca.axis.name(),
+            a.b.display(),
+            cb.axis.name()
         );
     }
-    let d = curve::distance(&ca, &cb, kind, cfg.curve.ground);
+    if let (Some(ha), Some(hb)) = (&fa.params_hash, &fb.params_hash) {
+        if ha != hb {
+            bail!(
+                "{} was computed with parameters {ha} and {} with {hb}: the curves are not \
+                 comparable; give a mesh the same --config and flags as the curve file",
+                a.a.display(),
+                a.b.display()
+            );
+        }
+    }
+    let d = curve::distance(ca, cb, kind, cfg.curve.ground);
     if !d.is_finite() {
         bail!(
             "{} needs curves of equal length ({} and {} points)",
@@ -56,6 +81,6 @@ pub fn run(a: CompareArgs) -> Result<ExitCode> {
             cb.x.len()
         );
     }
-    println!("{d}");
+    outln!("{d}");
     Ok(ExitCode::SUCCESS)
 }

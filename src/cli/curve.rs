@@ -1,6 +1,7 @@
 //! `wdd curve MESH`: one mesh's curve with its metadata.
 
-use super::StageArgs;
+use super::output::{check_mesh_input, Output};
+use super::{item_failed, StageArgs};
 use anyhow::{Context, Result};
 use clap::Args;
 use std::path::PathBuf;
@@ -12,7 +13,8 @@ use wdd::record::{self, CurveRecord};
 pub struct CurveArgs {
     /// Mesh file (.obj, .off, .ply).
     pub mesh: PathBuf,
-    /// Output file: .json (the record) or .csv (x,F rows); default: JSON on stdout.
+    /// Output file: .json (the record) or .csv (x,F rows after a metadata line); `-` or none:
+    /// the JSON record on stdout.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
     #[command(flatten)]
@@ -21,22 +23,25 @@ pub struct CurveArgs {
 
 pub fn run(a: CurveArgs) -> Result<ExitCode> {
     let cfg = a.stages.config()?;
+    let out = Output::resolve(a.out.as_deref(), &["json", "csv"], "json")?;
+    check_mesh_input(&a.mesh)?;
     let mut t = Timings::default();
-    let (mesh, report) = pipeline::load(&a.mesh, &mut t)?;
-    let computed =
-        pipeline::compute(&mesh, &cfg, t).with_context(|| format!("{}", a.mesh.display()))?;
+    let (mesh, report) = pipeline::load(&a.mesh, &mut t).map_err(item_failed)?;
+    let computed = pipeline::compute(&mesh, &cfg, t)
+        .with_context(|| format!("{}", a.mesh.display()))
+        .map_err(item_failed)?;
     let rec = CurveRecord::new(
         &computed,
         Some(report),
         &cfg,
         Some(a.mesh.display().to_string()),
     );
-    match &a.out {
-        Some(p) => {
-            record::save(&rec, p).with_context(|| format!("writing {}", p.display()))?;
-            eprintln!("wrote {}", p.display());
-        }
-        None => println!("{}", serde_json::to_string_pretty(&rec)?),
+    super::report_warnings(&a.mesh, &rec.warnings, cfg.pipeline.strict)?;
+    let mut w = out.writer()?;
+    record::write(&rec, out.format, &mut w)
+        .with_context(|| format!("writing {}", out.describe()))?;
+    if out.path.is_some() {
+        eprintln!("wrote {}", out.describe());
     }
     Ok(ExitCode::SUCCESS)
 }

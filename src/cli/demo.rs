@@ -213,7 +213,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         Err(e) => return Err(e.into()),
     };
     let computed = summary.stages.values().map(|c| c.computed).sum::<usize>();
-    println!(
+    outln!(
         "demo: {} shapes in {} classes, {:.1}s ({} artifacts computed, cache {})",
         d.n(),
         e.classes.len(),
@@ -221,14 +221,14 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         computed,
         cache.store().location()
     );
-    super::eval::print_table(&e);
-    println!();
-    println!("meshes      {}", meshes.display());
-    println!("curves      {}", jsonl.display());
-    println!("distances   {} (and .npy)", csv.display());
-    println!("scores      {}", scores.display());
+    super::eval::print_table(&e, &mut std::io::stdout().lock())?;
+    outln!();
+    outln!("meshes      {}", meshes.display());
+    outln!("curves      {}", jsonl.display());
+    outln!("distances   {} (and .npy)", csv.display());
+    outln!("scores      {}", scores.display());
     for f in figs.iter().filter(|_| figures) {
-        println!("figure      {}", f.display());
+        outln!("figure      {}", f.display());
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -1,15 +1,16 @@
 //! `wdd eval D.csv --classes classes.csv`: retrieval scores and the Dunn index of a matrix.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::Args;
 use std::collections::HashMap;
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use wdd::retrieval::{self, Evaluation};
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
-    /// A labelled distance matrix (CSV from `wdd matrix`).
+    /// A distance matrix from `wdd matrix`: labelled .csv, or .npy with its .paths.txt beside.
     pub matrix: PathBuf,
     /// `path,class` CSV (or an ingest JSONL whose records carry classes).
     #[arg(long)]
@@ -35,24 +36,27 @@ pub fn read_classes(path: &std::path::Path) -> Result<HashMap<String, String>> {
         .collect())
 }
 
-pub fn print_table(e: &Evaluation) {
-    println!("| queries | NN | FT | ST | E | DCG | Dunn |");
-    println!("|---|---|---|---|---|---|---|");
-    println!(
+pub fn print_table(e: &Evaluation, w: &mut impl Write) -> std::io::Result<()> {
+    writeln!(w, "| queries | NN | FT | ST | E | DCG | Dunn |")?;
+    writeln!(w, "|---|---|---|---|---|---|---|")?;
+    writeln!(
+        w,
         "| {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
         e.all.queries, e.all.nn, e.all.ft, e.all.st, e.all.e, e.all.dcg, e.dunn
-    );
-    println!();
-    println!("| class | queries | NN | FT | ST | E | DCG |");
-    println!("|---|---|---|---|---|---|---|");
+    )?;
+    writeln!(w)?;
+    writeln!(w, "| class | queries | NN | FT | ST | E | DCG |")?;
+    writeln!(w, "|---|---|---|---|---|---|---|")?;
     for (c, s) in &e.classes {
-        println!(
+        writeln!(
+            w,
             "| {c} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
             s.queries, s.nn, s.ft, s.st, s.e, s.dcg
-        );
+        )?;
     }
-    println!();
-    println!(
+    writeln!(w)?;
+    writeln!(
+        w,
         "precision at recall 0.05..1.00: {}",
         e.all
             .pr
@@ -60,18 +64,26 @@ pub fn print_table(e: &Evaluation) {
             .map(|p| format!("{p:.3}"))
             .collect::<Vec<_>>()
             .join(" ")
-    );
+    )?;
     if e.skipped_singletons > 0 {
-        println!(
+        writeln!(
+            w,
             "({} queries of single-member classes left out)",
             e.skipped_singletons
-        );
+        )?;
     }
+    Ok(())
 }
 
 pub fn run(a: EvalArgs) -> Result<ExitCode> {
-    let d = retrieval::read_csv(&a.matrix)
-        .with_context(|| format!("reading {}", a.matrix.display()))?;
+    let d = retrieval::read_matrix(&a.matrix)?;
+    if let Some(l) = retrieval::first_duplicate(&d.labels) {
+        bail!(
+            "{}: {l} is a row twice; each copy would be the other's nearest neighbour at \
+             distance 0 (build the matrix from records without duplicates)",
+            a.matrix.display()
+        );
+    }
     let classes = read_classes(&a.classes)?;
     let missing: Vec<&String> = d
         .labels
@@ -89,10 +101,12 @@ pub fn run(a: EvalArgs) -> Result<ExitCode> {
     }
     let labels: Vec<String> = d.labels.iter().map(|l| classes[l].clone()).collect();
     let e = retrieval::evaluate(&d, &labels);
+    let mut w = std::io::BufWriter::new(std::io::stdout().lock());
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&e)?);
+        writeln!(w, "{}", serde_json::to_string_pretty(&e)?)?;
     } else {
-        print_table(&e);
+        print_table(&e, &mut w)?;
     }
+    w.flush()?;
     Ok(ExitCode::SUCCESS)
 }

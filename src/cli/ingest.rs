@@ -1,8 +1,9 @@
 //! `wdd ingest INPUT`: a whole collection (or one shard of it) through the streaming
 //! pipeline and the cache; with `--run`, the shard's plan and records go to the cache's store.
 
-use super::{ShardArgs, StageArgs, StoreArgs};
-use anyhow::{Context, Result};
+use super::output::Output;
+use super::{exit, ShardArgs, StageArgs, StoreArgs};
+use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
@@ -22,12 +23,13 @@ pub enum OutFormat {
 pub struct IngestArgs {
     /// A folder (searched recursively), a manifest CSV (`path[,class]`) or one mesh file.
     pub input: PathBuf,
-    /// Records file (default: stdout, or none with --run).
+    /// Records file: .jsonl or .csv (the format follows the extension); `-` or none: stdout
+    /// (none with --run).
     #[arg(long, short)]
     pub out: Option<PathBuf>,
-    /// Records format.
-    #[arg(long, value_enum, default_value = "jsonl")]
-    pub format: OutFormat,
+    /// Records format on stdout (default jsonl); with --out FILE it must match the extension.
+    #[arg(long, value_enum)]
+    pub format: Option<OutFormat>,
     /// Writes the run summary as JSON.
     #[arg(long, value_name = "FILE.json")]
     pub summary: Option<PathBuf>,
@@ -73,7 +75,33 @@ fn csv_row(r: &MeshRecord, bins: usize) -> Result<String> {
     Ok(String::from_utf8(w.into_inner()?)?.trim_end().to_string())
 }
 
+/// The records' output: `--out` by extension (`.jsonl`/`.json` lines or `.csv`), agreeing
+/// with `--format` when both are given.
+fn records_output(a: &IngestArgs) -> Result<(Output, OutFormat)> {
+    let stdout_format = match a.format {
+        Some(OutFormat::Csv) => "csv",
+        _ => "jsonl",
+    };
+    let out = Output::resolve(a.out.as_deref(), &["jsonl", "json", "csv"], stdout_format)?;
+    let format = if out.format == "csv" {
+        OutFormat::Csv
+    } else {
+        OutFormat::Jsonl
+    };
+    if let (Some(f), Some(p)) = (a.format, &out.path) {
+        if std::mem::discriminant(&f) != std::mem::discriminant(&format) {
+            bail!(
+                "--format {} but --out {} names the other format",
+                f.to_possible_value().expect("a value").get_name(),
+                p.display()
+            );
+        }
+    }
+    Ok((out, format))
+}
+
 pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
+    let (output, format) = records_output(&a)?;
     let mut cfg = a.stages.config()?;
     a.store.apply(&mut cfg.pipeline);
     let shard = a.shard.resolve()?;
@@ -83,6 +111,9 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
             .build_global();
     }
     let (listing, mut skipped) = wdd::inputs::list(&a.input)?;
+    if listing.is_empty() && skipped.is_empty() {
+        bail!("{}: no meshes (.obj, .off, .ply) found", a.input.display());
+    }
     let cache = super::open_cache(&cfg.pipeline)?;
     let run = a.shard.run.as_deref();
     skipped.retain(|s| shard.owns(&s.path));
@@ -108,31 +139,19 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
         );
     }
     for s in &skipped {
-        eprintln!("wdd: skipped {}: {}", s.path, s.reason);
+        let what = if s.lost { "failed" } else { "skipped" };
+        eprintln!("wdd: {what} {}: {}", s.path, s.reason);
     }
     let total = inputs.len();
     let opts = IngestOptions::default();
-    {
-        let stop = opts.stop.clone();
-        ctrlc::set_handler(move || {
-            if stop.swap(true, Ordering::SeqCst) {
-                // Second Ctrl-C: leave now. Entries are atomic, so nothing is half-written.
-                std::process::exit(130);
-            }
-            eprintln!("\nwdd: stopping after the meshes in flight (Ctrl-C again to quit now)");
-        })
-        .context("installing the Ctrl-C handler")?;
-    }
-    let mut out: Box<dyn Write> = match &a.out {
-        Some(p) => Box::new(std::io::BufWriter::new(
-            std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
-        )),
-        None if run.is_some() => Box::new(std::io::sink()),
-        None => Box::new(std::io::stdout().lock()),
+    super::on_interrupt(&opts)?;
+    let mut out: Box<dyn Write> = match &output.path {
+        None if run.is_some() && a.out.is_none() => Box::new(std::io::sink()),
+        _ => output.writer()?,
     };
     let mut lines: Vec<String> = Vec::new();
     let bins = cfg.histogram.bins;
-    if let OutFormat::Csv = a.format {
+    if let OutFormat::Csv = format {
         writeln!(out, "{}", csv_header(bins))?;
     }
     let bar = std::io::stderr().is_terminal().then(|| {
@@ -149,7 +168,7 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
     let mut done = 0usize;
     let mut summary = pipeline::ingest(inputs, &cfg, &cache, &opts, |r| {
         done += 1;
-        let line = match a.format {
+        let line = match format {
             OutFormat::Jsonl => serde_json::to_string(r).map_err(anyhow::Error::from),
             OutFormat::Csv => csv_row(r, bins),
         };
@@ -157,7 +176,7 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
             writeln!(out, "{l}")?;
             out.flush()?;
             if run.is_some() {
-                lines.push(match a.format {
+                lines.push(match format {
                     OutFormat::Jsonl => l,
                     OutFormat::Csv => serde_json::to_string(r)?,
                 });
@@ -165,6 +184,11 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
             Ok(())
         });
         if let Err(e) = res {
+            // Nobody reads the records any more (a closed pipe, a full disk): stop.
+            if write_error.is_none() {
+                opts.stop.store(true, Ordering::SeqCst);
+                wdd::cancel::request();
+            }
             write_error.get_or_insert(e);
         }
         let note = match (&r.error, r.computed.is_empty()) {
@@ -180,34 +204,37 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
                     .join(", ")
             ),
         };
+        let warnings: Vec<String> = r
+            .warnings
+            .iter()
+            .map(|w| format!("wdd: warning: {}: {w}", r.path))
+            .collect();
         match &bar {
             Some(b) => {
                 if r.error.is_some() {
                     b.println(format!("wdd: {note}"));
                 }
+                for w in &warnings {
+                    b.println(w);
+                }
                 b.set_message(r.path.clone());
                 b.inc(1);
             }
-            None => eprintln!("[{done}/{total}] {note}"),
+            None => {
+                eprintln!("[{done}/{total}] {note}");
+                for w in &warnings {
+                    eprintln!("{w}");
+                }
+            }
         }
     });
     if let Some(b) = bar {
         b.finish_and_clear();
     }
     drop(out);
-    for s in skipped {
-        let f = wdd::pipeline::Failure {
-            path: s.path,
-            stage: wdd::pipeline::Stage::Mesh,
-            reason: s.reason,
-        };
-        if s.lost {
-            summary.failed.push(f.clone());
-        }
-        summary.skipped.push(f);
-    }
+    summary.add_listing(skipped);
     if let Some(e) = write_error {
-        return Err(e.context("writing records"));
+        return Err(e.context(format!("writing records to {}", output.describe())));
     }
     print_summary(&summary, cache.store().location());
     if let (Some(run), false) = (run, summary.interrupted) {
@@ -222,21 +249,19 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
         std::fs::write(p, serde_json::to_string_pretty(&summary)? + "\n")
             .with_context(|| format!("writing {}", p.display()))?;
     }
-    Ok(if summary.interrupted {
-        ExitCode::from(130)
+    Ok(ExitCode::from(if summary.interrupted {
+        exit::INTERRUPTED
     } else if summary.failed.is_empty() {
-        ExitCode::SUCCESS
+        exit::OK
     } else {
-        ExitCode::FAILURE
-    })
+        exit::FAILED_ITEMS
+    }))
 }
 
 fn print_summary(s: &Summary, cache: String) {
     eprintln!(
-        "{} meshes: {} ok, {} failed{} in {:.2}s (cache {cache})",
-        s.meshes,
-        s.ok,
-        s.failed.len(),
+        "{}{} in {:.2}s (cache {cache})",
+        s.line(),
         if s.interrupted { ", interrupted" } else { "" },
         s.seconds
     );
@@ -254,7 +279,7 @@ fn print_summary(s: &Summary, cache: String) {
     for f in &s.failed {
         eprintln!("failed: {} [{}]: {}", f.path, f.stage.name(), f.reason);
     }
-    for f in s.skipped.iter().filter(|f| !s.failed.contains(f)) {
+    for f in &s.skipped {
         eprintln!("skipped: {}: {}", f.path, f.reason);
     }
     if s.cache_write_failures > 0 {

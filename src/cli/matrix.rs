@@ -1,9 +1,11 @@
 //! `wdd matrix CURVES.jsonl`: the all-pairs distance matrix of a collection (CSV or .npy), or,
 //! with `--run NAME --shard I/N`, one shard's block of rows, stored for `wdd collect`.
 
+use super::output::Output;
 use super::{DistanceArg, ShardArgs, StoreArgs};
 use anyhow::{bail, Context, Result};
 use clap::Args;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use wdd::curve::{DistanceKind, GroundMetric};
@@ -16,9 +18,14 @@ pub struct MatrixArgs {
     /// frechet, hausdorff, l1, linf, correlation, cosine, or all (one file per distance).
     #[arg(long, default_value = "frechet")]
     pub distance: String,
-    /// Output: .csv (labelled) or .npy (with a .paths.txt beside it); default CSV on stdout.
+    /// Output: .csv (labelled) or .npy (with a .paths.txt beside it); `-` or none: CSV on
+    /// stdout.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
+    /// Keep records of one mesh under two paths, or of one path with two curves (refused by
+    /// default: each would be the other's nearest neighbour).
+    #[arg(long)]
+    pub allow_duplicates: bool,
     #[command(flatten)]
     pub shard: ShardArgs,
     #[command(flatten)]
@@ -69,16 +76,19 @@ fn curves(
     if errors > 0 {
         eprintln!("wdd: {errors} records without a curve left out");
     }
+    let (curves, merged) =
+        wdd::record::check_collection(curves, a.allow_duplicates).with_context(|| name.clone())?;
+    if merged > 0 {
+        eprintln!("wdd: {name}: {merged} repeated records (same path, same curve) merged");
+    }
     if curves.len() < 2 {
         bail!("{name}: need at least two curves");
-    }
-    if curves.iter().any(|c| c.curve.axis != curves[0].curve.axis) {
-        bail!("the curves use different x-axes");
     }
     Ok((curves, name))
 }
 
 pub fn run(a: MatrixArgs) -> Result<ExitCode> {
+    let output = Output::resolve(a.out.as_deref(), &["csv", "npy"], "csv")?;
     let shard = a.shard.resolve()?;
     if shard.count > 1 && a.shard.run.is_none() {
         bail!("--shard needs --run NAME: the rows are stored for `wdd collect NAME --matrix`");
@@ -142,8 +152,12 @@ pub fn run(a: MatrixArgs) -> Result<ExitCode> {
             d.n(),
             t.elapsed().as_secs_f64()
         );
-        match &a.out {
-            None => retrieval::write_csv(&d, &mut std::io::stdout().lock())?,
+        match &output.path {
+            None => {
+                let mut w = output.writer()?;
+                retrieval::write_csv(&d, &mut w)?;
+                w.flush()?;
+            }
             Some(p) if kinds.len() == 1 => save(&d, p)?,
             Some(p) => {
                 let stem = p.file_stem().unwrap_or_default().to_string_lossy();

@@ -1,6 +1,15 @@
 //! The command line: argument parsing, the stage flags shared by every subcommand, logging, and
 //! the one place where errors become messages and exit codes. One file per subcommand.
 
+/// `println!` that hands a write error back with `?` instead of panicking, so that a closed
+/// pipe (`wdd ... | head`) ends the command quietly (see [`main`]).
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($t)*)?
+    }};
+}
+
 mod bench_retrieval;
 mod cache;
 mod collect;
@@ -10,6 +19,7 @@ mod demo;
 mod eval;
 mod ingest;
 mod matrix;
+mod output;
 mod plot;
 mod spectrum;
 
@@ -159,12 +169,57 @@ impl ShardArgs {
     }
 }
 
-/// Flags that override `pipeline.toml` for the stages.
+/// The flags of the first three stages (mesh, operators, eigenpairs): all `wdd spectrum`
+/// uses.
 #[derive(Args, Debug, Clone, Default)]
-pub struct StageArgs {
+pub struct SpectralArgs {
     /// Parameter file (default: every parameter at its default).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Eigenpairs, zero modes included.
+    #[arg(long)]
+    pub k: Option<usize>,
+    /// Mass matrix: barycentric or voronoi.
+    #[arg(long, value_parser = parse_mass)]
+    pub mass: Option<MassKind>,
+    /// Refuse meshes whose estimated peak memory exceeds this: auto, unlimited, or a size
+    /// such as 8GiB.
+    #[arg(long, value_parser = wdd::budget::Budget::parse)]
+    pub memory_budget: Option<wdd::budget::Budget>,
+}
+
+impl SpectralArgs {
+    /// The configuration file (or defaults) with these flags applied, not yet validated.
+    fn apply(&self) -> Result<Config> {
+        let mut cfg = match &self.config {
+            Some(p) => Config::load(p)?,
+            None => Config::default(),
+        };
+        if let Some(k) = self.k {
+            cfg.eigen.k = k;
+        }
+        if let Some(m) = self.mass {
+            cfg.operators.mass = m;
+        }
+        if let Some(b) = self.memory_budget {
+            cfg.pipeline.memory_budget = b;
+        }
+        Ok(cfg)
+    }
+
+    /// The validated configuration.
+    pub fn config(&self) -> Result<Config> {
+        let cfg = self.apply()?;
+        cfg.validate().context("invalid parameters")?;
+        Ok(cfg)
+    }
+}
+
+/// Flags that override `pipeline.toml` for every stage.
+#[derive(Args, Debug, Clone, Default)]
+pub struct StageArgs {
+    #[command(flatten)]
+    pub spectral: SpectralArgs,
     /// A named setting applied before the other flags: `paper` (the paper's exact setting:
     /// wave filter, z-scored axis, Fréchet) or `default`.
     #[arg(long)]
@@ -172,18 +227,12 @@ pub struct StageArgs {
     /// Spectral filter: wave, commute, biharmonic, heat.
     #[arg(long)]
     pub filter: Option<FilterKind>,
-    /// Eigenpairs, zero modes included.
-    #[arg(long)]
-    pub k: Option<usize>,
     /// Histogram bins (the curve has bins + 1 points).
     #[arg(long)]
     pub bins: Option<usize>,
     /// Curve x-axis: zscore (the paper) or unit.
     #[arg(long)]
     pub axis: Option<Axis>,
-    /// Mass matrix: barycentric or voronoi.
-    #[arg(long, value_parser = parse_mass)]
-    pub mass: Option<MassKind>,
     /// Wave filter: one energy, by index in 0..n_energies.
     #[arg(long, conflicts_with = "band")]
     pub energy: Option<usize>,
@@ -216,10 +265,10 @@ pub struct StageArgs {
     /// counts, so this changes no result and no cache key.
     #[arg(long)]
     pub kernel: Option<wdd::histogram::KernelChoice>,
-    /// Refuse meshes whose estimated peak memory exceeds this: auto, unlimited, or a size
-    /// such as 8GiB.
-    #[arg(long, value_parser = wdd::budget::Budget::parse)]
-    pub memory_budget: Option<wdd::budget::Budget>,
+    /// Fail a mesh with degenerate input (k cut, several components, no distance spread)
+    /// instead of warning; for nightly jobs.
+    #[arg(long)]
+    pub strict: bool,
 }
 
 fn parse_mass(s: &str) -> Result<MassKind, String> {
@@ -249,27 +298,18 @@ fn parse_band(s: &str) -> Result<(usize, usize), String> {
 impl StageArgs {
     /// The configuration: the file (or defaults), then these flags, validated.
     pub fn config(&self) -> Result<Config> {
-        let mut cfg = match &self.config {
-            Some(p) => Config::load(p)?,
-            None => Config::default(),
-        };
+        let mut cfg = self.spectral.apply()?;
         if let Some(p) = &self.preset {
             cfg.apply_preset(p)?;
         }
         if let Some(f) = self.filter {
             cfg.embedding.filter = f;
         }
-        if let Some(k) = self.k {
-            cfg.eigen.k = k;
-        }
         if let Some(b) = self.bins {
             cfg.histogram.bins = b;
         }
         if let Some(a) = self.axis {
             cfg.curve.axis = a;
-        }
-        if let Some(m) = self.mass {
-            cfg.operators.mass = m;
         }
         if let Some(index) = self.energy {
             cfg.embedding.wave.selection = EnergySelection::Single { index };
@@ -289,8 +329,8 @@ impl StageArgs {
         if let Some(k) = self.kernel {
             cfg.histogram.kernel = k;
         }
-        if let Some(b) = self.memory_budget {
-            cfg.pipeline.memory_budget = b;
+        if self.strict {
+            cfg.pipeline.strict = true;
         }
         if self.sampled {
             cfg.histogram.pairs = PairMode::Sampled {
@@ -319,6 +359,108 @@ fn init_logging(verbose: u8) {
         .try_init();
 }
 
+/// The exit codes a nightly job can act on (documented in the README, each asserted by a
+/// test in `tests/exit_codes.rs`).
+pub mod exit {
+    /// Everything asked for was done.
+    pub const OK: u8 = 0;
+    /// The command finished, but some items failed: bad meshes, missing shards, cache entries
+    /// that failed verification, warnings under `--strict`.
+    pub const FAILED_ITEMS: u8 = 1;
+    /// Usage or fatal error: nothing useful ran (a missing input, a bad flag, an unusable
+    /// cache). Clap's own usage errors use it too.
+    pub const FATAL: u8 = 2;
+    /// Stopped by Ctrl-C (SIGINT) or SIGTERM.
+    pub const INTERRUPTED: u8 = 130;
+}
+
+/// An error that ends a command whose items failed (exit 1) rather than one that could not
+/// start (exit 2): a single-mesh command whose mesh is rejected, for instance.
+#[derive(Debug)]
+pub struct ItemFailed(pub String);
+
+impl std::fmt::Display for ItemFailed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ItemFailed {}
+
+/// Marks `e` as the failure of an item (exit 1), keeping its message.
+pub fn item_failed(e: impl Into<anyhow::Error>) -> anyhow::Error {
+    anyhow::Error::new(ItemFailed(message(&e.into())))
+}
+
+/// The error's chain on one line, each cause once: a cause whose text the message already
+/// holds (an `io::Error` shown by its wrapper and again as its source) is not repeated.
+pub fn message(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if text.is_empty() || out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}
+
+/// Installs the Ctrl-C (and SIGTERM) handler of a long command: the first stop says how many
+/// meshes are in flight and stops them inside their stage ([`wdd::cancel`]), keeping every
+/// finished artifact; a second one exits at once (cache entries are written atomically, so
+/// nothing is left half-written).
+pub fn on_interrupt(opts: &wdd::pipeline::IngestOptions) -> Result<()> {
+    use std::sync::atomic::Ordering;
+    let opts = opts.clone();
+    ctrlc::set_handler(move || {
+        if opts.stop.swap(true, Ordering::SeqCst) {
+            std::process::exit(exit::INTERRUPTED.into());
+        }
+        wdd::cancel::request();
+        eprintln!(
+            "\nwdd: stopping: {} meshes in flight are stopped at their next step (Ctrl-C again \
+             to quit now)",
+            opts.in_flight()
+        );
+    })
+    .context("installing the Ctrl-C handler")
+}
+
+/// Prints a mesh's warnings, or under `--strict` fails with them (exit 1).
+pub fn report_warnings(
+    path: &std::path::Path,
+    warnings: &[wdd::degenerate::Warning],
+    strict: bool,
+) -> Result<()> {
+    if strict && !warnings.is_empty() {
+        return Err(item_failed(anyhow::anyhow!(
+            "{}: strict: {}",
+            path.display(),
+            warnings
+                .iter()
+                .map(|w| w.to_string())
+                .collect::<Vec<_>>()
+                .join("; ")
+        )));
+    }
+    for w in warnings {
+        eprintln!("wdd: warning: {}: {w}", path.display());
+    }
+    Ok(())
+}
+
+/// Whether the error comes from writing to a closed pipe (`wdd ... | head`).
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
 /// Parses the command line and runs it; the exit code and one error line are decided here.
 pub fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
@@ -344,9 +486,16 @@ pub fn main() -> std::process::ExitCode {
     };
     match result {
         Ok(code) => code,
+        // The reader has gone: nothing more to say, and nothing went wrong here.
+        Err(e) if is_broken_pipe(&e) => std::process::ExitCode::from(exit::OK),
         Err(e) => {
-            eprintln!("wdd: error: {e:#}");
-            std::process::ExitCode::FAILURE
+            eprintln!("wdd: error: {}", message(&e));
+            let code = if e.downcast_ref::<ItemFailed>().is_some() {
+                exit::FAILED_ITEMS
+            } else {
+                exit::FATAL
+            };
+            std::process::ExitCode::from(code)
         }
     }
 }

@@ -3,6 +3,7 @@
 use super::eval::read_classes;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use wdd::plot::{self, Series};
@@ -22,7 +23,7 @@ pub enum PlotWhat {
         /// `path,class` CSV (default: the records' own classes).
         #[arg(long)]
         classes: Option<PathBuf>,
-        /// Output .svg or .png.
+        /// Output .svg or .png; `-`: SVG on stdout.
         #[arg(short, long)]
         out: PathBuf,
     },
@@ -33,7 +34,7 @@ pub enum PlotWhat {
         /// `path,class` CSV or ingest JSONL.
         #[arg(long)]
         classes: PathBuf,
-        /// Output .svg or .png.
+        /// Output .svg or .png; `-`: SVG on stdout.
         #[arg(short, long)]
         out: PathBuf,
     },
@@ -45,18 +46,56 @@ pub enum PlotWhat {
         /// Legend names, in order (default: file names).
         #[arg(long)]
         label: Vec<String>,
-        /// Output .svg or .png.
+        /// Output .svg or .png; `-`: SVG on stdout.
         #[arg(short, long)]
         out: PathBuf,
     },
 }
 
+/// Where the backend draws: the `--out` file, or for `-` a temporary SVG copied to stdout by
+/// [`Target::finish`].
+struct Target {
+    path: PathBuf,
+    _temp: Option<tempfile::TempDir>,
+}
+
+impl Target {
+    fn new(out: &std::path::Path) -> Result<Target> {
+        if out.as_os_str() != "-" {
+            return Ok(Target {
+                path: out.to_path_buf(),
+                _temp: None,
+            });
+        }
+        let dir = tempfile::tempdir().context("creating a temporary folder for the figure")?;
+        Ok(Target {
+            path: dir.path().join("figure.svg"),
+            _temp: Some(dir),
+        })
+    }
+
+    fn finish(self) -> Result<()> {
+        if self._temp.is_some() {
+            let svg = std::fs::read(&self.path).context("reading the drawn figure")?;
+            let mut w = std::io::stdout().lock();
+            w.write_all(&svg)?;
+            w.flush()?;
+        }
+        Ok(())
+    }
+}
+
 pub fn run(a: PlotArgs) -> Result<ExitCode> {
+    let target = match &a.what {
+        PlotWhat::Curves { out, .. } | PlotWhat::Matrix { out, .. } | PlotWhat::Pr { out, .. } => {
+            Target::new(out)?
+        }
+    };
     match a.what {
         PlotWhat::Curves {
             curves,
             classes,
-            out,
+            out: _,
         } => {
             let (recs, _) = wdd::record::read_jsonl(&curves)?;
             let map = classes.as_deref().map(read_classes).transpose()?;
@@ -82,7 +121,7 @@ pub fn run(a: PlotArgs) -> Result<ExitCode> {
                 _ => "z-scored spectral distance",
             };
             plot::lines(
-                &out,
+                &target.path,
                 "Spectral distance distribution curves",
                 xlabel,
                 "CDF",
@@ -93,18 +132,23 @@ pub fn run(a: PlotArgs) -> Result<ExitCode> {
         PlotWhat::Matrix {
             matrix,
             classes,
-            out,
+            out: _,
         } => {
-            let d = wdd::retrieval::read_csv(&matrix)?;
+            let d = wdd::retrieval::read_matrix(&matrix)?;
             let map = read_classes(&classes)?;
             let labels: Vec<String> = d
                 .labels
                 .iter()
                 .map(|l| map.get(l).cloned().unwrap_or_else(|| "unlabelled".into()))
                 .collect();
-            plot::heatmap(&out, "Shape distances (rows grouped by class)", &d, &labels)?;
+            plot::heatmap(
+                &target.path,
+                "Shape distances (rows grouped by class)",
+                &d,
+                &labels,
+            )?;
         }
-        PlotWhat::Pr { evals, label, out } => {
+        PlotWhat::Pr { evals, label, .. } => {
             let mut data = Vec::new();
             for (i, p) in evals.iter().enumerate() {
                 let v: serde_json::Value = serde_json::from_str(
@@ -135,7 +179,7 @@ pub fn run(a: PlotArgs) -> Result<ExitCode> {
                 })
                 .collect();
             plot::lines(
-                &out,
+                &target.path,
                 "Precision-recall",
                 "recall",
                 "precision",
@@ -144,5 +188,6 @@ pub fn run(a: PlotArgs) -> Result<ExitCode> {
             )?;
         }
     }
+    target.finish()?;
     Ok(ExitCode::SUCCESS)
 }

@@ -1,6 +1,7 @@
 //! `wdd spectrum MESH`: eigenvalues, residuals and the certificate, for checking a mesh.
 
-use super::StageArgs;
+use super::output::check_mesh_input;
+use super::{item_failed, SpectralArgs};
 use anyhow::{Context, Result};
 use clap::Args;
 use std::path::PathBuf;
@@ -15,15 +16,17 @@ pub struct SpectrumArgs {
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
-    pub stages: StageArgs,
+    pub stages: SpectralArgs,
 }
 
 pub fn run(a: SpectrumArgs) -> Result<ExitCode> {
     let cfg = a.stages.config()?;
     let mut t = Timings::default();
-    let (mesh, report) = pipeline::load(&a.mesh, &mut t)?;
-    let (ops, basis) =
-        pipeline::spectrum(&mesh, &cfg, &mut t).with_context(|| a.mesh.display().to_string())?;
+    check_mesh_input(&a.mesh)?;
+    let (mesh, report) = pipeline::load(&a.mesh, &mut t).map_err(item_failed)?;
+    let (ops, basis) = pipeline::spectrum(&mesh, &cfg, &mut t)
+        .with_context(|| a.mesh.display().to_string())
+        .map_err(item_failed)?;
     if a.json {
         let out = serde_json::json!({
             "path": a.mesh.display().to_string(),
@@ -40,10 +43,10 @@ pub fn run(a: SpectrumArgs) -> Result<ExitCode> {
             "kernel": wdd::eigen::factor::solve_kernel(),
             "timings": t,
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         for l in &basis.eigenvalues {
-            println!("{l:.12e}");
+            outln!("{l:.12e}");
         }
         eprintln!(
             "{} vertices, {} eigenvalues ({} zero), max relative residual {:.2e}, {:.2}s",

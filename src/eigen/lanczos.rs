@@ -76,6 +76,9 @@ pub enum LanczosError {
     /// The dense projected eigenproblem failed.
     #[error("dense eigensolver failed on the projected matrix")]
     Dense,
+    /// A stop was asked for ([`crate::cancel`]).
+    #[error("interrupted")]
+    Interrupted,
 }
 
 /// Rows per task of the products with the basis: a chunk of `Z` (10 columns) stays in L1.
@@ -347,6 +350,9 @@ where
     let mut tm = Phases::default();
     let mut scale = 0.0f64;
     loop {
+        if crate::cancel::requested() {
+            return Err(LanczosError::Interrupted);
+        }
         tm.lap(|t| &mut t.restart);
         apply(basis.as_ref().subcols(nc + j - b, b), w.as_mut());
         applications += b;

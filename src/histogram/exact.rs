@@ -205,6 +205,10 @@ pub(super) fn exact_in<T: Real>(
                     (Acc::new(bins), None::<Mat<T>>, scratch)
                 },
                 |(mut acc, mut g, mut scratch), b| {
+                    // After a stop, the remaining tiles are passed over (the pass then fails).
+                    if crate::cancel::requested() {
+                        return (acc, g, scratch);
+                    }
                     let ex = Exact {
                         data: &emb.data,
                         dim: emb.dim,
@@ -299,6 +303,9 @@ pub(super) fn exact_in<T: Real>(
         kernel
     };
     let guess = run(&near, extremes, guess_kernel, Thresholds::NONE, false);
+    if crate::cancel::requested() {
+        return Err(HistogramError::Interrupted);
+    }
     let far2 = farthest_pairs_probe(x, &norms);
     let near2 = closest_pairs_probe(data, emb.dim, &norms, &emb.data);
     let (lo2, hi2) = (guess.min2.min(near2), guess.max2.max(far2));
@@ -330,6 +337,9 @@ pub(super) fn exact_in<T: Real>(
     #[cfg(not(target_arch = "x86_64"))]
     let mut certify = false;
     let mut acc = run(&tiles, Some(first), kernel, th, certify);
+    if crate::cancel::requested() {
+        return Err(HistogramError::Interrupted);
+    }
     // The certificate of the AMX and certified AVX2 passes: a recomputed pair at or beyond
     // each threshold (every other pair lies strictly between them).
     if (kernel == Kernel::Amx || certify) && !(acc.min2 <= th.lo as f64 && acc.max2 >= th.hi as f64)
@@ -347,6 +357,9 @@ pub(super) fn exact_in<T: Real>(
         }
         certify = false;
         acc = run(&tiles, Some(first), kernel, th, certify);
+        if crate::cancel::requested() {
+            return Err(HistogramError::Interrupted);
+        }
     }
     if !(acc.min2.is_finite() && acc.max2.is_finite()) {
         return Err(HistogramError::NonFinite);
@@ -393,6 +406,9 @@ pub(super) fn exact_in<T: Real>(
         };
         run(&tiles, Some(second), kernel, Thresholds::NONE, certify).counts
     };
+    if crate::cancel::requested() {
+        return Err(HistogramError::Interrupted);
+    }
     let n_pairs = (n as u64) * (n as u64 - 1) / 2;
     let mut h = finish(counts, acc.sum, acc.sum_sq, scale, n_pairs, min, max, None);
     tracing::debug!(

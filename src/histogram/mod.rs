@@ -248,6 +248,9 @@ pub enum HistogramError {
     /// Fewer than two vertices.
     #[error("need at least two vertices for a pair, got {0}")]
     TooFewVertices(usize),
+    /// A stop was asked for ([`crate::cancel`]).
+    #[error("interrupted")]
+    Interrupted,
     /// `bins`, `eps` or `alpha` out of range.
     #[error("invalid histogram parameter: {0}")]
     BadParameter(String),

@@ -74,7 +74,7 @@ pub enum MeshErrorKind {
     #[error("unsupported format {0:?} (expected .obj, .off or .ply)")]
     UnsupportedFormat(String),
     /// The file's text or header does not follow the format.
-    #[error("parse error at line {line}: {msg}")]
+    #[error("{}", parse_message(*line, msg))]
     Parse {
         /// 1-based line (0 when unknown, e.g. binary data).
         line: usize,
@@ -135,6 +135,14 @@ pub enum MeshErrorKind {
     /// More vertices than the 32-bit index type allows.
     #[error("{0} vertices exceed the supported 2^32-1")]
     TooManyVertices(usize),
+}
+
+/// "parse error at line N: ..." when the line is known, "parse error: ..." otherwise.
+fn parse_message(line: usize, msg: &str) -> String {
+    match line {
+        0 => format!("parse error: {msg}"),
+        n => format!("parse error at line {n}: {msg}"),
+    }
 }
 
 /// A rejected mesh: the file and the reason.

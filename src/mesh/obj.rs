@@ -3,6 +3,29 @@
 use super::{fan, MeshErrorKind, RawMesh};
 use std::io::BufReader;
 
+/// The 1-based number of the first `v` or `f` line that does not parse (tobj's errors name no
+/// line): a vertex needs three numbers, a face at least three non-zero integer indices.
+fn first_bad_line(bytes: &[u8]) -> Option<usize> {
+    let text = String::from_utf8_lossy(bytes);
+    text.lines()
+        .position(|line| {
+            let mut tokens = line.split_whitespace();
+            match tokens.next() {
+                Some("v") => tokens.take(3).filter(|t| t.parse::<f64>().is_ok()).count() < 3,
+                Some("f") => {
+                    let corners: Vec<&str> = tokens.collect();
+                    corners.len() < 3
+                        || corners.iter().any(|c| {
+                            let index = c.split('/').next().unwrap_or("");
+                            index.parse::<i64>().map_or(true, |i| i == 0)
+                        })
+                }
+                _ => false,
+            }
+        })
+        .map(|i| i + 1)
+}
+
 pub(crate) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
     // tobj splits a file into models at `o`, `g` and `usemtl` lines and renumbers vertices per
     // model, which would cut one surface into several components. Those lines carry nothing
@@ -52,7 +75,7 @@ pub(crate) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
         msg: "OBJ: the parser failed on this input".into(),
     })?;
     let (models, _) = loaded.map_err(|e| MeshErrorKind::Parse {
-        line: 0,
+        line: first_bad_line(bytes).unwrap_or(0),
         msg: format!("OBJ: {e}"),
     })?;
     let mut raw = RawMesh {

@@ -3,7 +3,9 @@
 
 pub mod runs;
 
+use std::ffi::OsStr;
 use std::path::PathBuf;
+use std::process::{Command, Stdio};
 use wdd::config::Config;
 use wdd::curve::Curve;
 use wdd::mesh::{self, Mesh};
@@ -45,4 +47,99 @@ pub fn max_diff(a: &Curve, b: &Curve) -> (f64, f64) {
 pub fn shared_meshes() -> Option<PathBuf> {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/meshes");
     p.join("classes.csv").exists().then_some(p)
+}
+
+/// The `wdd` binary as a test drives it (after ripgrep's `TestCommand`): build the command,
+/// run it, assert its exit code, read its output as text.
+pub struct TestCommand {
+    cmd: Command,
+    line: String,
+}
+
+/// What a finished command printed, and its exit code (`None`: killed by a signal).
+#[derive(Debug)]
+pub struct Ran {
+    pub code: Option<i32>,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+impl TestCommand {
+    /// `wdd ARGS...`.
+    pub fn new<S: AsRef<OsStr>>(args: impl IntoIterator<Item = S>) -> TestCommand {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_wdd"));
+        let mut line = String::from("wdd");
+        for a in args {
+            line.push(' ');
+            line.push_str(&a.as_ref().to_string_lossy());
+            cmd.arg(a);
+        }
+        cmd.stdin(Stdio::null());
+        TestCommand { cmd, line }
+    }
+
+    /// Adds arguments.
+    pub fn args<S: AsRef<OsStr>>(mut self, args: impl IntoIterator<Item = S>) -> TestCommand {
+        for a in args {
+            self.line.push(' ');
+            self.line.push_str(&a.as_ref().to_string_lossy());
+            self.cmd.arg(a);
+        }
+        self
+    }
+
+    /// Sets an environment variable.
+    pub fn env(mut self, k: &str, v: impl AsRef<OsStr>) -> TestCommand {
+        self.cmd.env(k, v);
+        self
+    }
+
+    /// Runs it in `dir`.
+    pub fn current_dir(mut self, dir: impl AsRef<std::path::Path>) -> TestCommand {
+        self.cmd.current_dir(dir);
+        self
+    }
+
+    /// Runs it to the end.
+    pub fn run(mut self) -> Ran {
+        let out = self
+            .cmd
+            .output()
+            .unwrap_or_else(|e| panic!("{}: {e}", self.line));
+        Ran {
+            code: out.status.code(),
+            stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+            stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        }
+    }
+
+    /// Runs it and asserts the exit code, showing what it printed when it differs.
+    pub fn expect(self, code: i32) -> Ran {
+        let line = self.line.clone();
+        let r = self.run();
+        assert_eq!(
+            r.code,
+            Some(code),
+            "{line}: exit {:?}, expected {code}\nstdout: {}\nstderr: {}",
+            r.code,
+            r.stdout,
+            r.stderr
+        );
+        r
+    }
+
+    /// Runs it and asserts success (exit 0); the standard output.
+    pub fn ok(self) -> String {
+        self.expect(0).stdout
+    }
+
+    /// The underlying command, for spawning.
+    pub fn command(self) -> Command {
+        self.cmd
+    }
+}
+
+/// A path as a command-line argument.
+pub fn arg(p: &std::path::Path) -> &str {
+    p.to_str().expect("test paths are UTF-8")
 }
