@@ -1,4 +1,4 @@
-//! Stage 6: the distribution curve `wdd(M)` and the distances between curves (SPEC §5–6).
+//! Stage 6: the distribution curve `wdd(M)` and the distances between curves (docs/spec.md §5–6).
 //!
 //! A [`Curve`] is the polyline of `I + 1` points `(x_i, F_i)`: `F_i` the fraction of pairs at
 //! distance at most the `i`-th bin edge, `x_i` that edge z-scored (`(d - mean) / std`, the

@@ -1,4 +1,4 @@
-//! Stage 4: spectral filters and the embedding `psi(p)_i = sqrt(w_i) phi_i(p)` (SPEC §4).
+//! Stage 4: spectral filters and the embedding `psi(p)_i = sqrt(w_i) phi_i(p)` (docs/spec.md §4).
 //!
 //! A filter turns the non-zero eigenvalues into weights `w_i`; the spectral distance between
 //! two vertices is then the Euclidean distance between their rows of the embedding. Zero modes
@@ -70,7 +70,7 @@ impl Default for HeatParams {
     }
 }
 
-/// The spectral filter (SPEC §4 table).
+/// The spectral filter (docs/spec.md §4).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FilterKind {

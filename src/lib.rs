@@ -2,7 +2,7 @@
 //!
 //! wdd implements the method of *"3D non-rigid shape similarity measure based on Fréchet
 //! distance between spectral distance distribution curve"*, with every choice the paper leaves
-//! open pinned down by the project's SPEC. Data flows one way, one module per stage:
+//! open pinned down in `docs/spec.md`. Data flows one way, one module per stage:
 //!
 //! ```text
 //! mesh::load ─▶ operators::build ─▶ eigen::solve ─▶ embed::embed ─▶ histogram::histogram ─▶ curve::curve
@@ -19,8 +19,8 @@
 //! 6. [`curve`]: the 100-point CDF curve `wdd(M)` and the distances between curves (Fréchet).
 //!
 //! Every stage is a pure function of its input and a parameter struct with a `Default` that
-//! matches the SPEC; [`config::Config`] gathers them (`pipeline.toml`), [`pipeline`] runs them in
-//! order, and [`record`] writes the curve files downstream tools read. Around them, [`cache`]
+//! matches `docs/spec.md`; [`config::Config`] gathers them (`pipeline.toml`), [`pipeline`]
+//! runs them in order, and [`record`] writes the curve files downstream tools read. Around them, [`cache`]
 //! keeps every artifact under a content key (on disk, or in an object store read through a
 //! local copy), and [`shard`] and [`run`] split a collection over independent processes (a
 //! cluster's array jobs) and merge the records they stored.

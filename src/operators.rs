@@ -1,4 +1,4 @@
-//! Stage 2: the cotangent stiffness matrix `L` and the lumped mass `B` (SPEC §2).
+//! Stage 2: the cotangent stiffness matrix `L` and the lumped mass `B` (docs/spec.md §2).
 //!
 //! `L` is positive semi-definite (pyFM's and robust-laplacian's sign; libigl's `cotmatrix` is
 //! `-L`): `L_ij = -(cot a_ij + cot b_ij) / 2` on each edge, `L_ii = -sum_j L_ij`. `B` is diagonal,

@@ -1,4 +1,4 @@
-//! Collections of curves: distance matrices, retrieval scores (SPEC §7, Princeton Shape
+//! Collections of curves: distance matrices, retrieval scores (docs/spec.md §7, Princeton Shape
 //! Benchmark conventions, Shilane et al. 2004) and the Dunn index, plus the matrix file formats
 //! (labelled CSV, NumPy `.npy`).
 //!

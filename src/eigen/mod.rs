@@ -1,4 +1,4 @@
-//! Stage 3: the `k` smallest generalised eigenpairs `L phi = lambda B phi` (SPEC §3).
+//! Stage 3: the `k` smallest generalised eigenpairs `L phi = lambda B phi` (docs/spec.md §3).
 //!
 //! Shift-invert with a real sparse factorisation: with `D = B^{1/2}` (B is diagonal) and a
 //! small shift `s > 0`, the operator `Op = D (L + s B)^{-1} D` is symmetric positive definite,

@@ -1,4 +1,4 @@
-//! Stage 5: the distribution of spectral distances over all vertex pairs (SPEC §5).
+//! Stage 5: the distribution of spectral distances over all vertex pairs (docs/spec.md §5).
 //!
 //! Exact mode visits every unordered pair `p < q` once, in square tiles of the upper triangle:
 //! a tile's squared distances come from the Gram trick `|x_p|^2 + |x_q|^2 - 2 X_I X_J^T` (one

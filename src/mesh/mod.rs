@@ -1,4 +1,4 @@
-//! Stage 1: the triangle mesh, its loaders and its clean-up report (SPEC §1).
+//! Stage 1: the triangle mesh, its loaders and its clean-up report (docs/spec.md §1).
 //!
 //! This module owns reading OBJ (through `tobj`), OFF and PLY (ASCII, binary little- and
 //! big-endian) into a [`RawMesh`] (vertex positions and fan-triangulated faces exactly as the
@@ -213,7 +213,7 @@ pub fn load(path: &Path) -> Result<(Mesh, MeshReport), MeshError> {
     clean(raw).map_err(err)
 }
 
-/// Validates a raw mesh and cleans it (SPEC §1); see the module docs for what is dropped.
+/// Validates a raw mesh and cleans it (docs/spec.md §1); see the module docs for what is dropped.
 pub fn clean(raw: RawMesh) -> Result<(Mesh, MeshReport), MeshErrorKind> {
     let nv = raw.vertices.len();
     if nv > u32::MAX as usize {
