@@ -2,24 +2,17 @@
 //! `compare` (a bare number on the last line), and one error line with a non-zero exit.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use wdd::mesh::{synth, write};
 
+mod common;
+
 fn wdd(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wdd"))
-        .args(args)
-        .output()
-        .expect("run wdd")
+    common::TestCommand::new(args).output()
 }
 
 fn ok(args: &[&str]) -> String {
-    let out = wdd(args);
-    assert!(
-        out.status.success(),
-        "wdd {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
+    common::TestCommand::new(args).ok()
 }
 
 fn meshes(dir: &Path) -> (PathBuf, PathBuf) {
@@ -140,7 +133,7 @@ fn failures_exit_non_zero_with_one_line() {
     let bad = dir.path().join("broken.off");
     std::fs::write(&bad, "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 5\n").unwrap();
     let out = wdd(&["curve", bad.to_str().unwrap()]);
-    assert!(!out.status.success());
+    assert_eq!(out.status.code(), Some(1), "a bad mesh is a failed item");
     let err = String::from_utf8(out.stderr).unwrap();
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(
@@ -148,7 +141,7 @@ fn failures_exit_non_zero_with_one_line() {
         "{err}"
     );
     let out = wdd(&["curve", bad.to_str().unwrap(), "--bins", "0"]);
-    assert!(!out.status.success());
+    assert_eq!(out.status.code(), Some(2), "bad parameters: nothing ran");
     assert!(String::from_utf8(out.stderr)
         .unwrap()
         .contains("histogram.bins"));
@@ -181,7 +174,11 @@ fn kernel_flag_runs_the_named_build_or_refuses_it() {
             curves.push((k, v["F"].clone(), v["x"].clone()));
         } else {
             let res = wdd(&args);
-            assert!(!res.status.success(), "{k:?} ran on a processor without it");
+            assert_eq!(
+                res.status.code(),
+                Some(2),
+                "{k:?} ran on a processor without it"
+            );
             let err = String::from_utf8_lossy(&res.stderr);
             assert!(
                 err.contains("histogram.kernel") && err.contains("lacks"),
@@ -198,6 +195,6 @@ fn kernel_flag_runs_the_named_build_or_refuses_it() {
         );
     }
     let res = wdd(&["curve", a.to_str().unwrap(), "--kernel", "sse9"]);
-    assert!(!res.status.success());
+    assert_eq!(res.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&res.stderr).contains("sse9"));
 }

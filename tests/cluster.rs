@@ -73,7 +73,7 @@ fn a_bucket_cache_serves_a_fresh_machine_and_damaged_objects_are_detected() {
         ];
         args.extend_from_slice(extra);
         let o = wdd_env(&server, &args, &[]);
-        assert!(o.status.success(), "{name}: {}", text(&o));
+        assert_eq!(o.status.code(), Some(0), "{name}: {}", text(&o));
         (records(&out), summary(&sum), text(&o))
     };
     let (cold, s, _) = ingest("cold", &local("local1"), &[]);
@@ -117,7 +117,7 @@ fn a_bucket_cache_serves_a_fresh_machine_and_damaged_objects_are_detected() {
         )
     };
     let v = verify(&local("local3"));
-    assert!(v.status.success(), "{}", text(&v));
+    assert_eq!(v.status.code(), Some(0), "{}", text(&v));
     assert!(text(&v).contains(" 0 corrupt removed"), "{}", text(&v));
 
     // Damage one eigenbasis in the bucket (behind the server's back); a run that needs it
@@ -150,7 +150,7 @@ fn a_bucket_cache_serves_a_fresh_machine_and_damaged_objects_are_detected() {
         ],
         &[],
     );
-    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     assert_eq!(curves(&heat), curves(&records(&local_run)));
 
     // `cache verify` names a damaged object and removes it.
@@ -163,7 +163,7 @@ fn a_bucket_cache_serves_a_fresh_machine_and_damaged_objects_are_detected() {
     bytes[100] ^= 1;
     std::fs::write(victim, &bytes).unwrap();
     let v = verify(&local("local5"));
-    assert!(!v.status.success(), "{}", text(&v));
+    assert_eq!(v.status.code(), Some(1), "{}", text(&v));
     let stem = victim.file_stem().unwrap().to_string_lossy().into_owned();
     assert!(
         text(&v).contains(&format!("unusable curve/{stem}")),
@@ -171,7 +171,12 @@ fn a_bucket_cache_serves_a_fresh_machine_and_damaged_objects_are_detected() {
         text(&v)
     );
     let v = verify(&local("local6"));
-    assert!(v.status.success(), "removed, so clean now: {}", text(&v));
+    assert_eq!(
+        v.status.code(),
+        Some(0),
+        "removed, so clean now: {}",
+        text(&v)
+    );
 }
 
 /// Twelve meshes of 4.6k vertices, four per shard of three (chosen by the assignment
@@ -256,7 +261,7 @@ fn three_shards_one_killed_and_restarted_collect_to_the_single_process_curves() 
             .remove(if i == 0 { 0 } else { 1 })
             .wait_with_output()
             .unwrap();
-        assert!(o.status.success(), "shard {i}: {}", text(&o));
+        assert_eq!(o.status.code(), Some(0), "shard {i}: {}", text(&o));
     }
     let merged = dir.path().join("merged.jsonl");
     let collect = |extra: &[&str]| {
@@ -278,7 +283,12 @@ fn three_shards_one_killed_and_restarted_collect_to_the_single_process_curves() 
         wdd_env(&server, &refs, &[])
     };
     let c = collect(&[]);
-    assert!(!c.status.success(), "shard 1 is unfinished: {}", text(&c));
+    assert_eq!(
+        c.status.code(),
+        Some(1),
+        "shard 1 is unfinished: {}",
+        text(&c)
+    );
     assert!(
         text(&c).contains("unfinished: shard 1/3: 4 meshes missing"),
         "{}",
@@ -288,7 +298,7 @@ fn three_shards_one_killed_and_restarted_collect_to_the_single_process_curves() 
 
     // Restart shard 1: it finishes, reusing what it had stored before it was killed.
     let o = spawn(1).wait_with_output().unwrap();
-    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     let log = text(&o);
     assert!(
         log.contains("(cached)"),
@@ -296,7 +306,7 @@ fn three_shards_one_killed_and_restarted_collect_to_the_single_process_curves() 
     );
     let sum = dir.path().join("collect.json");
     let c = collect(&["--summary", sum.to_str().unwrap()]);
-    assert!(c.status.success(), "{}", text(&c));
+    assert_eq!(c.status.code(), Some(0), "{}", text(&c));
     let s = summary(&sum);
     assert_eq!(s["records"], 12);
     assert_eq!(s["listed"], 12);
@@ -315,13 +325,13 @@ fn three_shards_one_killed_and_restarted_collect_to_the_single_process_curves() 
         ],
         &[],
     );
-    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     assert_eq!(curves(&records(&merged)), curves(&records(&single)));
 
     // Retrying a finished shard changes nothing.
     let o = spawn(2).wait_with_output().unwrap();
-    assert!(o.status.success());
-    assert!(collect(&[]).status.success());
+    assert_eq!(o.status.code(), Some(0));
+    assert_eq!(collect(&[]).status.code(), Some(0));
     assert_eq!(curves(&records(&merged)), curves(&records(&single)));
 
     // Matrix rows by shard, assembled by collect: the one-process matrix, bit for bit.
@@ -342,11 +352,11 @@ fn three_shards_one_killed_and_restarted_collect_to_the_single_process_curves() 
             ],
             &[],
         );
-        assert!(o.status.success(), "{}", text(&o));
+        assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     }
     let assembled = dir.path().join("assembled.npy");
     let c = collect(&["--matrix", assembled.to_str().unwrap()]);
-    assert!(c.status.success(), "{}", text(&c));
+    assert_eq!(c.status.code(), Some(0), "{}", text(&c));
     let whole = dir.path().join("whole.npy");
     let o = wdd_env(
         &server,
@@ -358,7 +368,7 @@ fn three_shards_one_killed_and_restarted_collect_to_the_single_process_curves() 
         ],
         &[],
     );
-    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     assert_eq!(
         std::fs::read(&assembled).unwrap(),
         std::fs::read(&whole).unwrap()
@@ -469,7 +479,7 @@ fn shards_racing_on_one_key_both_succeed_and_the_entry_is_whole() {
         .collect();
     for k in kids {
         let o = k.wait_with_output().unwrap();
-        assert!(o.status.success(), "{}", text(&o));
+        assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     }
     let out = dir.path().join("both.jsonl");
     let o = wdd_env(
@@ -486,7 +496,7 @@ fn shards_racing_on_one_key_both_succeed_and_the_entry_is_whole() {
         ],
         &[],
     );
-    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     let rs = records(&out);
     assert_eq!(rs.len(), 2);
     assert_eq!(rs[0]["F"], rs[1]["F"]);
@@ -503,7 +513,7 @@ fn shards_racing_on_one_key_both_succeed_and_the_entry_is_whole() {
         &[],
     );
     assert!(
-        v.status.success() && text(&v).contains(" 0 corrupt removed"),
+        v.status.code() == Some(0) && text(&v).contains(" 0 corrupt removed"),
         "{}",
         text(&v)
     );
@@ -539,7 +549,7 @@ fn bad_cache_urls_and_shards_are_clear_errors() {
         let mut a = vec!["ingest", i];
         a.extend(args.iter().copied());
         let o = wdd_env(&server, &a, &env);
-        assert!(!o.status.success(), "{args:?}");
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
         assert!(text(&o).contains(says), "{args:?}: {}", text(&o));
     }
 }
@@ -616,13 +626,13 @@ fn the_kubernetes_manifests_run_as_written() {
             &refs,
             &[("JOB_COMPLETION_INDEX", &index.to_string())],
         );
-        assert!(o.status.success(), "pod {index}: {}", text(&o));
+        assert_eq!(o.status.code(), Some(0), "pod {index}: {}", text(&o));
     }
     let (collect, _) = manifest_args(&repo.join("deploy/k8s/collect.yaml"));
     let collect: Vec<String> = collect.into_iter().map(local).collect();
     let refs: Vec<&str> = collect.iter().map(|s| s.as_str()).collect();
     let o = wdd_env(&server, &refs, &[]);
-    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     assert_eq!(records(&dir.path().join("results/curves.jsonl")).len(), 6);
 }
 
@@ -659,7 +669,7 @@ fn the_slurm_scripts_run_as_written_and_rerun_one_task() {
         );
         // The task with the broken mesh fails (after the rest of its shard is done).
         assert_eq!(
-            o.status.success(),
+            o.status.code() == Some(0),
             id != broken_shard,
             "task {id}: {}",
             text(&o)
@@ -675,10 +685,19 @@ fn the_slurm_scripts_run_as_written_and_rerun_one_task() {
             ("WDD_SHARDS", "3".into()),
         ],
     );
-    assert_eq!(o.status.success(), broken_shard != 1, "{}", text(&o));
+    assert_eq!(
+        o.status.code(),
+        Some(if broken_shard == 1 { 1 } else { 0 }),
+        "{}",
+        text(&o)
+    );
     assert!(text(&o).contains("shard 1/3"), "{}", text(&o));
     let o = script("wdd-collect.sh", &[]);
-    assert!(!o.status.success(), "a failed mesh fails the collection");
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "a failed mesh fails the collection"
+    );
     assert!(text(&o).contains("failed: broken.off: "), "{}", text(&o));
     let merged = records(&dir.path().join("out/curves.jsonl"));
     assert_eq!(
@@ -720,7 +739,7 @@ fn a_store_that_goes_away_mid_run_costs_caching_not_the_run() {
     log.extend(lines.map_while(Result::ok));
     let status = child.wait().unwrap();
     let log = log.join("\n");
-    assert!(status.success(), "{log}");
+    assert_eq!(status.code(), Some(0), "{log}");
     assert!(log.contains("object store unavailable"), "{log}");
     assert!(log.contains("cache writes failed"), "{log}");
     // The curves are those of a run on a local cache.
@@ -731,6 +750,6 @@ fn a_store_that_goes_away_mid_run_costs_caching_not_the_run() {
         .args(["--out", local.to_str().unwrap()])
         .output()
         .unwrap();
-    assert!(o.status.success());
+    assert_eq!(o.status.code(), Some(0));
     assert_eq!(curves(&records(&out)), curves(&records(&local)));
 }

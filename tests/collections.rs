@@ -2,21 +2,13 @@
 //! CSV, scores with NN >= 0.9 for wave + Fréchet, three valid figures with one series per
 //! shape), `wdd matrix`, `wdd eval --json` and `wdd plot` in SVG and PNG.
 
+mod common;
+
 use std::path::Path;
-use std::process::Command;
 use wdd::retrieval;
 
 fn ok(args: &[&str]) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_wdd"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "wdd {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
+    common::TestCommand::new(args).ok()
 }
 
 fn is_svg(p: &Path) -> String {

@@ -3,8 +3,10 @@
 //! and a memory budget too small for a mesh. In every case the run finishes the collection,
 //! reports what failed and why, and leaves a cache that verifies.
 //!
-//! The mount tests need `mount` (root or CAP_SYS_ADMIN); where it is refused they print why
-//! and return, so the suite still runs unprivileged.
+//! The real full disk and read-only mount need `mount` (root or CAP_SYS_ADMIN): those two
+//! tests are `#[ignore]`d and CI runs them as root (`cargo test --release --test faults --
+//! --ignored`); asked for where mount is refused, they fail. The same two faults also run
+//! everywhere through the library with an injected store that fails its writes the same way.
 
 mod common;
 
@@ -18,20 +20,19 @@ use wdd::cache::{entry, Key};
 struct Mount(PathBuf);
 
 impl Mount {
-    fn new(args: &[&str], at: &Path) -> Option<Mount> {
+    fn new(args: &[&str], at: &Path) -> Mount {
         std::fs::create_dir_all(at).unwrap();
         let ok = Command::new("mount")
             .args(args)
             .arg(at)
             .output()
             .is_ok_and(|o| o.status.success());
-        if !ok {
-            eprintln!(
-                "skipping: `mount {}` was refused (needs root)",
-                args.join(" ")
-            );
-        }
-        ok.then(|| Mount(at.to_path_buf()))
+        assert!(
+            ok,
+            "`mount {}` was refused: this test needs root or CAP_SYS_ADMIN",
+            args.join(" ")
+        );
+        Mount(at.to_path_buf())
     }
 }
 
@@ -59,6 +60,7 @@ fn files_named(dir: &Path, prefix: &str) -> Vec<PathBuf> {
 }
 
 #[test]
+#[ignore = "needs mount (root or CAP_SYS_ADMIN); CI runs it with --ignored"]
 fn a_full_disk_is_reported_the_run_finishes_and_no_partial_entry_is_left() {
     let dir = tempfile::tempdir().unwrap();
     let input = collection(dir.path());
@@ -69,12 +71,10 @@ fn a_full_disk_is_reported_the_run_finishes_and_no_partial_entry_is_left() {
         &[],
     );
     // 192 KiB: the small records fit, eigenbases (642 x 100 doubles = 500 KiB) do not.
-    let Some(_m) = Mount::new(
+    let _m = Mount::new(
         &["-t", "tmpfs", "-o", "size=192k", "tmpfs"],
         &dir.path().join("tiny"),
-    ) else {
-        return;
-    };
+    );
     let cache = dir.path().join("tiny/cache");
     let out = dir.path().join("o.jsonl");
     let r = ingest(&input, &cache, &out, &[]);
@@ -96,6 +96,7 @@ fn a_full_disk_is_reported_the_run_finishes_and_no_partial_entry_is_left() {
 }
 
 #[test]
+#[ignore = "needs mount (root or CAP_SYS_ADMIN); CI runs it with --ignored"]
 fn a_read_only_cache_is_read_reported_and_worked_around() {
     let dir = tempfile::tempdir().unwrap();
     let input = collection(dir.path());
@@ -115,18 +116,13 @@ fn a_read_only_cache_is_read_reported_and_worked_around() {
     );
     assert!(one.ok);
     let ro = dir.path().join("ro");
-    let Some(_bind) = Mount::new(&["--bind", cache.to_str().unwrap()], &ro) else {
-        return;
-    };
+    let _bind = Mount::new(&["--bind", cache.to_str().unwrap()], &ro);
     let remounted = Command::new("mount")
         .args(["-o", "remount,bind,ro"])
         .arg(&ro)
         .status()
         .is_ok_and(|s| s.success());
-    if !remounted {
-        eprintln!("skipping: cannot remount {} read-only", ro.display());
-        return;
-    }
+    assert!(remounted, "cannot remount {} read-only", ro.display());
     let out = dir.path().join("o.jsonl");
     let r = ingest(&input, &ro, &out, &[]);
     let (ok, err, s) = (r.ok, &r.stderr, &r.summary);
@@ -218,7 +214,11 @@ fn a_mesh_over_the_memory_budget_is_refused_with_what_it_needs() {
         "--memory-budget",
         "160MiB",
     ]);
-    assert!(!o.status.success());
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "a mesh over budget is a failed item"
+    );
     let s: Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
     assert_eq!(s["ok"], 6, "{s}");
     let failed = s["failed"].as_array().unwrap();
@@ -241,16 +241,27 @@ fn a_mesh_over_the_memory_budget_is_refused_with_what_it_needs() {
         "--config",
         cfg.to_str().unwrap(),
         "--sampled",
+        "--no-cache",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     std::fs::write(&cfg, "[pipeline]\nmemory_budget = \"100 MiB\"\n").unwrap();
     let o = wdd(&[
         "curve",
         input.join("big.off").to_str().unwrap(),
         "--config",
         cfg.to_str().unwrap(),
+        "--no-cache",
     ]);
-    assert!(!o.status.success());
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "a mesh over budget is a failed item"
+    );
     assert!(String::from_utf8_lossy(&o.stderr).contains("memory budget of 100.0 MiB"));
 }
 
@@ -278,6 +289,7 @@ fn manifest_rows_with_spaces_non_utf8_missing_files_or_no_path_are_handled() {
     let r = ingest(&manifest, &dir.path().join("cache"), &out, &[]);
     let (ok, err, s) = (r.ok, &r.stderr, &r.summary);
     assert!(!ok, "a lost row must fail the run");
+    assert_eq!(r.code, Some(1));
     assert_eq!(s["ok"], 3, "{s}");
     let failed: Vec<String> = s["failed"]
         .as_array()
@@ -295,4 +307,97 @@ fn manifest_rows_with_spaces_non_utf8_missing_files_or_no_path_are_handled() {
     let recs = curves(&r);
     assert_eq!(recs[1].0, "caf\u{fffd} torus.off");
     assert!(recs[1].2.is_array(), "the non-UTF-8 file was read");
+}
+
+/// A store over a folder whose writes fail as a full disk (after `room` bytes) or a read-only
+/// file system (`room == 0`) would fail them: the same faults without `mount`.
+struct Failing {
+    inner: wdd::cache::FileStore,
+    room: std::sync::atomic::AtomicU64,
+    error: std::io::ErrorKind,
+}
+
+impl wdd::cache::Store for Failing {
+    fn get(&self, s: &str, k: &Key) -> std::io::Result<Option<wdd::cache::store::Blob>> {
+        self.inner.get(s, k)
+    }
+    fn contains(&self, s: &str, k: &Key) -> bool {
+        self.inner.contains(s, k)
+    }
+    fn put_if_absent(&self, s: &str, k: &Key, parts: &[&[u8]]) -> std::io::Result<bool> {
+        use std::sync::atomic::Ordering;
+        let n: u64 = parts.iter().map(|p| p.len() as u64).sum();
+        let left = self.room.load(Ordering::SeqCst);
+        if n > left {
+            return Err(std::io::Error::new(self.error, format!("{:?}", self.error)));
+        }
+        self.room.store(left - n, Ordering::SeqCst);
+        self.inner.put_if_absent(s, k, parts)
+    }
+    fn list(&self) -> std::io::Result<Vec<wdd::cache::store::Listed>> {
+        self.inner.list()
+    }
+    fn remove(&self, s: &str, k: &Key) -> std::io::Result<()> {
+        self.inner.remove(s, k)
+    }
+    fn touch(&self, s: &str, k: &Key) {
+        self.inner.touch(s, k)
+    }
+    fn clean_temporaries(&self, age: std::time::Duration) -> std::io::Result<usize> {
+        self.inner.clean_temporaries(age)
+    }
+    fn location(&self) -> String {
+        self.inner.location()
+    }
+    fn put_object(&self, name: &str, bytes: &[u8]) -> std::io::Result<()> {
+        self.inner.put_object(name, bytes)
+    }
+    fn get_object(&self, name: &str) -> std::io::Result<Option<Vec<u8>>> {
+        self.inner.get_object(name)
+    }
+    fn list_objects(&self, prefix: &str) -> std::io::Result<Vec<String>> {
+        self.inner.list_objects(prefix)
+    }
+}
+
+/// Runs the collection through the library on a store that fails writes, then on a clean
+/// cache: every mesh still gets its curve, the failures are counted, what fitted verifies.
+fn ingest_on_failing_store(room: u64, error: std::io::ErrorKind) {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let (inputs, _) = wdd::inputs::list(&input).unwrap();
+    let cfg = wdd::config::Config::default();
+    let run = |cache: &wdd::cache::Cache| {
+        let mut curves = Vec::new();
+        let s = wdd::pipeline::ingest(inputs.clone(), &cfg, cache, &Default::default(), |r| {
+            curves.push((r.path.clone(), r.f.clone()))
+        });
+        (s, curves)
+    };
+    let root = dir.path().join("failing");
+    let failing = wdd::cache::Cache::new(std::sync::Arc::new(Failing {
+        inner: wdd::cache::FileStore::new(&root),
+        room: room.into(),
+        error,
+    }));
+    let (s, curves) = run(&failing);
+    let (clean, expected) = run(&wdd::cache::Cache::open(dir.path().join("clean")));
+    assert_eq!(s.ok, 6);
+    assert!(s.failed.is_empty(), "{:?}", s.failed);
+    assert!(s.cache_write_failures > 0);
+    assert_eq!(clean.cache_write_failures, 0);
+    assert_eq!(curves, expected);
+    if root.exists() {
+        assert_verifies(&root, "failing store");
+    }
+}
+
+#[test]
+fn writes_failing_as_on_a_full_disk_leave_every_curve_and_a_cache_that_verifies() {
+    ingest_on_failing_store(192 << 10, std::io::ErrorKind::StorageFull);
+}
+
+#[test]
+fn writes_failing_as_on_a_read_only_cache_leave_every_curve() {
+    ingest_on_failing_store(0, std::io::ErrorKind::ReadOnlyFilesystem);
 }

@@ -145,7 +145,7 @@ fn a_bad_mesh_fails_alone() {
     .unwrap();
     let cache = dir.path().join("cache");
     let run = ingest(&input, &cache, &dir.path().join("out.jsonl"), &[]);
-    assert!(!run.ok, "a failed mesh must make the exit code non-zero");
+    assert_eq!(run.code, Some(1), "a failed mesh must make the exit code 1");
     assert_eq!(run.records.len(), 8);
     let errors: Vec<_> = run
         .records
@@ -166,7 +166,7 @@ fn a_bad_mesh_fails_alone() {
     )
     .unwrap();
     let run = ingest(&manifest, &cache, &dir.path().join("m.jsonl"), &[]);
-    assert!(!run.ok);
+    assert_eq!(run.code, Some(1));
     assert_eq!(run.records[0]["class"], "torus");
     assert_eq!(run.records[0]["status"], "ok");
     assert_eq!(run.records[1]["status"], "error");
@@ -218,7 +218,10 @@ fn two_concurrent_ingests_agree() {
     let spawn = |out: &Path| spawn_ingest(&input, &cache, Some(out));
     let (a, b) = (dir.path().join("a.jsonl"), dir.path().join("b.jsonl"));
     let (mut pa, mut pb) = (spawn(&a), spawn(&b));
-    assert!(pa.wait().unwrap().success() && pb.wait().unwrap().success());
+    assert_eq!(
+        (pa.wait().unwrap().code(), pb.wait().unwrap().code()),
+        (Some(0), Some(0))
+    );
     let read = |p: &Path| -> Vec<(String, Value, Value)> {
         std::fs::read_to_string(p)
             .unwrap()

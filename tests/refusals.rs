@@ -312,7 +312,7 @@ fn an_interrupted_run_says_what_did_not_finish() {
         write::save(&m, &folder.join(format!("b_large_{i}.off"))).unwrap();
     }
     let s = dir.path().join("s.json");
-    let mut child = TestCommand::new([
+    let (mut child, _cwd) = TestCommand::new([
         "ingest",
         arg(&folder),
         "--cache",
@@ -322,11 +322,7 @@ fn an_interrupted_run_says_what_did_not_finish() {
         "--threads",
         "1",
     ])
-    .command()
-    .stdout(std::process::Stdio::piped())
-    .stderr(std::process::Stdio::piped())
-    .spawn()
-    .unwrap();
+    .spawn();
     let mut stdout = std::io::BufReader::new(child.stdout.take().unwrap());
     let mut first = String::new();
     std::io::BufRead::read_line(&mut stdout, &mut first).unwrap();
@@ -393,12 +389,7 @@ fn messages_point_to_the_right_place() {
     assert!(svg.starts_with("<svg"), "{}", &svg[..svg.len().min(80)]);
 
     // A closed pipe: the reader went away before the first record.
-    let mut child = TestCommand::new(["ingest", arg(&a), "--cache", arg(&cache)])
-        .command()
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let (mut child, _cwd) = TestCommand::new(["ingest", arg(&a), "--cache", arg(&cache)]).spawn();
     drop(child.stdout.take());
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);

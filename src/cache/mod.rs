@@ -17,7 +17,7 @@ pub mod store;
 
 pub use keys::Key;
 pub use remote::{OpenError, RemoteStore};
-pub use store::{FileStore, Store};
+pub use store::{FileStore, NullStore, Store};
 
 use crate::array::F64Array;
 use crate::curve::Curve;
@@ -236,6 +236,11 @@ impl Cache {
             store,
             write_failed: AtomicBool::new(false),
         }
+    }
+
+    /// A cache that keeps nothing (every artifact is computed).
+    pub fn none() -> Self {
+        Self::new(Arc::new(NullStore))
     }
 
     /// A file cache rooted at `dir`.

@@ -106,6 +106,46 @@ pub fn check_object_name(name: &str) -> io::Result<()> {
     }
 }
 
+/// A store that keeps nothing: every read misses, every write is dropped (`--no-cache`).
+pub struct NullStore;
+
+impl Store for NullStore {
+    fn get(&self, _: &str, _: &Key) -> io::Result<Option<Blob>> {
+        Ok(None)
+    }
+    fn contains(&self, _: &str, _: &Key) -> bool {
+        false
+    }
+    fn put_if_absent(&self, _: &str, _: &Key, _: &[&[u8]]) -> io::Result<bool> {
+        Ok(false)
+    }
+    fn list(&self) -> io::Result<Vec<Listed>> {
+        Ok(Vec::new())
+    }
+    fn remove(&self, _: &str, _: &Key) -> io::Result<()> {
+        Ok(())
+    }
+    fn touch(&self, _: &str, _: &Key) {}
+    fn clean_temporaries(&self, _: std::time::Duration) -> io::Result<usize> {
+        Ok(0)
+    }
+    fn location(&self) -> String {
+        "no cache".into()
+    }
+    fn put_object(&self, _: &str, _: &[u8]) -> io::Result<()> {
+        Err(io::Error::new(
+            io::ErrorKind::Unsupported,
+            "no cache to store objects in (--no-cache)",
+        ))
+    }
+    fn get_object(&self, _: &str) -> io::Result<Option<Vec<u8>>> {
+        Ok(None)
+    }
+    fn list_objects(&self, _: &str) -> io::Result<Vec<String>> {
+        Ok(Vec::new())
+    }
+}
+
 /// Entries as files under a root folder.
 pub struct FileStore {
     root: PathBuf,

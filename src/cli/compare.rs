@@ -1,15 +1,14 @@
 //! `wdd compare A B`: the distance between two meshes or curve files.
 
 use super::output::check_mesh_input;
-use super::{item_failed, DistanceArg, StageArgs};
-use anyhow::{bail, Context, Result};
+use super::{ComputeStoreArgs, DistanceArg, StageArgs};
+use anyhow::{bail, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use wdd::config::Config;
 use wdd::curve;
 use wdd::mesh::Format;
-use wdd::pipeline::{self, Timings};
 use wdd::record::CurveFile;
 
 #[derive(Args, Debug)]
@@ -22,23 +21,20 @@ pub struct CompareArgs {
     #[arg(long)]
     pub distance: Option<DistanceArg>,
     #[command(flatten)]
+    pub store: ComputeStoreArgs,
+    #[command(flatten)]
     pub stages: StageArgs,
 }
 
-/// The curve of a mesh (computed with `cfg`) or of a curve file, with its parameter hash.
-fn curve_of(path: &Path, cfg: &Config) -> Result<CurveFile> {
+/// The curve of a mesh (through the resolver with `cfg`) or of a curve file, with its
+/// parameter hash.
+fn curve_of(path: &Path, cfg: &Config, cache: &wdd::cache::Cache) -> Result<CurveFile> {
     if Format::from_path(path).is_some() {
-        let mut t = Timings::default();
-        let (mesh, report) = pipeline::load(path, &mut t).map_err(item_failed)?;
-        let c = pipeline::compute(&mesh, cfg, t)
-            .with_context(|| path.display().to_string())
-            .map_err(item_failed)?;
-        let warnings =
-            wdd::degenerate::check(c.n_vertices, report.components, cfg.eigen.k, &c.curve.stats);
-        super::report_warnings(path, &warnings, cfg.pipeline.strict)?;
+        let rec = super::curve::record_of(path, cfg, cache)?;
+        super::report_warnings(path, &rec.warnings, cfg.pipeline.strict)?;
         Ok(CurveFile {
-            curve: c.curve,
-            params_hash: Some(cfg.params_hash()),
+            curve: rec.curve(),
+            params_hash: Some(rec.params_hash),
         })
     } else {
         Ok(wdd::record::read_curve(path)?)
@@ -46,11 +42,16 @@ fn curve_of(path: &Path, cfg: &Config) -> Result<CurveFile> {
 }
 
 pub fn run(a: CompareArgs) -> Result<ExitCode> {
-    let cfg = a.stages.config()?;
+    let mut cfg = a.stages.config()?;
+    a.store.apply(&mut cfg.pipeline);
     let kind = a.distance.map_or(cfg.curve.distance, |d| d.0);
     check_mesh_input(&a.a)?;
     check_mesh_input(&a.b)?;
-    let (fa, fb) = rayon::join(|| curve_of(&a.a, &cfg), || curve_of(&a.b, &cfg));
+    let cache = a.store.open(&cfg.pipeline)?;
+    let (fa, fb) = rayon::join(
+        || curve_of(&a.a, &cfg, &cache),
+        || curve_of(&a.b, &cfg, &cache),
+    );
     let (fa, fb) = (fa?, fb?);
     let (ca, cb) = (&fa.curve, &fb.curve);
     if ca.axis != cb.axis {

@@ -1,12 +1,13 @@
-//! `wdd curve MESH`: one mesh's curve with its metadata.
+//! `wdd curve MESH`: one mesh's curve with its metadata, through the cache.
 
 use super::output::{check_mesh_input, Output};
-use super::{item_failed, StageArgs};
+use super::{item_failed, ComputeStoreArgs, StageArgs};
 use anyhow::{Context, Result};
 use clap::Args;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use wdd::pipeline::{self, Timings};
+use wdd::config::Config;
+use wdd::inputs::Input;
 use wdd::record::{self, CurveRecord};
 
 #[derive(Args, Debug)]
@@ -18,24 +19,44 @@ pub struct CurveArgs {
     #[arg(long, short)]
     pub out: Option<PathBuf>,
     #[command(flatten)]
+    pub store: ComputeStoreArgs,
+    #[command(flatten)]
     pub stages: StageArgs,
 }
 
+/// One mesh file as a pipeline input.
+pub fn input(path: &Path) -> Input {
+    Input {
+        file: path.to_path_buf(),
+        name: path.display().to_string(),
+        class: None,
+    }
+}
+
+/// The record of one mesh through the resolver: every artifact from the cache when present.
+pub fn record_of(path: &Path, cfg: &Config, cache: &wdd::cache::Cache) -> Result<CurveRecord> {
+    let r = wdd::pipeline::resolve(&input(path), cfg, cache)
+        .with_context(|| path.display().to_string())
+        .map_err(item_failed)?;
+    tracing::debug!(
+        computed = ?r.stages.iter().map(|s| s.name()).collect::<Vec<_>>(),
+        "resolved"
+    );
+    Ok(CurveRecord::new(
+        &r.computed,
+        Some(r.report),
+        cfg,
+        Some(path.display().to_string()),
+    ))
+}
+
 pub fn run(a: CurveArgs) -> Result<ExitCode> {
-    let cfg = a.stages.config()?;
+    let mut cfg = a.stages.config()?;
+    a.store.apply(&mut cfg.pipeline);
     let out = Output::resolve(a.out.as_deref(), &["json", "csv"], "json")?;
     check_mesh_input(&a.mesh)?;
-    let mut t = Timings::default();
-    let (mesh, report) = pipeline::load(&a.mesh, &mut t).map_err(item_failed)?;
-    let computed = pipeline::compute(&mesh, &cfg, t)
-        .with_context(|| format!("{}", a.mesh.display()))
-        .map_err(item_failed)?;
-    let rec = CurveRecord::new(
-        &computed,
-        Some(report),
-        &cfg,
-        Some(a.mesh.display().to_string()),
-    );
+    let cache = a.store.open(&cfg.pipeline)?;
+    let rec = record_of(&a.mesh, &cfg, &cache)?;
     super::report_warnings(&a.mesh, &rec.warnings, cfg.pipeline.strict)?;
     let mut w = out.writer()?;
     record::write(&rec, out.format, &mut w)

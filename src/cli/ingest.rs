@@ -2,7 +2,7 @@
 //! pipeline and the cache; with `--run`, the shard's plan and records go to the cache's store.
 
 use super::output::Output;
-use super::{exit, ShardArgs, StageArgs, StoreArgs};
+use super::{exit, ComputeStoreArgs, ShardArgs, StageArgs};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use std::io::{IsTerminal, Write};
@@ -34,7 +34,7 @@ pub struct IngestArgs {
     #[arg(long, value_name = "FILE.json")]
     pub summary: Option<PathBuf>,
     #[command(flatten)]
-    pub store: StoreArgs,
+    pub store: ComputeStoreArgs,
     #[command(flatten)]
     pub shard: ShardArgs,
     #[command(flatten)]
@@ -114,7 +114,7 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
     if listing.is_empty() && skipped.is_empty() {
         bail!("{}: no meshes (.obj, .off, .ply) found", a.input.display());
     }
-    let cache = super::open_cache(&cfg.pipeline)?;
+    let cache = a.store.open(&cfg.pipeline)?;
     let run = a.shard.run.as_deref();
     skipped.retain(|s| shard.owns(&s.path));
     if let Some(run) = run {

@@ -85,6 +85,32 @@ pub struct StoreArgs {
     pub local_cache: Option<String>,
 }
 
+/// The cache of a command that computes artifacts: [`StoreArgs`], or none at all.
+#[derive(Args, Debug, Clone, Default)]
+pub struct ComputeStoreArgs {
+    #[command(flatten)]
+    pub store: StoreArgs,
+    /// Keep nothing: compute every artifact, read and write no cache.
+    #[arg(long, conflicts_with_all = ["cache", "local_cache"])]
+    pub no_cache: bool,
+}
+
+impl ComputeStoreArgs {
+    /// Applies the flags to the pipeline parameters.
+    pub fn apply(&self, p: &mut wdd::config::PipelineParams) {
+        self.store.apply(p);
+    }
+
+    /// Opens the cache of `p` (the configuration with these flags applied), or none with
+    /// `--no-cache`.
+    pub fn open(&self, p: &wdd::config::PipelineParams) -> Result<wdd::cache::Cache> {
+        if self.no_cache {
+            return Ok(wdd::cache::Cache::none());
+        }
+        open_cache(p)
+    }
+}
+
 impl StoreArgs {
     /// Applies the flags to the pipeline parameters.
     pub fn apply(&self, p: &mut wdd::config::PipelineParams) {

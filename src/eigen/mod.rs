@@ -168,9 +168,8 @@ pub enum EigenError {
 /// absolute thresholds, and at 1e-6 or 1e6 scale the iteration otherwise stalls), then mapped
 /// back: `lambda = lambda' / area`, `phi = phi' / sqrt(area)`.
 ///
-/// Meshes below 5,000 vertices are solved on one thread: their dense products and solves are
-/// too small to gain from threads (two threads were 2x slower at 642 vertices), and
-/// collections of them parallelise across meshes instead.
+/// It runs on the current rayon pool: the caller decides the threads (the pipeline gives
+/// small meshes one thread, see `pipeline::resolve`).
 pub fn solve(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, EigenError> {
     let area = ops.area;
     let unit = Operators {
@@ -181,14 +180,7 @@ pub fn solve(ops: &Operators, params: &EigenParams) -> Result<Eigenbasis, EigenE
         components: ops.components.clone(),
         n_components: ops.n_components,
     };
-    static SINGLE: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
-    let mut basis =
-        match SINGLE.get_or_init(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok()) {
-            Some(pool) if unit.mass.len() < 5000 && rayon::current_num_threads() > 1 => {
-                pool.install(|| solve_here(&unit, params))?
-            }
-            _ => solve_here(&unit, params)?,
-        };
+    let mut basis = solve_here(&unit, params)?;
     basis.eigenvalues.iter_mut().for_each(|l| *l /= area);
     let inv = 1.0 / area.sqrt();
     basis.vectors.to_mut().iter_mut().for_each(|v| *v *= inv);

@@ -54,6 +54,8 @@ pub fn shared_meshes() -> Option<PathBuf> {
 pub struct TestCommand {
     cmd: Command,
     line: String,
+    /// The working folder, fresh for each command (the default cache lands there).
+    cwd: std::sync::Arc<tempfile::TempDir>,
 }
 
 /// What a finished command printed, and its exit code (`None`: killed by a signal).
@@ -74,8 +76,9 @@ impl TestCommand {
             line.push_str(&a.as_ref().to_string_lossy());
             cmd.arg(a);
         }
-        cmd.stdin(Stdio::null());
-        TestCommand { cmd, line }
+        let cwd = std::sync::Arc::new(tempfile::tempdir().expect("a working folder"));
+        cmd.stdin(Stdio::null()).current_dir(cwd.path());
+        TestCommand { cmd, line, cwd }
     }
 
     /// Adds arguments.
@@ -133,9 +136,23 @@ impl TestCommand {
         self.expect(0).stdout
     }
 
-    /// The underlying command, for spawning.
-    pub fn command(self) -> Command {
+    /// Runs it to the end, as `std::process::Output`.
+    pub fn output(mut self) -> std::process::Output {
         self.cmd
+            .output()
+            .unwrap_or_else(|e| panic!("{}: {e}", self.line))
+    }
+
+    /// Starts it with stdout and stderr piped; the working folder lives as long as the
+    /// returned handle.
+    pub fn spawn(mut self) -> (std::process::Child, std::sync::Arc<tempfile::TempDir>) {
+        let child = self
+            .cmd
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("{}: {e}", self.line));
+        (child, self.cwd)
     }
 }
 

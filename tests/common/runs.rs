@@ -6,11 +6,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use wdd::mesh::{synth, write};
 
+/// Runs `wdd ARGS` in a fresh working folder (so that the default `cache/` is its own).
 pub fn wdd(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wdd"))
-        .args(args)
-        .output()
-        .expect("run wdd")
+    super::TestCommand::new(args).output()
 }
 
 /// A small labelled collection: (name, mesh).
@@ -56,18 +54,24 @@ pub fn spawn_ingest(input: &Path, cache: &Path, out: Option<&Path>) -> std::proc
         .unwrap()
 }
 
-/// Asserts that `wdd cache verify` finds nothing corrupt (an absent cache is clean too).
+/// Asserts that `wdd cache verify` finds nothing corrupt (a cache never created is clean).
 pub fn assert_verifies(cache: &Path, what: &str) {
+    if !cache.exists() {
+        return;
+    }
     let v = wdd(&["cache", "verify", "--cache", cache.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&v.stdout);
-    let clean = text.contains(" 0 corrupt removed") || text.contains("nothing to verify");
-    assert!(v.status.success() && clean, "{what}: {text}");
+    assert_eq!(v.status.code(), Some(0), "{what}: {text}");
+    assert!(text.contains(" 0 corrupt removed"), "{what}: {text}");
 }
 
 pub struct Run {
     pub records: Vec<Value>,
     pub summary: Value,
+    /// Exit code 0.
     pub ok: bool,
+    /// The exit code.
+    pub code: Option<i32>,
     pub stderr: String,
 }
 
@@ -92,7 +96,8 @@ pub fn ingest(input: &Path, cache: &Path, out: &Path, extra: &[&str]) -> Run {
             .map(|l| serde_json::from_str(l).unwrap())
             .collect(),
         summary: serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap(),
-        ok: o.status.success(),
+        ok: o.status.code() == Some(0),
+        code: o.status.code(),
         stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
     }
 }

@@ -1,0 +1,551 @@
+//! The resolver: one mesh through the cache. Each stage's artifact is taken from the cache
+//! when present, otherwise computed from the one before it and stored ([`Ctx::resolve`], the
+//! one get-or-compute-put step). [`resolve()`] runs one input to its curve (what the
+//! single-mesh commands call); the collection runner ([`super::ingest`]) calls the same steps
+//! from its stage threads.
+
+use super::{Stage, WddError};
+use crate::cache::{keys, Artifact, Cache, Key, MeshArtifact, SourceIndex};
+use crate::config::Config;
+use crate::curve::{self, Curve};
+use crate::eigen::{self, Eigenbasis};
+use crate::embed::{self, Embedding};
+use crate::histogram::{self, PairHistogram};
+use crate::inputs::Input;
+use crate::mesh::{self, Mesh, MeshReport};
+use crate::operators::{self, Operators};
+use std::collections::{BTreeMap, HashSet};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Condvar, Mutex, OnceLock, RwLock};
+use std::time::Instant;
+
+/// The content addresses of one mesh's artifacts.
+#[derive(Clone, Copy, Debug)]
+pub struct Keys {
+    /// The file's bytes and format.
+    pub source: Key,
+    /// Canonical geometry.
+    pub mesh: Key,
+    /// `L`, `B`.
+    pub operators: Key,
+    /// Eigenpairs.
+    pub eigen: Key,
+    /// Embedding.
+    pub embedding: Key,
+    /// Histogram.
+    pub histogram: Key,
+    /// Curve.
+    pub curve: Key,
+}
+
+impl Keys {
+    /// Derives the stage keys after the mesh from the parameters each stage depends on.
+    pub fn derive(source: Key, mesh: Key, cfg: &Config) -> Keys {
+        use crate::cache::Artifact;
+        let operators = keys::derive(&mesh, Operators::STAGE, Operators::SCHEMA, &cfg.operators);
+        let eigen = keys::derive(
+            &operators,
+            Eigenbasis::STAGE,
+            Eigenbasis::SCHEMA,
+            &cfg.eigen,
+        );
+        let embedding = keys::derive(
+            &eigen,
+            Embedding::STAGE,
+            Embedding::SCHEMA,
+            &cfg.embedding.effective(),
+        );
+        let histogram = keys::derive(
+            &embedding,
+            PairHistogram::STAGE,
+            PairHistogram::SCHEMA,
+            &cfg.histogram.effective(),
+        );
+        let curve = keys::derive(&histogram, Curve::STAGE, Curve::SCHEMA, &cfg.curve.axis);
+        Keys {
+            source,
+            mesh,
+            operators,
+            eigen,
+            embedding,
+            histogram,
+            curve,
+        }
+    }
+}
+
+/// The key of a file's bytes read as `format`.
+pub fn source_key(bytes: &[u8], format: mesh::Format) -> Key {
+    let mut h = blake3::Hasher::new();
+    h.update(b"wdd-source-v1\0");
+    h.update(format!("{format:?}").as_bytes());
+    h.update(&[0]);
+    h.update(bytes);
+    h.finalize().into()
+}
+
+/// One mesh on its way through the stages.
+pub(super) struct Work {
+    /// Position in the collection (records are emitted in this order).
+    pub(super) index: usize,
+    pub(super) input: Input,
+    pub(super) keys: Option<Keys>,
+    pub(super) mesh: Option<Mesh>,
+    pub(super) report: Option<MeshReport>,
+    pub(super) n_vertices: usize,
+    pub(super) n_faces: usize,
+    pub(super) ops: Option<Operators>,
+    pub(super) basis: Option<Eigenbasis>,
+    pub(super) curve: Option<Curve>,
+    pub(super) computed: Vec<Stage>,
+    pub(super) kernel: Option<histogram::Kernel>,
+    pub(super) failure: Option<(Stage, String)>,
+    /// The failure is a stop, not a fault of the mesh.
+    pub(super) interrupted: bool,
+}
+
+impl Work {
+    pub(super) fn new(index: usize, input: Input) -> Work {
+        Work {
+            index,
+            input,
+            keys: None,
+            mesh: None,
+            report: None,
+            n_vertices: 0,
+            n_faces: 0,
+            ops: None,
+            basis: None,
+            curve: None,
+            computed: Vec::new(),
+            kernel: None,
+            failure: None,
+            interrupted: false,
+        }
+    }
+}
+
+pub(super) struct Ctx<'a> {
+    pub(super) cache: &'a Cache,
+    pub(super) cfg: &'a Config,
+    pub(super) seconds: Mutex<BTreeMap<Stage, f64>>,
+    pub(super) write_failures: AtomicUsize,
+    /// Eigenbasis keys being computed by a spectrum worker: a second worker with the same key
+    /// (an OBJ and an OFF copy of one mesh) waits and then reads the cache.
+    pub(super) in_flight: Mutex<HashSet<Key>>,
+    pub(super) landed: Condvar,
+    /// Held shared by workers solving small meshes side by side on one thread each, and
+    /// exclusively by a worker solving a large mesh on every thread.
+    pub(super) exclusive: RwLock<()>,
+    /// A one-thread pool for solving small meshes (built on first use).
+    single: OnceLock<Option<rayon::ThreadPool>>,
+}
+
+/// Meshes below this many vertices are solved on one thread: their dense products and solves
+/// are too small to gain from threads (two threads were 2x slower at 642 vertices), and
+/// collections of them gain from solving several meshes side by side instead.
+const ONE_THREAD_BELOW: usize = 5000;
+
+/// An eigenbasis key claimed by one worker until dropped.
+struct Claim<'c, 'a> {
+    ctx: &'c Ctx<'a>,
+    key: Key,
+}
+
+impl Drop for Claim<'_, '_> {
+    fn drop(&mut self) {
+        self.ctx.in_flight.lock().unwrap().remove(&self.key);
+        self.ctx.landed.notify_all();
+    }
+}
+
+impl<'a> Ctx<'a> {
+    pub(super) fn new(cache: &'a Cache, cfg: &'a Config) -> Self {
+        Ctx {
+            cache,
+            cfg,
+            seconds: Mutex::new(BTreeMap::new()),
+            write_failures: AtomicUsize::new(0),
+            in_flight: Mutex::new(HashSet::new()),
+            landed: Condvar::new(),
+            exclusive: RwLock::new(()),
+            single: OnceLock::new(),
+        }
+    }
+
+    /// Claims `key` for computing, waiting while another worker holds it.
+    fn claim(&self, key: Key) -> Claim<'_, 'a> {
+        let mut set = self.in_flight.lock().unwrap();
+        while set.contains(&key) {
+            set = self.landed.wait(set).unwrap();
+        }
+        set.insert(key);
+        Claim { ctx: self, key }
+    }
+
+    fn put<A: crate::cache::Artifact>(&self, key: &Key, a: &A) {
+        if let Err(e) = self.cache.put(key, a) {
+            if self.write_failures.fetch_add(1, Ordering::Relaxed) == 0 {
+                tracing::warn!("{e}; continuing without caching");
+            } else {
+                tracing::debug!("{e}");
+            }
+        }
+    }
+
+    /// Runs one stage's computation, timed; refused once a stop was asked for.
+    fn timed<T, E: Into<WddError>>(
+        &self,
+        w: &mut Work,
+        stage: Stage,
+        f: impl FnOnce() -> Result<T, E>,
+    ) -> Result<T, WddError> {
+        if crate::cancel::requested() {
+            return Err(WddError::Interrupted(stage));
+        }
+        let t = Instant::now();
+        let out = f();
+        *self.seconds.lock().unwrap().entry(stage).or_default() += t.elapsed().as_secs_f64();
+        w.computed.push(stage);
+        out.map_err(Into::into)
+    }
+
+    /// Parses the file (stage 1) and stores the mesh and the source index.
+    fn parse(
+        &self,
+        w: &mut Work,
+        bytes: &[u8],
+        format: mesh::Format,
+        source: Key,
+    ) -> Result<(), WddError> {
+        let file = w.input.file.clone();
+        let parsed = self.timed(w, Stage::Mesh, || {
+            mesh::parse(bytes, format)
+                .and_then(mesh::clean)
+                .map_err(|kind| mesh::MeshError::new(&file, kind))
+        })?;
+        let (m, report) = parsed;
+        let mesh_key: Key = m.content_hash().into();
+        self.put(&mesh_key, &MeshArtifact { mesh: m.clone() });
+        self.put(
+            &source,
+            &SourceIndex {
+                mesh: mesh_key.0,
+                report: report.clone(),
+                n_vertices: m.n_vertices(),
+                n_faces: m.faces.len(),
+            },
+        );
+        w.n_vertices = m.n_vertices();
+        w.n_faces = m.faces.len();
+        w.report = Some(report);
+        w.keys = Some(Keys::derive(source, mesh_key, self.cfg));
+        w.mesh = Some(m);
+        Ok(())
+    }
+
+    /// Stage 1 through the source index: reads and hashes the file, parses only on a miss.
+    pub(super) fn locate(&self, w: &mut Work) -> Result<(), WddError> {
+        let err = |kind| WddError::Mesh(mesh::MeshError::new(&w.input.file, kind));
+        let format = mesh::Format::from_path(&w.input.file).ok_or_else(|| {
+            err(mesh::MeshErrorKind::UnsupportedFormat(
+                w.input
+                    .file
+                    .extension()
+                    .map(|e| e.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+            ))
+        })?;
+        let bytes = std::fs::read(&w.input.file).map_err(|e| err(e.into()))?;
+        let source = source_key(&bytes, format);
+        match self.cache.get::<SourceIndex>(&source) {
+            Some(ix) => {
+                w.n_vertices = ix.n_vertices;
+                w.n_faces = ix.n_faces;
+                w.report = Some(ix.report);
+                w.keys = Some(Keys::derive(source, Key(ix.mesh), self.cfg));
+                Ok(())
+            }
+            None => self.parse(w, &bytes, format, source),
+        }
+    }
+
+    pub(super) fn keys(w: &Work) -> Keys {
+        w.keys.expect("keys are set by the mesh stage")
+    }
+
+    pub(super) fn mesh(&self, w: &mut Work) -> Result<Mesh, WddError> {
+        if let Some(m) = w.mesh.take() {
+            return Ok(m);
+        }
+        let k = Self::keys(w);
+        if let Some(a) = self.cache.get::<MeshArtifact>(&k.mesh) {
+            return Ok(a.mesh);
+        }
+        // The index survived but the mesh entry did not: parse the file again.
+        let format = mesh::Format::from_path(&w.input.file).expect("checked by locate");
+        let bytes = std::fs::read(&w.input.file)
+            .map_err(|e| mesh::MeshError::new(&w.input.file, e.into()))?;
+        self.parse(w, &bytes, format, k.source)?;
+        Ok(w.mesh.take().expect("parsed"))
+    }
+
+    /// The pool a mesh of `n` vertices is solved on, when not the current one: small meshes
+    /// get one thread (unless the current pool has one already).
+    fn small_pool(&self, n: usize) -> Option<&rayon::ThreadPool> {
+        if n >= ONE_THREAD_BELOW || rayon::current_num_threads() == 1 {
+            return None;
+        }
+        self.single
+            .get_or_init(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok())
+            .as_ref()
+    }
+
+    /// The one get-or-compute-put step: the artifact under `key` from the cache, or else
+    /// computed by `compute` and stored.
+    fn resolve<A: Artifact>(
+        &self,
+        key: &Key,
+        compute: impl FnOnce() -> Result<A, WddError>,
+    ) -> Result<A, WddError> {
+        if let Some(a) = self.cache.get::<A>(key) {
+            return Ok(a);
+        }
+        let a = compute()?;
+        self.put(key, &a);
+        Ok(a)
+    }
+
+    pub(super) fn operators(&self, w: &mut Work) -> Result<Operators, WddError> {
+        if let Some(o) = w.ops.take() {
+            return Ok(o);
+        }
+        let k = Self::keys(w);
+        self.resolve(&k.operators, || {
+            let m = self.mesh(w)?;
+            self.timed(w, Stage::Operators, || {
+                operators::build(&m, &self.cfg.operators)
+            })
+        })
+    }
+
+    pub(super) fn eigen(&self, w: &mut Work) -> Result<Eigenbasis, WddError> {
+        if let Some(b) = w.basis.take() {
+            return Ok(b);
+        }
+        let k = Self::keys(w);
+        if let Some(b) = self.cache.get::<Eigenbasis>(&k.eigen) {
+            return Ok(b);
+        }
+        super::check_budget(w.n_vertices, self.cfg)?;
+        // Held until the entry is stored: a second worker with the same key waits, then finds
+        // it in the cache (resolve looks again).
+        let _claim = self.claim(k.eigen);
+        self.resolve(&k.eigen, || {
+            let ops = self.operators(w)?;
+            let _span = tracing::info_span!("eigen", path = %w.input.name).entered();
+            let solve = || eigen::solve(&ops, &self.cfg.eigen);
+            match self.small_pool(w.n_vertices) {
+                Some(pool) => self.timed(w, Stage::Eigen, || pool.install(solve)),
+                None => self.timed(w, Stage::Eigen, solve),
+            }
+        })
+    }
+
+    fn embedding(&self, w: &mut Work) -> Result<Embedding, WddError> {
+        let k = Self::keys(w);
+        self.resolve(&k.embedding, || {
+            let b = self.eigen(w)?;
+            self.timed(w, Stage::Embedding, || {
+                embed::embed(&b, &self.cfg.embedding)
+            })
+        })
+    }
+
+    fn histogram(&self, w: &mut Work) -> Result<PairHistogram, WddError> {
+        let k = Self::keys(w);
+        self.resolve(&k.histogram, || {
+            let e = self.embedding(w)?;
+            let _span = tracing::info_span!("histogram", path = %w.input.name).entered();
+            let h = self.timed(w, Stage::Histogram, || {
+                histogram::histogram(&e, &self.cfg.histogram)
+            })?;
+            w.kernel = h.kernel;
+            Ok(h)
+        })
+    }
+
+    pub(super) fn curve(&self, w: &mut Work) -> Result<Curve, WddError> {
+        let k = Self::keys(w);
+        self.resolve(&k.curve, || {
+            let h = self.histogram(w)?;
+            self.timed(w, Stage::Curve, || {
+                Ok::<_, WddError>(curve::curve(&h, self.cfg.curve.axis))
+            })
+        })
+    }
+
+    pub(super) fn fail(w: &mut Work, e: WddError) {
+        w.interrupted = e.is_interrupted();
+        let stage = e.stage();
+        w.failure = Some((stage, e.to_string()));
+        w.mesh = None;
+        w.ops = None;
+        w.basis = None;
+    }
+}
+
+/// What the retrieval baselines need of one mesh, through the cache.
+pub struct ShapeArtifacts {
+    /// The cleaned mesh.
+    pub mesh: Mesh,
+    /// Surface area.
+    pub area: f64,
+    /// Eigenvalues, ascending.
+    pub eigenvalues: Vec<f64>,
+    /// Zero modes.
+    pub n_zero: usize,
+}
+
+/// The mesh, area and spectrum of one input, taken from `cache` when present.
+pub fn shape_artifacts(
+    input: &Input,
+    cfg: &Config,
+    cache: &Cache,
+) -> Result<ShapeArtifacts, WddError> {
+    let ctx = Ctx::new(cache, cfg);
+    let mut w = Work::new(0, input.clone());
+    ctx.locate(&mut w)?;
+    let basis = ctx.eigen(&mut w)?;
+    let ops = ctx.operators(&mut w)?;
+    let mesh = ctx.mesh(&mut w)?;
+    Ok(ShapeArtifacts {
+        mesh,
+        area: ops.area,
+        eigenvalues: basis.eigenvalues,
+        n_zero: basis.n_zero,
+    })
+}
+
+/// One mesh resolved to its curve, with what its record reports.
+pub struct Resolved {
+    /// Everything a record needs (timings are of the stages computed in this call).
+    pub computed: super::Computed,
+    /// What the loader found.
+    pub report: MeshReport,
+    /// The artifacts' keys.
+    pub keys: Keys,
+    /// The stages computed in this call (the rest came from the cache).
+    pub stages: Vec<Stage>,
+}
+
+/// One input through the resolver: every artifact from `cache` when present, computed and
+/// stored otherwise (with a cache over [`crate::cache::NullStore`], everything is computed
+/// and nothing kept). The eigensolver runs on the calling thread's rayon pool.
+pub fn resolve(input: &Input, cfg: &Config, cache: &Cache) -> Result<Resolved, WddError> {
+    let ctx = Ctx::new(cache, cfg);
+    let mut w = Work::new(0, input.clone());
+    let _span = tracing::info_span!("mesh", path = %w.input.name).entered();
+    ctx.locate(&mut w)?;
+    to_curve(&ctx, w)
+}
+
+/// One input's operators and eigenbasis through the resolver (what `wdd spectrum` reports),
+/// with the loader's report and the stages computed.
+pub fn resolve_spectrum(input: &Input, cfg: &Config, cache: &Cache) -> Result<Spectrum, WddError> {
+    let ctx = Ctx::new(cache, cfg);
+    let mut w = Work::new(0, input.clone());
+    let _span = tracing::info_span!("mesh", path = %w.input.name).entered();
+    ctx.locate(&mut w)?;
+    let basis = ctx.eigen(&mut w)?;
+    let ops = ctx.operators(&mut w)?;
+    Ok(Spectrum {
+        ops,
+        basis,
+        report: w.report.take().unwrap_or_default(),
+        n_vertices: w.n_vertices,
+        n_faces: w.n_faces,
+        stages: w.computed,
+    })
+}
+
+/// What [`resolve_spectrum`] gives.
+pub struct Spectrum {
+    /// `L` and `B`.
+    pub ops: Operators,
+    /// The eigenpairs.
+    pub basis: Eigenbasis,
+    /// What the loader found.
+    pub report: MeshReport,
+    /// Vertices after clean-up.
+    pub n_vertices: usize,
+    /// Faces after clean-up.
+    pub n_faces: usize,
+    /// The stages computed in this call.
+    pub stages: Vec<Stage>,
+}
+
+/// [`resolve()`] for a mesh already in memory (its source key is its content key).
+pub fn resolve_mesh(
+    mesh: &Mesh,
+    report: MeshReport,
+    cfg: &Config,
+    cache: &Cache,
+) -> Result<Resolved, WddError> {
+    let ctx = Ctx::new(cache, cfg);
+    let input = Input {
+        file: std::path::PathBuf::new(),
+        name: String::new(),
+        class: None,
+    };
+    let mut w = Work::new(0, input);
+    let key: Key = mesh.content_hash().into();
+    w.n_vertices = mesh.n_vertices();
+    w.n_faces = mesh.faces.len();
+    w.report = Some(report);
+    w.keys = Some(Keys::derive(key, key, cfg));
+    w.mesh = Some(mesh.clone());
+    to_curve(&ctx, w)
+}
+
+/// The stages after the mesh, for [`resolve()`] and [`resolve_mesh`].
+fn to_curve(ctx: &Ctx<'_>, mut w: Work) -> Result<Resolved, WddError> {
+    let cfg = ctx.cfg;
+    // The record needs the operators' area and the basis after the curve: the later stages
+    // get the operators, and a copy of the basis (a memory map shares its pages).
+    let ops = ctx.operators(&mut w)?;
+    let (area, degenerate_triangles) = (ops.area, ops.degenerate_triangles);
+    w.ops = Some(ops);
+    let basis = ctx.eigen(&mut w)?;
+    w.ops = None;
+    w.basis = Some(basis.clone());
+    let curve = ctx.curve(&mut w)?;
+    w.basis = None;
+    let keys = Ctx::keys(&w);
+    let weights = embed::weights(&basis.eigenvalues[basis.n_zero..], &cfg.embedding)?;
+    let seconds = ctx.seconds.lock().unwrap().clone();
+    let t = |s: Stage| seconds.get(&s).copied().unwrap_or(0.0);
+    let timings = super::Timings {
+        mesh: t(Stage::Mesh),
+        operators: t(Stage::Operators),
+        eigen: t(Stage::Eigen),
+        embedding: t(Stage::Embedding),
+        histogram: t(Stage::Histogram),
+    };
+    Ok(Resolved {
+        computed: super::Computed {
+            n_vertices: w.n_vertices,
+            n_faces: w.n_faces,
+            area,
+            degenerate_triangles,
+            basis,
+            weights,
+            curve,
+            timings,
+            kernel: w.kernel,
+        },
+        report: w.report.take().unwrap_or_default(),
+        keys,
+        stages: w.computed,
+    })
+}

@@ -1,0 +1,212 @@
+//! What a run reports: each mesh's record (one JSON line or CSV row, in input order) and the
+//! end-of-run summary, whose counts add up to the number of input items.
+
+use super::Stage;
+use crate::histogram;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// One mesh's line of output.
+#[derive(Clone, Debug, Serialize)]
+pub struct MeshRecord {
+    /// Name (manifest path, or path relative to the input folder).
+    pub path: String,
+    /// Class, when known.
+    pub class: Option<String>,
+    /// `"ok"` or `"error"`.
+    pub status: &'static str,
+    /// Failing stage, for errors.
+    pub stage: Option<Stage>,
+    /// The failure, for errors.
+    pub error: Option<String>,
+    /// The mesh's content key (canonical geometry).
+    pub key: Option<String>,
+    /// The curve's key.
+    pub curve_key: Option<String>,
+    /// Vertices after clean-up.
+    pub n_vertices: Option<usize>,
+    /// Faces after clean-up.
+    pub n_faces: Option<usize>,
+    /// Filter name.
+    pub filter: &'static str,
+    /// Curve x-axis.
+    pub axis: crate::curve::Axis,
+    /// `"exact"` or `"sampled"`.
+    pub mode: Option<String>,
+    /// Hash of every result-affecting parameter ([`Config::params_hash`]).
+    pub params_hash: String,
+    /// Curve x values.
+    pub x: Option<Vec<f64>>,
+    /// Curve CDF values.
+    #[serde(rename = "F")]
+    pub f: Option<Vec<f64>>,
+    /// What is unusual about this mesh's result ([`crate::degenerate`]); under
+    /// `pipeline.strict` a mesh with warnings fails instead.
+    pub warnings: Vec<crate::degenerate::Warning>,
+    /// Stages computed for this mesh in this run (the rest came from the cache).
+    pub computed: Vec<Stage>,
+    /// The build of the exact pair pass, when this run computed the histogram.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kernel: Option<histogram::Kernel>,
+}
+
+/// Per-stage counts of a run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct StageCount {
+    /// Artifacts computed.
+    pub computed: usize,
+    /// Artifacts taken from the cache (or not needed because a later one was cached).
+    pub reused: usize,
+    /// Seconds spent computing.
+    pub seconds: f64,
+}
+
+/// A failed mesh.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Failure {
+    /// Name.
+    pub path: String,
+    /// Stage.
+    pub stage: Stage,
+    /// Reason.
+    pub reason: String,
+}
+
+/// What became of every input item; the four outcomes add up to `inputs`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Counts {
+    /// Items of the input: every listed mesh, plus every entry that lost one (a manifest row
+    /// without a path, a dangling link) or was passed over (a symbolic-link loop).
+    pub inputs: usize,
+    /// Meshes with a curve.
+    pub ok: usize,
+    /// Meshes and entries that failed.
+    pub failed: usize,
+    /// Entries passed over without losing a mesh.
+    pub skipped: usize,
+    /// Meshes not finished because the run was stopped (never started, or stopped in flight).
+    pub not_started: usize,
+}
+
+/// The end-of-run summary (`--summary FILE.json`).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Summary {
+    /// The outcome of every input item (see [`Summary::recount`]).
+    pub counts: Counts,
+    /// Meshes with a curve.
+    pub ok: usize,
+    /// Meshes and input entries that failed.
+    pub failed: Vec<Failure>,
+    /// Entries of the input passed over while listing it without losing a mesh (symbolic-link
+    /// loops).
+    pub skipped: Vec<Failure>,
+    /// Meshes not finished because the run was stopped, in input order.
+    pub not_started: Vec<String>,
+    /// How many of `not_started` were in flight (started, stopped inside a stage; the stages
+    /// they finished are cached).
+    pub stopped_in_flight: usize,
+    /// Per stage.
+    pub stages: BTreeMap<Stage, StageCount>,
+    /// Cache writes that failed (the run went on without caching them).
+    pub cache_write_failures: usize,
+    /// Whether the run was stopped early (Ctrl-C).
+    pub interrupted: bool,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+    /// [`Config::params_hash`].
+    pub params_hash: String,
+}
+
+impl Summary {
+    /// Adds what listing the input found: entries that lost a mesh fail, the others are
+    /// skipped. Call before [`Summary::recount`].
+    pub fn add_listing(&mut self, skipped: Vec<crate::inputs::Skipped>) {
+        for s in skipped {
+            let f = Failure {
+                path: s.path,
+                stage: Stage::Mesh,
+                reason: s.reason,
+            };
+            if s.lost {
+                self.failed.push(f);
+            } else {
+                self.skipped.push(f);
+            }
+        }
+        self.recount();
+    }
+
+    /// Sets [`Summary::counts`] from the lists.
+    pub fn recount(&mut self) {
+        let (failed, skipped, not_started) = (
+            self.failed.len(),
+            self.skipped.len(),
+            self.not_started.len(),
+        );
+        self.counts = Counts {
+            inputs: self.ok + failed + skipped + not_started,
+            ok: self.ok,
+            failed,
+            skipped,
+            not_started,
+        };
+    }
+
+    /// `N inputs: a ok, b failed, c skipped, d not started`.
+    pub fn line(&self) -> String {
+        let c = &self.counts;
+        let mut s = format!(
+            "{} inputs: {} ok, {} failed, {} skipped, {} not started",
+            c.inputs, c.ok, c.failed, c.skipped, c.not_started
+        );
+        if self.stopped_in_flight > 0 {
+            s.push_str(&format!(
+                " ({} of them stopped in flight; their finished stages are cached)",
+                self.stopped_in_flight
+            ));
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every input item lands in exactly one count, and the line says the same figures.
+    #[test]
+    fn summary_counts_add_up() {
+        let mut s = Summary {
+            ok: 3,
+            failed: vec![Failure {
+                path: "bad.off".into(),
+                stage: Stage::Mesh,
+                reason: "x".into(),
+            }],
+            not_started: vec!["late.off".into()],
+            ..Default::default()
+        };
+        s.add_listing(vec![
+            crate::inputs::Skipped {
+                path: "m.csv:3".into(),
+                reason: "row has no path".into(),
+                lost: true,
+            },
+            crate::inputs::Skipped {
+                path: "loop".into(),
+                reason: "folder already visited".into(),
+                lost: false,
+            },
+        ]);
+        let c = s.counts;
+        assert_eq!(
+            (c.inputs, c.ok, c.failed, c.skipped, c.not_started),
+            (7, 3, 2, 1, 1)
+        );
+        assert_eq!(c.ok + c.failed + c.skipped + c.not_started, c.inputs);
+        assert_eq!(
+            s.line(),
+            "7 inputs: 3 ok, 2 failed, 1 skipped, 1 not started"
+        );
+    }
+}
