@@ -53,6 +53,7 @@ pub mod inputs;
 pub mod mesh;
 pub mod operators;
 pub mod pipeline;
+#[cfg(feature = "plot")]
 pub mod plot;
 pub mod record;
 pub mod retrieval;

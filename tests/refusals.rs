@@ -379,14 +379,18 @@ fn messages_point_to_the_right_place() {
         arg(&records),
     ])
     .ok();
-    let r = TestCommand::new(["plot", "curves", arg(&records), "-o", "/nonexist/x.svg"]).expect(2);
-    assert!(
-        r.stderr.contains("cannot create /nonexist/x.svg") && r.stderr.lines().count() == 1,
-        "{}",
-        r.stderr
-    );
-    let svg = TestCommand::new(["plot", "curves", arg(&records), "-o", "-"]).ok();
-    assert!(svg.starts_with("<svg"), "{}", &svg[..svg.len().min(80)]);
+    #[cfg(feature = "plot")]
+    {
+        let r =
+            TestCommand::new(["plot", "curves", arg(&records), "-o", "/nonexist/x.svg"]).expect(2);
+        assert!(
+            r.stderr.contains("cannot create /nonexist/x.svg") && r.stderr.lines().count() == 1,
+            "{}",
+            r.stderr
+        );
+        let svg = TestCommand::new(["plot", "curves", arg(&records), "-o", "-"]).ok();
+        assert!(svg.starts_with("<svg"), "{}", &svg[..svg.len().min(80)]);
+    }
 
     // A closed pipe: the reader went away before the first record.
     let (mut child, _cwd) = TestCommand::new(["ingest", arg(&a), "--cache", arg(&cache)]).spawn();

@@ -12,11 +12,13 @@
 
 pub mod entry;
 pub mod keys;
+#[cfg(feature = "remote")]
 pub mod remote;
 pub mod store;
 
 pub use keys::Key;
-pub use remote::{OpenError, RemoteStore};
+#[cfg(feature = "remote")]
+pub use remote::RemoteStore;
 pub use store::{FileStore, NullStore, Store};
 
 use crate::array::F64Array;
@@ -211,6 +213,41 @@ pub fn schema_of(stage: &str) -> Option<u32> {
     })
 }
 
+/// Why a cache could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    /// A local cache path that is something other than a folder.
+    #[error("cache {0}: exists and is not a folder")]
+    NotAFolder(String),
+    /// Not a URL this build understands.
+    #[error("{url}: {reason}")]
+    Url {
+        /// The location given.
+        url: String,
+        /// Why.
+        reason: String,
+    },
+    /// The store's client could not be built (missing region, bad credentials format, ...).
+    #[error("{url}: {reason}")]
+    Store {
+        /// The location given.
+        url: String,
+        /// The client's error.
+        reason: String,
+    },
+    /// The store does not answer (endpoint, bucket, credentials), after the client's retries.
+    #[error("cannot use the cache {url}: {reason}")]
+    Unreachable {
+        /// The location given.
+        url: String,
+        /// The client's error and its root cause.
+        reason: String,
+    },
+    /// The runtime behind the client could not start.
+    #[error("starting the object-store client: {0}")]
+    Runtime(#[from] std::io::Error),
+}
+
 /// A failed cache write.
 #[derive(Debug, thiserror::Error)]
 #[error("cannot write {stage} entry to the cache at {location}: {source}")]
@@ -350,6 +387,15 @@ pub fn open_store(location: &str, local: &str) -> Result<Arc<dyn Store>, OpenErr
         })?;
         return Ok(Arc::new(FileStore::new(dir)));
     }
+    #[cfg(not(feature = "remote"))]
+    if is_url(location) {
+        let _ = local;
+        return Err(OpenError::Url {
+            url: location.to_string(),
+            reason: "this build of wdd has no object-store support (the `remote` feature)".into(),
+        });
+    }
+    #[cfg(feature = "remote")]
     if is_url(location) {
         let store = RemoteStore::open(location, local)?;
         // A store that does not answer now is misconfigured far more often than it is out:

@@ -16,6 +16,7 @@
 
 use super::keys::Key;
 use super::store::{check_object_name, Blob, FileStore, Listed, Store};
+use super::OpenError;
 use futures::{StreamExt, TryStreamExt};
 use object_store::path::Path as ObjectPath;
 use object_store::{ObjectStore, ObjectStoreExt, PutMode, PutOptions, PutPayload};
@@ -24,41 +25,6 @@ use std::io::{self, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-
-/// Why an object-store cache could not be opened.
-#[derive(Debug, thiserror::Error)]
-pub enum OpenError {
-    /// A local cache path that is something other than a folder.
-    #[error("cache {0}: exists and is not a folder")]
-    NotAFolder(String),
-    /// Not a URL this build understands.
-    #[error("{url}: {reason}")]
-    Url {
-        /// The location given.
-        url: String,
-        /// Why.
-        reason: String,
-    },
-    /// The store's client could not be built (missing region, bad credentials format, ...).
-    #[error("{url}: {source}")]
-    Store {
-        /// The location given.
-        url: String,
-        /// The client's error.
-        source: object_store::Error,
-    },
-    /// The store does not answer (endpoint, bucket, credentials), after the client's retries.
-    #[error("cannot use the cache {url}: {reason}")]
-    Unreachable {
-        /// The location given.
-        url: String,
-        /// The client's error and its root cause.
-        reason: String,
-    },
-    /// The runtime behind the client could not start.
-    #[error("starting the object-store client: {0}")]
-    Runtime(#[from] io::Error),
-}
 
 /// Entries in an object store, read through a local folder.
 pub struct RemoteStore {
@@ -143,9 +109,9 @@ impl RemoteStore {
                 )))
             }
         };
-        let store = built.map_err(|source| OpenError::Store {
+        let store = built.map_err(|e| OpenError::Store {
             url: url.to_string(),
-            source,
+            reason: e.to_string(),
         })?;
         let prefix = ObjectPath::parse(path).map_err(|e| bad(e.to_string()))?;
         Self::with_store(store, prefix, url, local)

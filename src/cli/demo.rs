@@ -11,7 +11,6 @@ use std::process::ExitCode;
 use wdd::curve::Curve;
 use wdd::mesh::{synth, write, Mesh};
 use wdd::pipeline::{self, IngestOptions};
-use wdd::plot;
 use wdd::retrieval;
 
 #[derive(Args, Debug)]
@@ -154,9 +153,44 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
     let e = retrieval::evaluate(&d, &class);
     let scores = a.out.join("scores.json");
     std::fs::write(&scores, serde_json::to_string_pretty(&e)? + "\n")?;
+    let figs = figures(&a.out, &records, &class, &d, &e, cfg.curve.axis, kind)?;
+    let computed = summary.stages.values().map(|c| c.computed).sum::<usize>();
+    outln!(
+        "demo: {} shapes in {} classes, {:.1}s ({} artifacts computed, cache {})",
+        d.n(),
+        e.classes.len(),
+        summary.seconds,
+        computed,
+        cache.store().location()
+    );
+    super::eval::print_table(&e, &mut std::io::stdout().lock())?;
+    outln!();
+    outln!("meshes      {}", meshes.display());
+    outln!("curves      {}", jsonl.display());
+    outln!("distances   {} (and .npy)", csv.display());
+    outln!("scores      {}", scores.display());
+    for f in &figs {
+        outln!("figure      {}", f.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The demo's three figures (curves, distance heat map, precision-recall); none without a
+/// TrueType font.
+#[cfg(feature = "plot")]
+fn figures(
+    out: &std::path::Path,
+    records: &[wdd::pipeline::MeshRecord],
+    class: &[String],
+    d: &retrieval::DistanceMatrix,
+    e: &retrieval::Evaluation,
+    axis: wdd::curve::Axis,
+    kind: wdd::curve::DistanceKind,
+) -> Result<Vec<std::path::PathBuf>> {
+    use wdd::plot;
     let series: Vec<plot::Series> = records
         .iter()
-        .zip(&class)
+        .zip(class)
         .map(|(r, c)| plot::Series {
             class: c,
             x: r.x.as_deref().unwrap_or(&[]),
@@ -164,11 +198,11 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         })
         .collect();
     let figs = [
-        a.out.join("curves.svg"),
-        a.out.join("distances.svg"),
-        a.out.join("pr.svg"),
+        out.join("curves.svg"),
+        out.join("distances.svg"),
+        out.join("pr.svg"),
     ];
-    let xlabel = match cfg.curve.axis {
+    let xlabel = match axis {
         wdd::curve::Axis::Unit => "spectral distance / max",
         wdd::curve::Axis::Zscore => "z-scored spectral distance",
     };
@@ -190,8 +224,8 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         plot::heatmap(
             &figs[1],
             &format!("Demo: {} distances", kind.name()),
-            &d,
-            &class,
+            d,
+            class,
         )
     })
     .and_then(|_| {
@@ -204,31 +238,26 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
             Some((0.0, 1.02)),
         )
     });
-    let figures = match drawn {
-        Ok(()) => true,
+    match drawn {
+        Ok(()) => Ok(figs.to_vec()),
         Err(e @ plot::PlotError::NoFont) => {
             eprintln!("wdd: warning: figures skipped: {e}");
-            false
+            Ok(Vec::new())
         }
-        Err(e) => return Err(e.into()),
-    };
-    let computed = summary.stages.values().map(|c| c.computed).sum::<usize>();
-    outln!(
-        "demo: {} shapes in {} classes, {:.1}s ({} artifacts computed, cache {})",
-        d.n(),
-        e.classes.len(),
-        summary.seconds,
-        computed,
-        cache.store().location()
-    );
-    super::eval::print_table(&e, &mut std::io::stdout().lock())?;
-    outln!();
-    outln!("meshes      {}", meshes.display());
-    outln!("curves      {}", jsonl.display());
-    outln!("distances   {} (and .npy)", csv.display());
-    outln!("scores      {}", scores.display());
-    for f in figs.iter().filter(|_| figures) {
-        outln!("figure      {}", f.display());
+        Err(e) => Err(e.into()),
     }
-    Ok(ExitCode::SUCCESS)
+}
+
+/// Without the `plot` feature the demo draws no figures.
+#[cfg(not(feature = "plot"))]
+fn figures(
+    _: &std::path::Path,
+    _: &[wdd::pipeline::MeshRecord],
+    _: &[String],
+    _: &retrieval::DistanceMatrix,
+    _: &retrieval::Evaluation,
+    _: wdd::curve::Axis,
+    _: wdd::curve::DistanceKind,
+) -> Result<Vec<std::path::PathBuf>> {
+    Ok(Vec::new())
 }

@@ -20,6 +20,7 @@ mod eval;
 mod ingest;
 mod matrix;
 mod output;
+#[cfg(feature = "plot")]
 mod plot;
 mod spectrum;
 
@@ -63,6 +64,7 @@ enum Command {
     /// Retrieval scores (NN, FT, ST, E, DCG), Dunn index and precision-recall of a matrix.
     Eval(eval::EvalArgs),
     /// Figures: curves by class, the distance heat map, precision-recall (SVG or PNG).
+    #[cfg(feature = "plot")]
     Plot(plot::PlotArgs),
     /// Every filter x axis x distance, with NN/FT/ST/E/DCG and Dunn, plus ShapeDNA and D2.
     BenchRetrieval(bench_retrieval::BenchArgs),
@@ -506,6 +508,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Matrix(a) => matrix::run(a),
         Command::Collect(a) => collect::run(a),
         Command::Eval(a) => eval::run(a),
+        #[cfg(feature = "plot")]
         Command::Plot(a) => plot::run(a),
         Command::BenchRetrieval(a) => bench_retrieval::run(a),
         Command::Demo(a) => demo::run(a),
