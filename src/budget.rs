@@ -39,37 +39,46 @@ impl Budget {
         }
     }
 
-    /// Parses `auto`, `unlimited`, or a size such as `512MiB`, `16GiB`, `2e9` (bytes).
+    /// Parses `auto`, `unlimited`, or a size ([`parse_size`]).
     pub fn parse(s: &str) -> Result<Budget, String> {
-        let t = s.trim();
-        match t.to_ascii_lowercase().as_str() {
-            "auto" => return Ok(Budget::Auto),
-            "unlimited" | "none" => return Ok(Budget::Unlimited),
-            _ => {}
+        match s.trim().to_ascii_lowercase().as_str() {
+            "auto" => Ok(Budget::Auto),
+            "unlimited" | "none" => Ok(Budget::Unlimited),
+            _ => parse_size(s)
+                .map(Budget::Bytes)
+                .map_err(|e| format!("{e} (or auto, unlimited)")),
         }
-        let split = t.find(|c: char| c.is_ascii_alphabetic()).unwrap_or(t.len());
-        let (num, unit) = t.split_at(split);
-        let v: f64 = num
-            .trim()
-            .parse()
-            .map_err(|_| format!("`{s}`: expected auto, unlimited or a size like 8GiB"))?;
-        let mult = match unit.trim().to_ascii_lowercase().as_str() {
-            "" | "b" => 1.0,
-            "k" | "kb" => 1e3,
-            "kib" => 1024.0,
-            "m" | "mb" => 1e6,
-            "mib" => 1024.0 * 1024.0,
-            "g" | "gb" => 1e9,
-            "gib" => 1024.0 * 1024.0 * 1024.0,
-            "t" | "tb" => 1e12,
-            "tib" => 1024f64.powi(4),
-            u => return Err(format!("`{s}`: unknown unit `{u}`")),
-        };
-        if !(v.is_finite() && v > 0.0) {
-            return Err(format!("`{s}`: a budget must be positive"));
-        }
-        Ok(Budget::Bytes((v * mult) as u64))
     }
+}
+
+/// Parses a positive size in bytes: a number with an optional unit, decimal (`k`, `M`, `G`,
+/// `T`, with or without `B`: powers of 1000) or binary (`KiB`, `MiB`, `GiB`, `TiB`: powers
+/// of 1024), case-insensitive: `512MiB`, `16GiB`, `10G`, `2e9`. The one size syntax of every
+/// flag and setting.
+pub fn parse_size(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    // The longest prefix that is a number (`2e9` is one), then the unit.
+    let (v, unit) = (1..=t.len())
+        .rev()
+        .filter(|&i| t.is_char_boundary(i))
+        .find_map(|i| Some((t[..i].trim().parse::<f64>().ok()?, &t[i..])))
+        .ok_or_else(|| format!("`{s}`: expected a size like 8GiB"))?;
+    let mult = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 1.0,
+        "k" | "kb" => 1e3,
+        "kib" => 1024.0,
+        "m" | "mb" => 1e6,
+        "mib" => 1024.0 * 1024.0,
+        "g" | "gb" => 1e9,
+        "gib" => 1024.0 * 1024.0 * 1024.0,
+        "t" | "tb" => 1e12,
+        "tib" => 1024f64.powi(4),
+        u => return Err(format!("`{s}`: unknown unit `{u}`")),
+    };
+    if !(v.is_finite() && v > 0.0) {
+        return Err(format!("`{s}`: a size must be positive"));
+    }
+    Ok((v * mult) as u64)
 }
 
 impl fmt::Display for Budget {
@@ -148,6 +157,19 @@ pub fn available_memory() -> Option<u64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// One syntax for every size: decimal units are powers of 1000, binary ones of 1024.
+    #[test]
+    fn sizes_parse_one_way() {
+        assert_eq!(parse_size("10GiB"), Ok(10 << 30));
+        assert_eq!(parse_size("10G"), Ok(10_000_000_000));
+        assert_eq!(parse_size("10gb"), Ok(10_000_000_000));
+        assert_eq!(parse_size("512 MiB"), Ok(512 << 20));
+        assert_eq!(parse_size("2e9"), Ok(2_000_000_000));
+        assert!(parse_size("10 parsecs").is_err());
+        assert!(parse_size("-1G").is_err());
+        assert_eq!(Budget::parse("10GiB"), Ok(Budget::Bytes(10 << 30)));
+    }
 
     #[test]
     fn budgets_parse_and_print() {

@@ -334,7 +334,7 @@ pub fn parse_jsonl(text: &str, name: &str) -> Result<(Vec<LabelledCurve>, usize)
         path: String,
         #[serde(default)]
         class: Option<String>,
-        status: String,
+        status: crate::pipeline::Status,
         #[serde(default)]
         x: Option<Vec<f64>>,
         #[serde(rename = "F", default)]
@@ -363,8 +363,10 @@ pub fn parse_jsonl(text: &str, name: &str) -> Result<(Vec<LabelledCurve>, usize)
             path: p.clone(),
             msg: format!("line {}: {e}", i + 1),
         })?;
-        match (l.status.as_str(), l.x, l.f) {
-            ("ok", Some(x), Some(f)) if x.len() == f.len() && x.len() >= 2 => {
+        match (l.status, l.x, l.f) {
+            (crate::pipeline::Status::Ok, Some(x), Some(f))
+                if x.len() == f.len() && x.len() >= 2 =>
+            {
                 out.push(LabelledCurve {
                     path: l.path,
                     class: l.class,

@@ -324,13 +324,13 @@ pub fn collect(store: &dyn Store, run: &str, shards: Option<u32>) -> Result<Coll
             #[derive(Deserialize)]
             struct Head {
                 path: String,
-                status: String,
+                status: crate::pipeline::Status,
                 #[serde(default)]
                 error: Option<String>,
             }
             match serde_json::from_str::<Head>(line) {
                 Ok(h) if h.path == m.path => {
-                    if h.status != "ok" {
+                    if h.status != crate::pipeline::Status::Ok {
                         out.failed
                             .push((h.path, h.error.unwrap_or_else(|| "failed".into())));
                     }

@@ -188,29 +188,32 @@ impl Artifact for Embedding {
     }
 }
 
-/// The stage names in pipeline order (the cache's folders).
+/// The stage names in pipeline order (the cache's folders): each artifact's own
+/// [`Artifact::STAGE`], the one place a name is written.
 pub const STAGES: [&str; 7] = [
-    "source",
-    "mesh",
-    "operators",
-    "eigen",
-    "embedding",
-    "histogram",
-    "curve",
+    SourceIndex::STAGE,
+    MeshArtifact::STAGE,
+    Operators::STAGE,
+    Eigenbasis::STAGE,
+    Embedding::STAGE,
+    PairHistogram::STAGE,
+    Curve::STAGE,
+];
+
+/// Schema versions, in the order of [`STAGES`].
+const SCHEMAS: [u32; 7] = [
+    SourceIndex::SCHEMA,
+    MeshArtifact::SCHEMA,
+    Operators::SCHEMA,
+    Eigenbasis::SCHEMA,
+    Embedding::SCHEMA,
+    PairHistogram::SCHEMA,
+    Curve::SCHEMA,
 ];
 
 /// Schema version of a stage folder (for `cache verify`).
 pub fn schema_of(stage: &str) -> Option<u32> {
-    Some(match stage {
-        "source" => SourceIndex::SCHEMA,
-        "mesh" => MeshArtifact::SCHEMA,
-        "operators" => Operators::SCHEMA,
-        "eigen" => Eigenbasis::SCHEMA,
-        "embedding" => Embedding::SCHEMA,
-        "histogram" => PairHistogram::SCHEMA,
-        "curve" => Curve::SCHEMA,
-        _ => return None,
-    })
+    STAGES.iter().position(|s| *s == stage).map(|i| SCHEMAS[i])
 }
 
 /// Why a cache could not be opened.

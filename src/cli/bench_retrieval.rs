@@ -27,9 +27,8 @@ pub struct BenchArgs {
     /// Folder for bench-retrieval.md and bench-retrieval.json.
     #[arg(long, short, default_value = "bench-retrieval")]
     pub out: PathBuf,
-    /// Cache folder (default from the config).
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    #[command(flatten)]
+    pub store: super::ComputeStoreArgs,
     #[command(flatten)]
     pub stages: StageArgs,
 }
@@ -82,10 +81,8 @@ fn pairwise(labels: &[String], f: impl Fn(usize, usize) -> f64 + Sync) -> Distan
 
 pub fn run(a: BenchArgs) -> Result<ExitCode> {
     let mut cfg = a.stages.config()?;
-    if let Some(c) = &a.cache {
-        cfg.pipeline.cache = c.display().to_string();
-    }
-    let cache = super::open_cache(&cfg.pipeline)?;
+    a.store.apply(&mut cfg.pipeline);
+    let cache = a.store.open(&cfg.pipeline)?;
     let (inputs, _) = wdd::inputs::list(&a.input)?;
     let class_map: HashMap<String, String> = match &a.classes {
         Some(p) => super::eval::read_classes(p)?,

@@ -7,12 +7,16 @@ use wdd::cache;
 
 #[derive(Args, Debug)]
 pub struct CacheArgs {
-    /// Cache: a folder or an object-store URL (s3://bucket/prefix, gs://, az://, file://).
-    #[arg(long, global = true, default_value = "cache")]
-    pub cache: String,
-    /// With an object-store cache: the folder of local copies.
-    #[arg(long, global = true, default_value = "cache", value_name = "DIR")]
-    pub local_cache: String,
+    /// Cache: a folder or an object-store URL (s3://bucket/prefix, gs://, az://, file://);
+    /// default: `pipeline.cache` of --config, else `cache`.
+    #[arg(long, global = true)]
+    pub cache: Option<String>,
+    /// With an object-store cache: the folder of local copies (default: `pipeline.local_cache`).
+    #[arg(long, global = true, value_name = "DIR")]
+    pub local_cache: Option<String>,
+    /// Parameter file whose `[pipeline]` names the cache.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub config: Option<std::path::PathBuf>,
     #[command(subcommand)]
     pub command: CacheCommand,
 }
@@ -29,37 +33,27 @@ pub enum CacheCommand {
     Verify,
     /// Removes least-recently-used entries until at most --max-bytes remain.
     Gc {
-        /// Size limit (suffixes K, M, G, T: powers of 1024).
-        #[arg(long, value_parser = parse_bytes)]
+        /// Size limit: bytes, or with a unit (10G or 10GB = 10^10 bytes, 10GiB = 10 x 2^30).
+        #[arg(long, value_parser = wdd::budget::parse_size)]
         max_bytes: u64,
     },
 }
 
-fn parse_bytes(s: &str) -> Result<u64, String> {
-    let s = s.trim();
-    let (num, mult) = match s.chars().last() {
-        Some('K' | 'k') => (&s[..s.len() - 1], 1u64 << 10),
-        Some('M' | 'm') => (&s[..s.len() - 1], 1 << 20),
-        Some('G' | 'g') => (&s[..s.len() - 1], 1 << 30),
-        Some('T' | 't') => (&s[..s.len() - 1], 1 << 40),
-        _ => (s, 1),
-    };
-    num.trim()
-        .parse::<u64>()
-        .map(|n| n.saturating_mul(mult))
-        .map_err(|_| format!("not a size: {s:?}"))
-}
-
 pub fn run(a: CacheArgs) -> Result<ExitCode> {
-    // Opening a folder cache creates it: a misspelt path must not read as an empty cache.
-    if !cache::is_url(&a.cache) && !std::path::Path::new(&a.cache).is_dir() {
-        anyhow::bail!("{}: no cache there (not a folder)", a.cache);
-    }
-    let c = super::open_cache(&wdd::config::PipelineParams {
+    let mut p = match &a.config {
+        Some(f) => wdd::config::Config::load(f)?.pipeline,
+        None => wdd::config::PipelineParams::default(),
+    };
+    super::StoreArgs {
         cache: a.cache.clone(),
         local_cache: a.local_cache.clone(),
-        ..Default::default()
-    })?;
+    }
+    .apply(&mut p);
+    // Opening a folder cache creates it: a misspelt path must not read as an empty cache.
+    if !cache::is_url(&p.cache) && !std::path::Path::new(&p.cache).is_dir() {
+        anyhow::bail!("{}: no cache there (not a folder)", p.cache);
+    }
+    let c = super::open_cache(&p)?;
     let store = c.store();
     match a.command {
         CacheCommand::Stats { json } => {

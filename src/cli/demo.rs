@@ -18,9 +18,8 @@ pub struct DemoArgs {
     /// Folder for the generated meshes and their curves.
     #[arg(long, short, default_value = "wdd-demo")]
     pub out: PathBuf,
-    /// Cache folder (default from the config: `cache`).
-    #[arg(long)]
-    pub cache: Option<PathBuf>,
+    #[command(flatten)]
+    pub store: super::ComputeStoreArgs,
     #[command(flatten)]
     pub stages: StageArgs,
 }
@@ -100,9 +99,7 @@ pub fn collection() -> Vec<(&'static str, String, Mesh)> {
 
 pub fn run(a: DemoArgs) -> Result<ExitCode> {
     let mut cfg = a.stages.config()?;
-    if let Some(c) = &a.cache {
-        cfg.pipeline.cache = c.display().to_string();
-    }
+    a.store.apply(&mut cfg.pipeline);
     let meshes = a.out.join("meshes");
     std::fs::create_dir_all(&meshes).with_context(|| format!("creating {}", meshes.display()))?;
     let shapes = collection();
@@ -115,7 +112,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
     std::fs::write(meshes.join("classes.csv"), classes)?;
     // The main job: ingest the collection through the cached pipeline.
     let (inputs, _) = wdd::inputs::list(&meshes)?;
-    let cache = super::open_cache(&cfg.pipeline)?;
+    let cache = a.store.open(&cfg.pipeline)?;
     let jsonl = a.out.join("curves.jsonl");
     let mut out = std::io::BufWriter::new(std::fs::File::create(&jsonl)?);
     let mut records = Vec::new();

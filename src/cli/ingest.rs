@@ -59,7 +59,7 @@ fn csv_row(r: &MeshRecord, bins: usize) -> Result<String> {
     let mut row: Vec<String> = vec![
         r.path.clone(),
         r.class.clone().unwrap_or_default(),
-        r.status.to_string(),
+        r.status.name().to_string(),
         r.stage.map(|s| s.name().to_string()).unwrap_or_default(),
         r.error.clone().unwrap_or_default(),
         r.key.clone().unwrap_or_default(),

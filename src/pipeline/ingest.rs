@@ -4,7 +4,7 @@
 //! decides parallelism (how many workers, which meshes share the pool).
 
 use super::resolve::{Ctx, Work};
-use super::summary::{Failure, MeshRecord, StageCount, Summary};
+use super::summary::{Failure, MeshRecord, StageCount, Status, Summary};
 use super::Stage;
 use crate::cache::Cache;
 use crate::config::Config;
@@ -202,7 +202,7 @@ fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> Option<MeshRecord> {
     let mut rec = MeshRecord {
         path: w.input.name.clone(),
         class: w.input.class.clone(),
-        status: "ok",
+        status: Status::Ok,
         stage: None,
         error: None,
         key: keys.map(|k| k.mesh.hex()),
@@ -240,7 +240,7 @@ fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> Option<MeshRecord> {
     rec.warnings = warnings;
     match (failure, w.curve) {
         (Some((stage, reason)), _) => {
-            rec.status = "error";
+            rec.status = Status::Error;
             rec.stage = Some(stage);
             rec.error = Some(reason.clone());
             summary.failed.push(Failure {

@@ -29,7 +29,7 @@ pub use resolve::{
     resolve, resolve_mesh, resolve_spectrum, shape_artifacts, source_key, Keys, Resolved,
     ShapeArtifacts, Spectrum,
 };
-pub use summary::{Counts, Failure, MeshRecord, StageCount, Summary};
+pub use summary::{Counts, Failure, MeshRecord, StageCount, Status, Summary};
 
 /// The stages, in pipeline order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -59,16 +59,22 @@ impl Stage {
         Stage::Histogram,
         Stage::Curve,
     ];
-    /// Lower-case name.
+    /// Lower-case name: the cache folder of the stage's artifact.
     pub fn name(self) -> &'static str {
+        use crate::cache::{Artifact, MeshArtifact};
         match self {
-            Stage::Mesh => "mesh",
-            Stage::Operators => "operators",
-            Stage::Eigen => "eigen",
-            Stage::Embedding => "embedding",
-            Stage::Histogram => "histogram",
-            Stage::Curve => "curve",
+            Stage::Mesh => MeshArtifact::STAGE,
+            Stage::Operators => operators::Operators::STAGE,
+            Stage::Eigen => Eigenbasis::STAGE,
+            Stage::Embedding => embed::Embedding::STAGE,
+            Stage::Histogram => histogram::PairHistogram::STAGE,
+            Stage::Curve => Curve::STAGE,
         }
+    }
+
+    /// The schema version of the stage's artifact.
+    pub fn schema(self) -> u32 {
+        crate::cache::schema_of(self.name()).expect("every stage has an artifact")
     }
 }
 

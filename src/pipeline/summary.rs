@@ -13,8 +13,8 @@ pub struct MeshRecord {
     pub path: String,
     /// Class, when known.
     pub class: Option<String>,
-    /// `"ok"` or `"error"`.
-    pub status: &'static str,
+    /// Whether the mesh has a curve.
+    pub status: Status,
     /// Failing stage, for errors.
     pub stage: Option<Stage>,
     /// The failure, for errors.
@@ -48,6 +48,26 @@ pub struct MeshRecord {
     /// The build of the exact pair pass, when this run computed the histogram.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub kernel: Option<histogram::Kernel>,
+}
+
+/// A mesh record's outcome.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// It has a curve.
+    Ok,
+    /// A stage failed (`stage` and `error` say which and why).
+    Error,
+}
+
+impl Status {
+    /// `"ok"` or `"error"`, as in the records.
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Ok => "ok",
+            Status::Error => "error",
+        }
+    }
 }
 
 /// Per-stage counts of a run.
