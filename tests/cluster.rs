@@ -310,6 +310,27 @@ fn three_shards_one_killed_and_restarted_collect_to_the_single_process_curves() 
     let s = summary(&sum);
     assert_eq!(s["records"], 12);
     assert_eq!(s["listed"], 12);
+    // `--out -`: the same records on stdout.
+    let collector = dir.path().join("collector");
+    let o = wdd_env(
+        &server,
+        &[
+            "collect",
+            "nightly",
+            "--cache",
+            url,
+            "--local-cache",
+            collector.to_str().unwrap(),
+            "--out",
+            "-",
+        ],
+        &[],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout),
+        std::fs::read_to_string(&merged).unwrap()
+    );
 
     // One process, local cache: the same curves, in the same order.
     let single = dir.path().join("single.jsonl");

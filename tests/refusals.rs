@@ -107,6 +107,7 @@ fn an_output_format_wdd_does_not_write_is_an_error() {
         vec!["curve", arg(&a), "--out", arg(&txt)],
         vec!["ingest", arg(&a), "--out", arg(&txt)],
         vec!["matrix", arg(&a), "--out", arg(&txt)],
+        vec!["collect", "nightly", "--out", arg(&txt)],
     ] {
         let r = TestCommand::new(&args).expect(2);
         assert!(r.stderr.contains(".txt"), "{args:?}: {}", r.stderr);

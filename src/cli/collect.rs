@@ -12,7 +12,7 @@ use std::process::ExitCode;
 pub struct CollectArgs {
     /// Run name (as given to `wdd ingest --run`).
     pub run: String,
-    /// Merged records, JSON lines in collection order (default: stdout).
+    /// Merged records, JSON lines in collection order: a .jsonl file; `-` or none: stdout.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
     /// Also assembles the matrix computed by `wdd matrix --run NAME --shard I/N` (.csv or .npy).
@@ -41,17 +41,12 @@ fn some(names: &[String], n: usize) -> String {
 }
 
 pub fn run(a: CollectArgs) -> Result<ExitCode> {
+    let output = super::output::Output::resolve(a.out.as_deref(), &["jsonl", "json"], "jsonl")?;
     let cache = a.store.open()?;
     let store = cache.store();
     let c = wdd::run::collect(store, &a.run, a.shards)?;
     {
-        let mut out: Box<dyn Write> = match &a.out {
-            Some(path) => Box::new(std::io::BufWriter::new(
-                std::fs::File::create(path)
-                    .with_context(|| format!("creating {}", path.display()))?,
-            )),
-            None => Box::new(std::io::stdout().lock()),
-        };
+        let mut out = output.writer()?;
         for l in &c.records {
             writeln!(out, "{l}")?;
         }
