@@ -461,3 +461,50 @@ fn commands_offer_only_the_flags_they_use() {
     }
     TestCommand::new(["spectrum", "x.off", "--bins", "10"]).expect(2);
 }
+
+/// Ctrl-C in `bench-retrieval` (a long command besides `ingest`): exit 130 with what was
+/// done, through the same handler.
+#[test]
+fn an_interrupted_bench_says_how_far_it_got() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("f");
+    std::fs::create_dir(&folder).unwrap();
+    let mut classes = String::from("path,class\n");
+    for i in 0..4 {
+        let name = format!("torus_{i}.off");
+        let m = synth::jitter(&synth::torus(2.0, 0.6, 250, 100), 0.002, i);
+        write::save(&m, &folder.join(&name)).unwrap();
+        classes.push_str(&format!("{name},{}\n", ["a", "b"][i as usize % 2]));
+    }
+    std::fs::write(folder.join("classes.csv"), classes).unwrap();
+    let cache = dir.path().join("cache");
+    let (mut child, _cwd) = TestCommand::new([
+        "bench-retrieval",
+        arg(&folder),
+        "--cache",
+        arg(&cache),
+        "--out",
+        arg(&dir.path().join("bench")),
+    ])
+    .spawn();
+    // Under way once the first mesh's operators are stored.
+    let operators = cache.join("operators");
+    while !operators.exists() {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("bench-retrieval ended before it stored anything: {status}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let kill = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{stderr}");
+    assert!(
+        stderr.contains("interrupted during wave zscore (0 of 8 settings done"),
+        "{stderr}"
+    );
+}

@@ -101,6 +101,10 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
         );
     }
     let t0 = std::time::Instant::now();
+    let opts = IngestOptions::default();
+    super::on_interrupt(&opts)?;
+    let settings = 8;
+    let bar = super::progress((settings * inputs.len()) as u64, "curves");
     // Curves for every filter and axis; meshes that fail anywhere are left out everywhere.
     let mut curves: Vec<((FilterKind, Axis), HashMap<String, Curve>)> = Vec::new();
     for filter in [
@@ -114,7 +118,11 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
             c.embedding.filter = filter;
             c.curve.axis = axis;
             let mut got = HashMap::new();
-            let s = pipeline::ingest(inputs.clone(), &c, &cache, &IngestOptions::default(), |r| {
+            let s = pipeline::ingest(inputs.clone(), &c, &cache, &opts, |r| {
+                if let Some(b) = &bar {
+                    b.set_message(format!("{} {}", filter.name(), axis.name()));
+                    b.inc(1);
+                }
                 if let (Some(x), Some(f)) = (&r.x, &r.f) {
                     got.insert(
                         r.path.clone(),
@@ -127,8 +135,21 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
                     );
                 }
             });
+            if s.interrupted {
+                if let Some(b) = &bar {
+                    b.abandon();
+                }
+                eprintln!(
+                    "wdd: interrupted during {} {} ({} of {settings} settings done; their \
+                     artifacts are cached)",
+                    filter.name(),
+                    axis.name(),
+                    curves.len()
+                );
+                return Ok(ExitCode::from(super::exit::INTERRUPTED));
+            }
             let computed: usize = s.stages.values().map(|c| c.computed).sum();
-            eprintln!(
+            let line = format!(
                 "{:>10} {:?}: {} curves, {} artifacts computed, {:.1}s",
                 filter.name(),
                 axis,
@@ -136,11 +157,22 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
                 computed,
                 s.seconds
             );
+            match &bar {
+                Some(b) => b.println(line),
+                None => eprintln!("{line}"),
+            }
             for f in &s.failed {
-                eprintln!("  failed {} [{}]: {}", f.path, f.stage.name(), f.reason);
+                let l = format!("  failed {} [{}]: {}", f.path, f.stage.name(), f.reason);
+                match &bar {
+                    Some(b) => b.println(l),
+                    None => eprintln!("{l}"),
+                }
             }
             curves.push(((filter, axis), got));
         }
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
     }
     let labels: Vec<String> = inputs
         .iter()

@@ -5,7 +5,7 @@ use super::output::Output;
 use super::{exit, ComputeStoreArgs, ShardArgs, StageArgs};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
-use std::io::{IsTerminal, Write};
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
@@ -154,16 +154,7 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
     if let OutFormat::Csv = format {
         writeln!(out, "{}", csv_header(bins))?;
     }
-    let bar = std::io::stderr().is_terminal().then(|| {
-        let b = indicatif::ProgressBar::new(total as u64);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} meshes  {elapsed_precise} (eta {eta})  {msg}",
-            )
-            .expect("template"),
-        );
-        b
-    });
+    let bar = super::progress(total as u64, "meshes");
     let mut write_error: Option<anyhow::Error> = None;
     let mut done = 0usize;
     let mut summary = pipeline::ingest(inputs, &cfg, &cache, &opts, |r| {

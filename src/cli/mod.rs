@@ -481,6 +481,22 @@ pub fn report_warnings(
     Ok(())
 }
 
+/// The progress bar of a long command, `total` items of `unit`: drawn on stderr when it is a
+/// terminal, `None` otherwise (logs and redirected runs get one line per item instead).
+pub fn progress(total: u64, unit: &str) -> Option<indicatif::ProgressBar> {
+    use std::io::IsTerminal;
+    std::io::stderr().is_terminal().then(|| {
+        let b = indicatif::ProgressBar::new(total);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(&format!(
+                "{{bar:40}} {{pos}}/{{len}} {unit}  {{elapsed_precise}} (eta {{eta}})  {{msg}}"
+            ))
+            .expect("template"),
+        );
+        b
+    })
+}
+
 /// Whether the error comes from writing to a closed pipe (`wdd ... | head`).
 fn is_broken_pipe(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
