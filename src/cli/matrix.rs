@@ -87,6 +87,42 @@ fn curves(
     Ok((curves, name))
 }
 
+/// The all-pairs matrix in blocks of rows of about a hundredth of the pairs each, with a
+/// progress bar over pairs; `None` once `stop` is set (checked between blocks).
+fn matrix_with_progress(
+    labels: &[String],
+    cs: &[wdd::curve::Curve],
+    kind: DistanceKind,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Option<DistanceMatrix> {
+    let n = cs.len();
+    let pairs = n * n.saturating_sub(1) / 2;
+    let bar = super::progress(pairs as u64, &format!("{} pairs", kind.name()));
+    let mut blocks = Vec::new();
+    let mut start = 0;
+    while start < n {
+        if stop.load(std::sync::atomic::Ordering::SeqCst) {
+            return None;
+        }
+        // Rows until about 1 % of the pairs (row i has n - 1 - i of them).
+        let (mut end, mut in_block) = (start, 0);
+        while end < n && (in_block == 0 || in_block < pairs / 100) {
+            in_block += n - 1 - end;
+            end += 1;
+        }
+        let upper = retrieval::upper_rows(cs, start..end, kind, GroundMetric::default());
+        if let Some(b) = &bar {
+            b.inc(in_block as u64);
+        }
+        blocks.push((start..end, upper));
+        start = end;
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    Some(retrieval::assemble(labels.to_vec(), &blocks).expect("the blocks cover every row"))
+}
+
 pub fn run(a: MatrixArgs) -> Result<ExitCode> {
     let output = Output::resolve(a.out.as_deref(), &["csv", "npy"], "csv")?;
     let shard = a.shard.resolve()?;
@@ -142,9 +178,14 @@ pub fn run(a: MatrixArgs) -> Result<ExitCode> {
         }
         return Ok(ExitCode::SUCCESS);
     }
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    super::on_stop(stop.clone(), || "the matrix is not written".into())?;
     for kind in &kinds {
         let t = std::time::Instant::now();
-        let d = retrieval::matrix(labels.clone(), &cs, *kind, GroundMetric::default());
+        let Some(d) = matrix_with_progress(&labels, &cs, *kind, &stop) else {
+            eprintln!("wdd: interrupted: {} matrix not written", kind.name());
+            return Ok(ExitCode::from(super::exit::INTERRUPTED));
+        };
         eprintln!(
             "{}: {} x {} in {:.2}s",
             kind.name(),

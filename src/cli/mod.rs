@@ -437,25 +437,35 @@ pub fn message(e: &anyhow::Error) -> String {
     out
 }
 
-/// Installs the Ctrl-C (and SIGTERM) handler of a long command: the first stop says how many
-/// meshes are in flight and stops them inside their stage ([`wdd::cancel`]), keeping every
-/// finished artifact; a second one exits at once (cache entries are written atomically, so
-/// nothing is left half-written).
-pub fn on_interrupt(opts: &wdd::pipeline::IngestOptions) -> Result<()> {
+/// Installs the Ctrl-C (and SIGTERM) handler of a long command: the first stop sets `stop`,
+/// asks the long loops to stop ([`wdd::cancel`]) and says what `what` says will happen; a
+/// second one exits at once with 130 (cache entries are written atomically, so nothing is
+/// left half-written). Every command that runs for long installs it through here.
+pub fn on_stop(
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    what: impl Fn() -> String + Send + 'static,
+) -> Result<()> {
     use std::sync::atomic::Ordering;
-    let opts = opts.clone();
     ctrlc::set_handler(move || {
-        if opts.stop.swap(true, Ordering::SeqCst) {
+        if stop.swap(true, Ordering::SeqCst) {
             std::process::exit(exit::INTERRUPTED.into());
         }
         wdd::cancel::request();
-        eprintln!(
-            "\nwdd: stopping: {} meshes in flight are stopped at their next step (Ctrl-C again \
-             to quit now)",
-            opts.in_flight()
-        );
+        eprintln!("\nwdd: stopping: {} (Ctrl-C again to quit now)", what());
     })
     .context("installing the Ctrl-C handler")
+}
+
+/// [`on_stop`] for a pipeline run: it says how many meshes are in flight; they stop at their
+/// next step, keeping every finished artifact.
+pub fn on_interrupt(opts: &wdd::pipeline::IngestOptions) -> Result<()> {
+    let o = opts.clone();
+    on_stop(opts.stop.clone(), move || {
+        format!(
+            "{} meshes in flight are stopped at their next step",
+            o.in_flight()
+        )
+    })
 }
 
 /// Prints a mesh's warnings, or under `--strict` fails with them (exit 1).
