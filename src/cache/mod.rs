@@ -357,6 +357,11 @@ impl Cache {
     /// Stores an artifact unless present. Errors are returned for the caller to report; after
     /// the first failure further writes are still attempted (space may come back).
     pub fn put<A: Artifact>(&self, key: &Key, a: &A) -> Result<(), WriteError> {
+        // Encoding an eigenbasis copies and hashes tens of megabytes: not for a store that
+        // keeps nothing (`--no-cache`, `pipeline::compute`).
+        if !self.store.keeps() {
+            return Ok(());
+        }
         let (meta, array) = a.encode();
         let (header, padding) = entry::encode_header(A::STAGE, A::SCHEMA, key, &meta, array);
         self.store

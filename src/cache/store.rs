@@ -66,6 +66,10 @@ pub trait Store: Send + Sync {
     }
     /// Records a use, for least-recently-used collection.
     fn touch(&self, stage: &str, key: &Key);
+    /// Whether it keeps what is put (false for [`NullStore`]: the cache then skips encoding).
+    fn keeps(&self) -> bool {
+        true
+    }
     /// Removes leftovers of interrupted writes older than `age`; returns how many.
     fn clean_temporaries(&self, age: std::time::Duration) -> io::Result<usize>;
     /// A human-readable location.
@@ -126,6 +130,9 @@ impl Store for NullStore {
         Ok(())
     }
     fn touch(&self, _: &str, _: &Key) {}
+    fn keeps(&self) -> bool {
+        false
+    }
     fn clean_temporaries(&self, _: std::time::Duration) -> io::Result<usize> {
         Ok(0)
     }
