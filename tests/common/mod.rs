@@ -160,3 +160,12 @@ impl TestCommand {
 pub fn arg(p: &std::path::Path) -> &str {
     p.to_str().expect("test paths are UTF-8")
 }
+
+/// Sends SIGINT (what Ctrl-C sends) to a running command.
+pub fn interrupt(child: &std::process::Child) {
+    let sent = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("run kill");
+    assert!(sent.success(), "kill -INT {} failed", child.id());
+}
