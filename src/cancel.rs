@@ -3,8 +3,9 @@
 //! per tile) and return [`Interrupted`], so a stop takes effect within a fraction of a second
 //! even on a large mesh. Stages finished before the stop keep their cached artifacts.
 //!
-//! The flag is process-wide because a stop is: every mesh in flight ends. Only the runner sets
-//! it; library tests never do (the cancellation test runs as its own test binary).
+//! The flag is process-wide because a stop is: every mesh in flight ends. Only a runner (the
+//! CLI, the Python module) sets it; library unit tests never do (`tests/cancel.rs` runs as its
+//! own test binary).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -13,6 +14,12 @@ static STOP: AtomicBool = AtomicBool::new(false);
 /// Asks every long loop to stop.
 pub fn request() {
     STOP.store(true, Ordering::SeqCst);
+}
+
+/// Re-arms the flag once a stop has been handled (a long-lived host such as the Python module
+/// stops one call, then takes the next).
+pub fn reset() {
+    STOP.store(false, Ordering::SeqCst);
 }
 
 /// Whether a stop was asked for.

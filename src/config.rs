@@ -10,6 +10,33 @@ use crate::operators::OperatorParams;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// Gives an option enum its words: `ALL` (in the order listed), `name()` (its word in
+/// `pipeline.toml`, on the command line, in files and in Python) and the one `FromStr` that
+/// every front end parses it with (clap calls it; an unknown word lists the valid ones).
+macro_rules! named_enum {
+    ($t:ident, $what:literal, { $($v:ident => $n:literal),+ $(,)? }) => {
+        impl $t {
+            /// Every value.
+            pub const ALL: [$t; [$($n),+].len()] = [$($t::$v),+];
+            /// Its word in `pipeline.toml`, on the command line and in files.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($t::$v => $n),+
+                }
+            }
+        }
+        impl std::str::FromStr for $t {
+            type Err = String;
+            fn from_str(s: &str) -> Result<Self, String> {
+                $t::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
+                    format!(concat!("unknown ", $what, " {:?} ({})"), s, [$($n),+].join(", "))
+                })
+            }
+        }
+    };
+}
+pub(crate) use named_enum;
+
 /// Parameters of the curve stage and of curve comparison.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -312,6 +339,41 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Each option word parses back to its value, is the word serde writes in `pipeline.toml`
+    /// and records, and an unknown word is refused with the valid ones listed.
+    #[test]
+    fn option_words_round_trip_and_match_serde() {
+        fn check<T>(all: &[T], name: fn(T) -> &'static str)
+        where
+            T: Copy + PartialEq + std::fmt::Debug + Serialize + std::str::FromStr<Err = String>,
+        {
+            for &v in all {
+                assert_eq!(name(v).parse::<T>(), Ok(v));
+                assert_eq!(serde_json::to_value(v).unwrap(), name(v));
+            }
+            let e = "nonsense".parse::<T>().unwrap_err();
+            assert!(
+                e.contains("\"nonsense\"") && e.contains(name(all[0])),
+                "{e}"
+            );
+        }
+        check(&FilterKind::ALL, FilterKind::name);
+        check(&Axis::ALL, Axis::name);
+        check(&DistanceKind::ALL, DistanceKind::name);
+        check(
+            &crate::operators::MassKind::ALL,
+            crate::operators::MassKind::name,
+        );
+        check(
+            &crate::histogram::Precision::ALL,
+            crate::histogram::Precision::name,
+        );
+        check(
+            &crate::histogram::KernelChoice::ALL,
+            crate::histogram::KernelChoice::name,
+        );
+    }
 
     /// Defaults added later (memory budget, histogram precision) stay out of the hash: the
     /// default configuration's hash is the one records written by earlier versions carry.

@@ -20,26 +20,7 @@ pub enum Axis {
     Unit,
 }
 
-impl Axis {
-    /// The name used in files and flags.
-    pub fn name(self) -> &'static str {
-        match self {
-            Axis::Zscore => "zscore",
-            Axis::Unit => "unit",
-        }
-    }
-}
-
-impl std::str::FromStr for Axis {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "zscore" => Ok(Axis::Zscore),
-            "unit" => Ok(Axis::Unit),
-            _ => Err(format!("unknown axis {s:?} (zscore, unit)")),
-        }
-    }
-}
+crate::config::named_enum!(Axis, "axis", { Zscore => "zscore", Unit => "unit" });
 
 /// A distribution curve.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -125,42 +106,15 @@ pub enum DistanceKind {
     Cosine,
 }
 
-impl DistanceKind {
-    /// Every distance, in the paper's table order.
-    pub const ALL: [DistanceKind; 6] = [
-        DistanceKind::Frechet,
-        DistanceKind::Cosine,
-        DistanceKind::Correlation,
-        DistanceKind::Hausdorff,
-        DistanceKind::L1,
-        DistanceKind::Linf,
-    ];
-    /// Its name on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            DistanceKind::Frechet => "frechet",
-            DistanceKind::Hausdorff => "hausdorff",
-            DistanceKind::L1 => "l1",
-            DistanceKind::Linf => "linf",
-            DistanceKind::Correlation => "correlation",
-            DistanceKind::Cosine => "cosine",
-        }
-    }
-}
-
-impl std::str::FromStr for DistanceKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        DistanceKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                format!(
-                    "unknown distance {s:?} (frechet, hausdorff, l1, linf, correlation, cosine)"
-                )
-            })
-    }
-}
+// In the paper's table order.
+crate::config::named_enum!(DistanceKind, "distance", {
+    Frechet => "frechet",
+    Cosine => "cosine",
+    Correlation => "correlation",
+    Hausdorff => "hausdorff",
+    L1 => "l1",
+    Linf => "linf",
+});
 
 /// Weights of the Fréchet/Hausdorff ground metric `sqrt((wx dx)^2 + (wf dF)^2)`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

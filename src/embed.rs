@@ -85,32 +85,12 @@ pub enum FilterKind {
     Heat,
 }
 
-impl FilterKind {
-    /// The name used on the command line and in files.
-    pub fn name(self) -> &'static str {
-        match self {
-            FilterKind::Wave => "wave",
-            FilterKind::Commute => "commute",
-            FilterKind::Biharmonic => "biharmonic",
-            FilterKind::Heat => "heat",
-        }
-    }
-}
-
-impl std::str::FromStr for FilterKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "wave" => Ok(FilterKind::Wave),
-            "commute" => Ok(FilterKind::Commute),
-            "biharmonic" => Ok(FilterKind::Biharmonic),
-            "heat" => Ok(FilterKind::Heat),
-            _ => Err(format!(
-                "unknown filter {s:?} (wave, commute, biharmonic, heat)"
-            )),
-        }
-    }
-}
+crate::config::named_enum!(FilterKind, "filter", {
+    Wave => "wave",
+    Commute => "commute",
+    Biharmonic => "biharmonic",
+    Heat => "heat",
+});
 
 /// Parameters of the embedding stage.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -21,6 +21,8 @@ pub enum MassKind {
     Voronoi,
 }
 
+crate::config::named_enum!(MassKind, "mass", { Barycentric => "barycentric", Voronoi => "voronoi" });
+
 /// Parameters of the operator stage.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -13,7 +13,7 @@ use crate::curve::{Axis, Curve};
 use crate::eigen::Certificate;
 use crate::histogram::{DistanceStats, SampleBound};
 use crate::mesh::MeshReport;
-use crate::pipeline::{Computed, Timings};
+use crate::pipeline::{Computed, MeshRecord, Timings};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
@@ -329,29 +329,6 @@ pub fn read_jsonl(path: &Path) -> Result<(Vec<LabelledCurve>, usize), RecordErro
 /// [`read_jsonl`] on text already read; `name` labels errors.
 pub fn parse_jsonl(text: &str, name: &str) -> Result<(Vec<LabelledCurve>, usize), RecordError> {
     let p = name.to_string();
-    #[derive(Deserialize)]
-    struct Line {
-        path: String,
-        #[serde(default)]
-        class: Option<String>,
-        status: crate::pipeline::Status,
-        #[serde(default)]
-        x: Option<Vec<f64>>,
-        #[serde(rename = "F", default)]
-        f: Option<Vec<f64>>,
-        #[serde(default)]
-        axis: Axis,
-        #[serde(default)]
-        mode: Option<String>,
-        #[serde(default)]
-        params_hash: Option<String>,
-        #[serde(default)]
-        key: Option<String>,
-        #[serde(default)]
-        curve_key: Option<String>,
-        #[serde(default)]
-        filter: Option<String>,
-    }
     let mut out = Vec::new();
     let mut errors = 0;
     for (i, line) in text
@@ -359,7 +336,7 @@ pub fn parse_jsonl(text: &str, name: &str) -> Result<(Vec<LabelledCurve>, usize)
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
     {
-        let l: Line = serde_json::from_str(line).map_err(|e| RecordError::Format {
+        let l: MeshRecord = serde_json::from_str(line).map_err(|e| RecordError::Format {
             path: p.clone(),
             msg: format!("line {}: {e}", i + 1),
         })?;
@@ -376,8 +353,8 @@ pub fn parse_jsonl(text: &str, name: &str) -> Result<(Vec<LabelledCurve>, usize)
                         l.axis,
                         l.mode.unwrap_or_else(|| "exact".into()),
                     ),
-                    params_hash: l.params_hash,
-                    filter: l.filter,
+                    params_hash: Some(l.params_hash).filter(|h| !h.is_empty()),
+                    filter: Some(l.filter).filter(|f| !f.is_empty()),
                     key: l.key,
                     curve_key: l.curve_key,
                 })

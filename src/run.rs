@@ -57,6 +57,9 @@ pub enum RunError {
         /// Why.
         reason: String,
     },
+    /// Stopped by [`crate::cancel::request`] between two shards.
+    #[error("interrupted")]
+    Interrupted,
     /// Store I/O.
     #[error("{store}: {source}")]
     Io {
@@ -262,6 +265,17 @@ fn choose_count(
 
 /// Merges the shards of a run (the count found in the store, or `shards`).
 pub fn collect(store: &dyn Store, run: &str, shards: Option<u32>) -> Result<Collected, RunError> {
+    collect_with(store, run, shards, &mut |_, _| {})
+}
+
+/// [`collect`], calling `tick(done, count)` after each shard and stopping between shards
+/// once a stop is requested ([`RunError::Interrupted`]).
+pub fn collect_with(
+    store: &dyn Store,
+    run: &str,
+    shards: Option<u32>,
+    tick: &mut dyn FnMut(u32, u32),
+) -> Result<Collected, RunError> {
     check_name(run)?;
     let count = choose_count(store, run, "ingest", shards)?;
     let mut out = Collected {
@@ -271,6 +285,10 @@ pub fn collect(store: &dyn Store, run: &str, shards: Option<u32>) -> Result<Coll
     let mut merged: BTreeMap<usize, String> = BTreeMap::new();
     let mut first: Option<Plan> = None;
     for index in 0..count {
+        crate::cancel::check().map_err(|_| RunError::Interrupted)?;
+        if index > 0 {
+            tick(index, count);
+        }
         let shard = Shard { index, count };
         let plan_name = ingest_object(run, shard, "plan.json");
         let Some(bytes) = store.get_object(&plan_name).map_err(io_err(store))? else {
@@ -321,14 +339,7 @@ pub fn collect(store: &dyn Store, run: &str, shards: Option<u32>) -> Result<Coll
             ));
         }
         for (m, line) in plan.meshes.iter().zip(&lines) {
-            #[derive(Deserialize)]
-            struct Head {
-                path: String,
-                status: crate::pipeline::Status,
-                #[serde(default)]
-                error: Option<String>,
-            }
-            match serde_json::from_str::<Head>(line) {
+            match serde_json::from_str::<crate::pipeline::MeshRecord>(line) {
                 Ok(h) if h.path == m.path => {
                     if h.status != crate::pipeline::Status::Ok {
                         out.failed
@@ -344,6 +355,7 @@ pub fn collect(store: &dyn Store, run: &str, shards: Option<u32>) -> Result<Coll
             }
         }
     }
+    tick(count, count);
     out.records = merged.into_values().collect();
     Ok(out)
 }
@@ -411,17 +423,21 @@ pub fn put_matrix_block(store: &dyn Store, run: &str, b: &MatrixBlock) -> Result
         .map_err(io_err(store))
 }
 
-/// The blocks of a run's matrix that are there (by shard), and the shards missing.
+/// The blocks of a run's matrix that are there (by shard), and the shards missing; `tick` and
+/// stopping as in [`collect_with`].
 pub fn matrix_blocks(
     store: &dyn Store,
     run: &str,
     kind: DistanceKind,
     shards: Option<u32>,
+    tick: &mut dyn FnMut(u32, u32),
 ) -> Result<(Vec<MatrixBlock>, Vec<u32>), RunError> {
     check_name(run)?;
     let count = choose_count(store, run, &format!("matrix/{}", kind.name()), shards)?;
     let (mut found, mut missing) = (Vec::new(), Vec::new());
     for index in 0..count {
+        crate::cancel::check().map_err(|_| RunError::Interrupted)?;
+        tick(index, count);
         let name = matrix_object(run, kind, Shard { index, count });
         match store.get_object(&name).map_err(io_err(store))? {
             None => missing.push(index),
@@ -435,6 +451,7 @@ pub fn matrix_blocks(
             }
         }
     }
+    tick(count, count);
     Ok((found, missing))
 }
 
@@ -512,7 +529,9 @@ mod tests {
             .iter()
             .map(|n| record(n, n != &plans[0].meshes[0].path))
             .collect();
-        let c = collect(&store, "r1", None).unwrap();
+        let mut ticks = Vec::new();
+        let c = collect_with(&store, "r1", None, &mut |d, n| ticks.push((d, n))).unwrap();
+        assert_eq!(ticks, [(1, 3), (2, 3), (3, 3)]);
         assert_eq!(c.records, lines);
         assert_eq!(c.failed.len(), 1);
         assert!(c.not_started.is_empty() && c.unfinished.is_empty() && c.problems.is_empty());

@@ -185,8 +185,12 @@ proptest! {
     #[test]
     fn parsers_never_panic_on_random_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..600), which in 0..3usize) {
         let format = [mesh::Format::Off, mesh::Format::Ply, mesh::Format::Obj][which];
+        // No panic, and whatever survives is a valid mesh.
         if let Ok(raw) = mesh::parse(&bytes, format) {
-            let _ = mesh::clean(raw);
+            if let Ok((m, _)) = mesh::clean(raw) {
+                prop_assert!(!m.faces.is_empty());
+                prop_assert!(m.faces.iter().flatten().all(|&i| (i as usize) < m.n_vertices()));
+            }
         }
     }
 
@@ -194,11 +198,18 @@ proptest! {
     fn headers_with_random_counts_are_bounded(nv in 0u64..u64::MAX / 4, nf in 0u64..u64::MAX / 4, body in proptest::collection::vec(any::<u8>(), 0..200)) {
         let mut off = format!("OFF\n{nv} {nf} 0\n").into_bytes();
         off.extend_from_slice(&body);
-        // Must return (error or mesh) without trying to allocate what the header claims.
-        let _ = mesh::parse(&off, mesh::Format::Off);
+        // Must return (error or mesh) without trying to allocate what the header claims, and
+        // a header claiming more vertices than the body can hold is an error.
+        let r = mesh::parse(&off, mesh::Format::Off);
+        if nv > body.len() as u64 {
+            prop_assert!(r.is_err(), "OFF with {nv} vertices in {} bytes parsed", body.len());
+        }
         let mut ply = format!("ply\nformat binary_little_endian 1.0\nelement vertex {nv}\nproperty float x\nproperty float y\nproperty float z\nelement face {nf}\nproperty list uchar int vertex_indices\nend_header\n").into_bytes();
         ply.extend_from_slice(&body);
-        let _ = mesh::parse(&ply, mesh::Format::Ply);
+        let r = mesh::parse(&ply, mesh::Format::Ply);
+        if nv.saturating_mul(12) > body.len() as u64 {
+            prop_assert!(r.is_err(), "PLY with {nv} vertices in {} bytes parsed", body.len());
+        }
     }
 
     #[test]

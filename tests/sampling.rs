@@ -70,8 +70,10 @@ fn sampled_cdf_is_within_the_dkw_bound_of_the_exact_one() {
         sampled.stats.min, sampled.stats.max, exact.stats.min, exact.stats.max
     );
     assert_eq!(cs.mode, "sampled");
+    // Measured (seed 0, the same on every CPU): dF 6.7e-4, dx 1.15e-2, Fréchet 1.15e-2. The
+    // sample is deterministic, so these allow 3x that and no more.
     assert!(
-        df < 0.05 && dx < 0.5,
-        "sampled curve far from exact: dF {df}, dx {dx}"
+        df < 2e-3 && dx < 3.5e-2 && frechet < 3.5e-2,
+        "sampled curve far from exact: dF {df}, dx {dx}, Fréchet {frechet}"
     );
 }

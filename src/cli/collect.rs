@@ -44,7 +44,32 @@ pub fn run(a: CollectArgs) -> Result<ExitCode> {
     let output = super::output::Output::resolve(a.out.as_deref(), &["jsonl", "json"], "jsonl")?;
     let cache = a.store.open()?;
     let store = cache.store();
-    let c = wdd::run::collect(store, &a.run, a.shards)?;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    super::on_stop(stop, || "nothing is written".into())?;
+    let interrupted = || {
+        eprintln!(
+            "wdd: interrupted: run {} not collected, nothing written",
+            a.run
+        );
+        Ok(ExitCode::from(super::exit::INTERRUPTED))
+    };
+    let bar = |unit: &str| {
+        let mut bar: Option<indicatif::ProgressBar> = None;
+        let unit = unit.to_string();
+        move |done: u32, count: u32| {
+            let b = bar.get_or_insert_with(|| {
+                super::progress(count.into(), &unit).unwrap_or_else(indicatif::ProgressBar::hidden)
+            });
+            b.set_position(done.into());
+            if done == count {
+                b.finish_and_clear();
+            }
+        }
+    };
+    let c = match wdd::run::collect_with(store, &a.run, a.shards, &mut bar("shards")) {
+        Err(wdd::run::RunError::Interrupted) => return interrupted(),
+        r => r?,
+    };
     {
         let mut out = output.writer()?;
         for l in &c.records {
@@ -95,7 +120,12 @@ pub fn run(a: CollectArgs) -> Result<ExitCode> {
     let mut matrix_report = serde_json::Value::Null;
     if let Some(path) = &a.matrix {
         let kind = a.distance.0;
-        let (blocks, missing) = wdd::run::matrix_blocks(store, &a.run, kind, a.shards)?;
+        let (blocks, missing) =
+            match wdd::run::matrix_blocks(store, &a.run, kind, a.shards, &mut bar("matrix shards"))
+            {
+                Err(wdd::run::RunError::Interrupted) => return interrupted(),
+                r => r?,
+            };
         let labels = blocks
             .iter()
             .find(|b| b.shard == 0)

@@ -208,7 +208,7 @@ pub struct SpectralArgs {
     #[arg(long)]
     pub k: Option<usize>,
     /// Mass matrix: barycentric or voronoi.
-    #[arg(long, value_parser = parse_mass)]
+    #[arg(long)]
     pub mass: Option<MassKind>,
     /// Refuse meshes whose estimated peak memory exceeds this: auto, unlimited, or a size
     /// such as 8GiB.
@@ -286,7 +286,7 @@ pub struct StageArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Arithmetic of the exact all-pairs pass: f64 (reference) or f32 (F within 1e-4 of f64).
-    #[arg(long, value_parser = parse_precision)]
+    #[arg(long)]
     pub precision: Option<wdd::histogram::Precision>,
     /// Build of the exact all-pairs pass: auto (the fastest this processor runs), portable,
     /// avx2, avx512 or amx; one the processor lacks is an error. Every build gives the same
@@ -297,22 +297,6 @@ pub struct StageArgs {
     /// instead of warning; for nightly jobs.
     #[arg(long)]
     pub strict: bool,
-}
-
-fn parse_mass(s: &str) -> Result<MassKind, String> {
-    match s {
-        "barycentric" => Ok(MassKind::Barycentric),
-        "voronoi" => Ok(MassKind::Voronoi),
-        _ => Err(format!("unknown mass {s:?} (barycentric, voronoi)")),
-    }
-}
-
-fn parse_precision(s: &str) -> Result<wdd::histogram::Precision, String> {
-    match s {
-        "f64" => Ok(wdd::histogram::Precision::F64),
-        "f32" => Ok(wdd::histogram::Precision::F32),
-        _ => Err(format!("unknown precision {s:?} (f64, f32)")),
-    }
 }
 
 fn parse_band(s: &str) -> Result<(usize, usize), String> {

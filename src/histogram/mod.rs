@@ -112,6 +112,8 @@ pub enum Precision {
     F32,
 }
 
+crate::config::named_enum!(Precision, "precision", { F64 => "f64", F32 => "f32" });
+
 impl Precision {
     /// Whether this is the default, double precision.
     pub fn is_f64(&self) -> bool {
@@ -350,13 +352,13 @@ impl KernelChoice {
     }
 }
 
-impl std::str::FromStr for KernelChoice {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        serde_json::from_value(serde_json::Value::String(s.to_string()))
-            .map_err(|_| format!("unknown kernel {s:?} (auto, portable, avx2, avx512, amx)"))
-    }
-}
+crate::config::named_enum!(KernelChoice, "kernel", {
+    Auto => "auto",
+    Portable => "portable",
+    Avx2 => "avx2",
+    Avx512 => "avx512",
+    Amx => "amx",
+});
 
 impl Kernel {
     /// Every build, slowest first.

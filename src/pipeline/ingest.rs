@@ -209,7 +209,7 @@ fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> Option<MeshRecord> {
         curve_key: None,
         n_vertices: (w.n_vertices > 0).then_some(w.n_vertices),
         n_faces: (w.n_faces > 0).then_some(w.n_faces),
-        filter: cfg.embedding.filter.name(),
+        filter: cfg.embedding.filter.name().to_string(),
         axis: cfg.curve.axis,
         mode: None,
         params_hash: summary.params_hash.clone(),

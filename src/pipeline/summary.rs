@@ -3,11 +3,12 @@
 
 use super::Stage;
 use crate::histogram;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-/// One mesh's line of output.
-#[derive(Clone, Debug, Serialize)]
+/// One mesh's line of output: written by `wdd ingest` and read back by
+/// [`crate::record::read_jsonl`] (fields added since the first release default when absent).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MeshRecord {
     /// Name (manifest path, or path relative to the input folder).
     pub path: String,
@@ -27,31 +28,37 @@ pub struct MeshRecord {
     pub n_vertices: Option<usize>,
     /// Faces after clean-up.
     pub n_faces: Option<usize>,
-    /// Filter name.
-    pub filter: &'static str,
+    /// Filter name (empty in records older than the field).
+    #[serde(default)]
+    pub filter: String,
     /// Curve x-axis.
+    #[serde(default)]
     pub axis: crate::curve::Axis,
     /// `"exact"` or `"sampled"`.
     pub mode: Option<String>,
-    /// Hash of every result-affecting parameter ([`Config::params_hash`]).
+    /// Hash of every result-affecting parameter ([`Config::params_hash`]; empty in records
+    /// older than the field).
+    #[serde(default)]
     pub params_hash: String,
     /// Curve x values.
     pub x: Option<Vec<f64>>,
     /// Curve CDF values.
-    #[serde(rename = "F")]
+    #[serde(rename = "F", default)]
     pub f: Option<Vec<f64>>,
     /// What is unusual about this mesh's result ([`crate::degenerate`]); under
     /// `pipeline.strict` a mesh with warnings fails instead.
+    #[serde(default)]
     pub warnings: Vec<crate::degenerate::Warning>,
     /// Stages computed for this mesh in this run (the rest came from the cache).
+    #[serde(default)]
     pub computed: Vec<Stage>,
     /// The build of the exact pair pass, when this run computed the histogram.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kernel: Option<histogram::Kernel>,
 }
 
 /// A mesh record's outcome.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Status {
     /// It has a curve.
@@ -192,6 +199,49 @@ impl Summary {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A record reads back as the record written, for an ok and an error line; a line from
+    /// before `params_hash`, `filter`, `warnings` and `computed` existed still reads.
+    #[test]
+    fn mesh_records_round_trip() {
+        let ok = MeshRecord {
+            path: "a/cat0.off".into(),
+            class: Some("cat".into()),
+            status: Status::Ok,
+            stage: None,
+            error: None,
+            key: Some("k".into()),
+            curve_key: Some("c".into()),
+            n_vertices: Some(10),
+            n_faces: Some(16),
+            filter: "wave".into(),
+            axis: crate::curve::Axis::Zscore,
+            mode: Some("exact".into()),
+            params_hash: "h".into(),
+            x: Some(vec![0.0, 0.1 + 0.2, 1.0]),
+            f: Some(vec![0.0, 1.0 / 3.0, 1.0]),
+            warnings: vec![crate::degenerate::Warning::Components { components: 2 }],
+            computed: vec![Stage::Mesh, Stage::Curve],
+            kernel: Some(histogram::Kernel::Avx2),
+        };
+        let err = MeshRecord {
+            status: Status::Error,
+            stage: Some(Stage::Eigen),
+            error: Some("no convergence".into()),
+            x: None,
+            f: None,
+            kernel: None,
+            ..ok.clone()
+        };
+        for r in [ok, err] {
+            let line = serde_json::to_string(&r).unwrap();
+            assert_eq!(serde_json::from_str::<MeshRecord>(&line).unwrap(), r);
+        }
+        let old = r#"{"path":"p","class":null,"status":"ok","x":[0,1],"F":[0,1]}"#;
+        let r: MeshRecord = serde_json::from_str(old).unwrap();
+        assert_eq!((r.params_hash.as_str(), r.filter.as_str()), ("", ""));
+        assert!(r.warnings.is_empty() && r.computed.is_empty());
+    }
 
     /// Every input item lands in exactly one count, and the line says the same figures.
     #[test]
