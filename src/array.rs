@@ -32,6 +32,14 @@ impl F64Array {
         matches!(self.0, Repr::Mapped { .. })
     }
 
+    /// The values as a vector: moved when owned, copied out of the map when mapped.
+    pub fn into_vec(self) -> Vec<f64> {
+        match self.0 {
+            Repr::Owned(v) => v,
+            Repr::Mapped { .. } => self.to_vec(),
+        }
+    }
+
     /// Mutable access; a mapped array is copied into memory first.
     pub fn to_mut(&mut self) -> &mut [f64] {
         if let Repr::Mapped { .. } = self.0 {

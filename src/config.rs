@@ -130,6 +130,15 @@ pub enum ConfigError {
         /// The TOML parser's message (it names the key).
         msg: String,
     },
+    /// A parameter set by name ([`Config::set`]) that does not exist, is ambiguous, or has a
+    /// value of the wrong type.
+    #[error("parameter `{name}`: {msg}")]
+    Param {
+        /// The name as given.
+        name: String,
+        /// What is wrong.
+        msg: String,
+    },
     /// A value out of its range.
     #[error("invalid value for `{key}`: {msg}")]
     Range {
@@ -320,6 +329,77 @@ impl Config {
         }
     }
 
+    /// Every parameter's dotted path (`eigen.k`, `histogram.pairs`, ...), sorted. A
+    /// table that is one value (`histogram.pairs`, `embedding.wave.selection`, tagged by
+    /// `mode`/`kind`) is one parameter.
+    pub fn parameter_paths() -> Vec<String> {
+        // Every field set away from its default, so that none is skipped when serialised.
+        let mut c = Config::default();
+        c.pipeline.local_cache = "-".into();
+        c.pipeline.memory_budget = crate::budget::Budget::Unlimited;
+        c.pipeline.strict = true;
+        c.histogram.precision = crate::histogram::Precision::F32;
+        c.histogram.kernel = crate::histogram::KernelChoice::Portable;
+        fn walk(v: &serde_json::Value, prefix: &str, out: &mut Vec<String>) {
+            for (k, v) in v.as_object().expect("a table") {
+                let path = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                match v.as_object() {
+                    Some(t) if !t.contains_key("mode") && !t.contains_key("kind") => {
+                        walk(v, &path, out)
+                    }
+                    _ => out.push(path),
+                }
+            }
+        }
+        let mut out = Vec::new();
+        walk(&serde_json::to_value(&c).expect("config"), "", &mut out);
+        out
+    }
+
+    /// Sets one parameter by its dotted path or, when that is unique, by its last part
+    /// (`k` for `eigen.k`, `pairs` for `histogram.pairs`), as the Python keywords do; a value
+    /// of the wrong type or out of range is an error naming the parameter.
+    pub fn set(&mut self, name: &str, value: serde_json::Value) -> Result<(), ConfigError> {
+        let err = |msg: String| ConfigError::Param {
+            name: name.to_string(),
+            msg,
+        };
+        let paths = Self::parameter_paths();
+        let hits: Vec<&String> = paths
+            .iter()
+            .filter(|p| *p == name || p.rsplit('.').next() == Some(name))
+            .collect();
+        let path = match hits.as_slice() {
+            [p] => (*p).clone(),
+            [] => return Err(err("no such parameter (see pipeline.toml)".into())),
+            many => {
+                let names: Vec<&str> = many.iter().map(|p| p.as_str()).collect();
+                return Err(err(format!("ambiguous: one of {}", names.join(", "))));
+            }
+        };
+        let mut tree = serde_json::to_value(&*self).expect("config");
+        let mut at = &mut tree;
+        let parts: Vec<&str> = path.split('.').collect();
+        for part in &parts[..parts.len() - 1] {
+            at = at
+                .as_object_mut()
+                .expect("a table")
+                .entry(part.to_string())
+                .or_insert_with(|| serde_json::json!({}));
+        }
+        at.as_object_mut()
+            .expect("a table")
+            .insert(parts[parts.len() - 1].to_string(), value);
+        let next: Config = serde_json::from_value(tree).map_err(|e| err(e.to_string()))?;
+        next.validate()?;
+        *self = next;
+        Ok(())
+    }
+
     /// Hash of every parameter that affects results (all but `pipeline`), for records.
     pub fn params_hash(&self) -> String {
         let mut c = self.clone();
@@ -339,6 +419,64 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Parameters set by name land where the file would put them; wrong names, ambiguous
+    /// names, wrong types and out-of-range values are refused naming the parameter.
+    #[test]
+    fn parameters_set_by_name() {
+        let paths = Config::parameter_paths();
+        for p in [
+            "eigen.k",
+            "histogram.pairs",
+            "embedding.wave.selection",
+            "curve.ground.wx",
+        ] {
+            assert!(paths.iter().any(|q| q == p), "{p} missing from {paths:?}");
+        }
+        let last: Vec<&str> = paths
+            .iter()
+            .map(|p| p.rsplit('.').next().unwrap())
+            .collect();
+        let mut c = Config::default();
+        c.set("k", 20.into()).unwrap();
+        c.set("curve.axis", "zscore".into()).unwrap();
+        c.set("mass", "voronoi".into()).unwrap();
+        c.set("precision", "f32".into()).unwrap();
+        c.set("strict", true.into()).unwrap();
+        c.set("memory_budget", "8GiB".into()).unwrap();
+        c.set(
+            "pairs",
+            serde_json::json!({"mode": "sampled", "eps": 1e-2, "alpha": 1e-3, "seed": 1}),
+        )
+        .unwrap();
+        let mut want = Config::default();
+        want.eigen.k = 20;
+        want.curve.axis = Axis::Zscore;
+        want.operators.mass = crate::operators::MassKind::Voronoi;
+        want.histogram.precision = crate::histogram::Precision::F32;
+        want.pipeline.strict = true;
+        want.pipeline.memory_budget = crate::budget::Budget::parse("8GiB").unwrap();
+        want.histogram.pairs = PairMode::Sampled {
+            eps: 1e-2,
+            alpha: 1e-3,
+            seed: 1,
+        };
+        assert_eq!(c, want);
+        let e = |name: &str, v: serde_json::Value| {
+            Config::default().set(name, v).unwrap_err().to_string()
+        };
+        assert!(e("kk", 1.into()).contains("`kk`: no such parameter"));
+        assert!(e("k", "many".into()).contains("`k`"));
+        assert!(e("axis", "sideways".into()).contains("`axis`"));
+        assert!(e("k", 0.into()).contains("eigen.k"));
+        // A short name that two sections share must be given in full.
+        let dup = last
+            .iter()
+            .find(|n| last.iter().filter(|m| m == n).count() > 1);
+        if let Some(d) = dup {
+            assert!(e(d, 1.into()).contains("ambiguous"));
+        }
+    }
 
     /// Each option word parses back to its value, is the word serde writes in `pipeline.toml`
     /// and records, and an unknown word is refused with the valid ones listed.

@@ -38,6 +38,9 @@
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 #![deny(unsafe_op_in_unsafe_fn)]
 
+/// This library's version (the CLI's `wdd --version`, the Python module's `__version__`).
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
 pub mod array;
 pub mod baselines;
 pub mod budget;

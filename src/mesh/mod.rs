@@ -123,6 +123,23 @@ pub enum MeshErrorKind {
         /// Its coordinates.
         coords: [f64; 3],
     },
+    /// A vertex no triangle uses (only arrays given as they are are checked for this; files
+    /// are cleaned, dropping such vertices).
+    #[error(
+        "vertex {vertex} is in no triangle: drop unreferenced vertices first (wdd's loader does)"
+    )]
+    Unreferenced {
+        /// Its index.
+        vertex: usize,
+    },
+    /// A triangle with a repeated corner, in arrays given as they are.
+    #[error("face {face} repeats a vertex: {corners:?}")]
+    RepeatedIndex {
+        /// Face number.
+        face: usize,
+        /// Its corners.
+        corners: [u64; 3],
+    },
     /// No usable faces.
     #[error("mesh has no faces{detail}")]
     NoFaces {
@@ -316,6 +333,60 @@ pub fn clean(raw: RawMesh) -> Result<(Mesh, MeshReport), MeshErrorKind> {
 }
 
 impl Mesh {
+    /// The mesh of these arrays in their own order, checked but not cleaned (for operators and
+    /// eigenvectors indexed as the caller's vertices): every index in range, every face with
+    /// three distinct corners, every vertex used and finite, some area. [`clean`] is the
+    /// forgiving path that drops what it cannot use and renumbers.
+    pub fn from_arrays(vertices: Vec<[f64; 3]>, faces: &[[u64; 3]]) -> Result<Mesh, MeshErrorKind> {
+        let nv = vertices.len();
+        if nv > u32::MAX as usize {
+            return Err(MeshErrorKind::TooManyVertices(nv));
+        }
+        if faces.is_empty() {
+            return Err(MeshErrorKind::NoFaces {
+                detail: String::new(),
+            });
+        }
+        let mut used = vec![false; nv];
+        let mut out = Vec::with_capacity(faces.len());
+        for (face, f) in faces.iter().enumerate() {
+            if let Some(&index) = f.iter().find(|&&i| i >= nv as u64) {
+                return Err(MeshErrorKind::IndexOutOfRange {
+                    face,
+                    index,
+                    n_vertices: nv,
+                });
+            }
+            if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
+                return Err(MeshErrorKind::RepeatedIndex { face, corners: *f });
+            }
+            for &i in f {
+                used[i as usize] = true;
+            }
+            out.push(f.map(|i| i as u32));
+        }
+        if let Some(vertex) = used.iter().position(|u| !u) {
+            return Err(MeshErrorKind::Unreferenced { vertex });
+        }
+        if let Some(vertex) = vertices
+            .iter()
+            .position(|v| !v.iter().all(|c| c.is_finite()))
+        {
+            return Err(MeshErrorKind::NonFinite {
+                vertex,
+                coords: vertices[vertex],
+            });
+        }
+        let mesh = Mesh {
+            vertices,
+            faces: out,
+        };
+        if !(mesh.area() > 0.0) {
+            return Err(MeshErrorKind::ZeroArea);
+        }
+        Ok(mesh)
+    }
+
     /// Number of vertices.
     pub fn n_vertices(&self) -> usize {
         self.vertices.len()
@@ -474,6 +545,43 @@ mod tests {
             faces,
             polygons,
         }
+    }
+
+    /// Arrays taken as given keep their numbering; what `clean` would repair is refused.
+    #[test]
+    fn arrays_as_given_keep_their_order_or_are_refused() {
+        let v = vec![
+            [0.0, 0.0, 1.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0],
+        ];
+        let f = [[3, 1, 2], [3, 2, 0], [3, 0, 1], [0, 2, 1]];
+        let m = Mesh::from_arrays(v.clone(), &f).unwrap();
+        assert_eq!(m.vertices, v);
+        assert_eq!(m.faces[0], [3, 1, 2]);
+        let err = |v: Vec<[f64; 3]>, f: &[[u64; 3]]| Mesh::from_arrays(v, f).unwrap_err();
+        assert!(matches!(
+            err(v.clone(), &[[0, 1, 9]]),
+            MeshErrorKind::IndexOutOfRange { index: 9, .. }
+        ));
+        assert!(matches!(
+            err(v.clone(), &[[0, 1, 1]]),
+            MeshErrorKind::RepeatedIndex { face: 0, .. }
+        ));
+        assert!(matches!(
+            err(v.clone(), &f[..1]),
+            MeshErrorKind::Unreferenced { vertex: 0 }
+        ));
+        let mut bad = v.clone();
+        bad[2][1] = f64::NAN;
+        assert!(matches!(
+            err(bad, &f),
+            MeshErrorKind::NonFinite { vertex: 2, .. }
+        ));
+        assert!(matches!(err(v, &[]), MeshErrorKind::NoFaces { .. }));
+        let flat = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]];
+        assert!(matches!(err(flat, &[[0, 1, 2]]), MeshErrorKind::ZeroArea));
     }
 
     #[test]

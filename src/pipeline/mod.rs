@@ -26,8 +26,8 @@ pub mod summary;
 
 pub use ingest::{ingest, IngestOptions};
 pub use resolve::{
-    resolve, resolve_mesh, resolve_spectrum, shape_artifacts, source_key, Keys, Resolved,
-    ShapeArtifacts, Spectrum,
+    resolve, resolve_mesh, resolve_mesh_spectrum, resolve_spectrum, shape_artifacts, source_key,
+    Keys, Resolved, ShapeArtifacts, Spectrum,
 };
 pub use summary::{Counts, Failure, MeshRecord, StageCount, Status, Summary};
 

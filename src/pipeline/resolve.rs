@@ -457,8 +457,17 @@ pub fn resolve_spectrum(input: &Input, cfg: &Config, cache: &Cache) -> Result<Sp
     let mut w = Work::new(0, input.clone());
     let _span = tracing::info_span!("mesh", path = %w.input.name).entered();
     ctx.locate(&mut w)?;
-    let basis = ctx.eigen(&mut w)?;
+    spectrum_of(&ctx, w)
+}
+
+/// The operators and eigenbasis of a located work item.
+fn spectrum_of(ctx: &Ctx<'_>, mut w: Work) -> Result<Spectrum, WddError> {
+    // The operators first, lent to the eigen stage: the mesh is read once (a mesh in memory
+    // has no file to read again).
     let ops = ctx.operators(&mut w)?;
+    w.ops = Some(ops.clone());
+    let basis = ctx.eigen(&mut w)?;
+    w.ops = None;
     Ok(Spectrum {
         ops,
         basis,
@@ -493,6 +502,23 @@ pub fn resolve_mesh(
     cache: &Cache,
 ) -> Result<Resolved, WddError> {
     let ctx = Ctx::new(cache, cfg);
+    to_curve(&ctx, in_memory(mesh, report, cfg))
+}
+
+/// [`resolve_spectrum`] for a mesh already in memory, numbered as given (the eigenvectors'
+/// rows are its vertices).
+pub fn resolve_mesh_spectrum(
+    mesh: &Mesh,
+    report: MeshReport,
+    cfg: &Config,
+    cache: &Cache,
+) -> Result<Spectrum, WddError> {
+    let ctx = Ctx::new(cache, cfg);
+    spectrum_of(&ctx, in_memory(mesh, report, cfg))
+}
+
+/// The work item of a mesh in memory: its source key is its content key.
+fn in_memory(mesh: &Mesh, report: MeshReport, cfg: &Config) -> Work {
     let input = Input {
         file: std::path::PathBuf::new(),
         name: String::new(),
@@ -505,7 +531,7 @@ pub fn resolve_mesh(
     w.report = Some(report);
     w.keys = Some(Keys::derive(key, key, cfg));
     w.mesh = Some(mesh.clone());
-    to_curve(&ctx, w)
+    w
 }
 
 /// The stages after the mesh, for [`resolve()`] and [`resolve_mesh`].
