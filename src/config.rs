@@ -517,8 +517,12 @@ mod tests {
     /// default configuration's hash is the one records written by earlier versions carry.
     #[test]
     fn the_default_parameter_hash_is_stable_across_versions() {
-        assert_eq!(Config::default().params_hash(), "e65d0d722baff07c");
+        // The default before the selection protocol (wave filter, unit axis) keeps the hash
+        // its records carry; the default it chose (heat filter) has its own.
         let mut c = Config::default();
+        c.embedding.filter = FilterKind::Wave;
+        assert_eq!(c.params_hash(), "e65d0d722baff07c");
+        assert_eq!(Config::default().params_hash(), "19c9ae2728c978bf");
         c.pipeline.memory_budget = crate::budget::Budget::Bytes(1 << 30);
         assert_eq!(c.params_hash(), "e65d0d722baff07c");
         c.histogram.kernel = crate::histogram::KernelChoice::Portable;
@@ -557,8 +561,9 @@ mod tests {
         assert_eq!(cfg.curve.axis, Axis::Zscore);
         assert_eq!(cfg.curve.distance, DistanceKind::Frechet);
         assert!(cfg.apply_preset("fast").is_err());
-        // The default differs from the paper only in the axis.
+        // The default differs from the paper in the filter and the axis.
         let mut d = Config::default();
+        d.embedding.filter = FilterKind::Wave;
         d.curve.axis = Axis::Zscore;
         let mut p = Config::default();
         p.apply_preset("paper").unwrap();

@@ -74,14 +74,15 @@ impl Default for HeatParams {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FilterKind {
-    /// Wave kernel: the wave diffusion distance, `wdd`.
-    #[default]
+    /// Wave kernel: the wave diffusion distance, `wdd` (the paper's; `--preset paper`).
     Wave,
     /// `1 / lambda`: commute-time distance (GPS).
     Commute,
     /// `1 / lambda^2`: biharmonic distance.
     Biharmonic,
-    /// `exp(-2 t lambda)` summed over times: diffusion distance.
+    /// `exp(-2 t lambda)` summed over times: diffusion distance. The default since the
+    /// selection protocol of docs/retrieval.md chose it over five collections.
+    #[default]
     Heat,
 }
 
@@ -282,7 +283,11 @@ mod tests {
     #[test]
     fn wave_weights_of_all_energies_sum_to_the_energy_count() {
         let l: Vec<f64> = (1..50).map(|i| i as f64 * 1.3).collect();
-        let w = weights(&l, &FilterParams::default()).unwrap();
+        let wave = FilterParams {
+            filter: FilterKind::Wave,
+            ..Default::default()
+        };
+        let w = weights(&l, &wave).unwrap();
         // Each energy's normalised kernel sums to one over the modes.
         assert!((w.iter().sum::<f64>() - 100.0).abs() < 1e-9);
         assert!(w.iter().all(|x| *x > 0.0));
@@ -291,7 +296,10 @@ mod tests {
     #[test]
     fn single_and_band_are_parts_of_all() {
         let l: Vec<f64> = (1..30).map(|i| (i * i) as f64).collect();
-        let mut p = FilterParams::default();
+        let mut p = FilterParams {
+            filter: FilterKind::Wave,
+            ..Default::default()
+        };
         let all = weights(&l, &p).unwrap();
         let mut sum = vec![0.0; l.len()];
         for index in 0..100 {

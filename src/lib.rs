@@ -61,4 +61,5 @@ pub mod plot;
 pub mod record;
 pub mod retrieval;
 pub mod run;
+pub mod selection;
 pub mod shard;

@@ -126,16 +126,16 @@ fn a_bucket_cache_serves_a_fresh_machine_and_damaged_objects_are_detected() {
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0x40;
     std::fs::write(&eigen_objects[0], &bytes).unwrap();
-    let (heat, s, log) = ingest("heat", &local("local4"), &["--filter", "heat"]);
+    let (wave, s, log) = ingest("wave", &local("local4"), &["--filter", "wave"]);
     assert_eq!(
         computed(&s, "eigen"),
         1,
         "only the damaged eigenbasis: {log}"
     );
     assert!(log.contains("unusable cache entry removed"), "{log}");
-    assert_eq!(heat.len(), 6);
-    // The replacement is whole and the heat curves match a local-cache run.
-    let local_run = dir.path().join("heat-local.jsonl");
+    assert_eq!(wave.len(), 6);
+    // The replacement is whole and the wave curves match a local-cache run.
+    let local_run = dir.path().join("wave-local.jsonl");
     let o = wdd_env(
         &server,
         &[
@@ -144,14 +144,14 @@ fn a_bucket_cache_serves_a_fresh_machine_and_damaged_objects_are_detected() {
             "--cache",
             &local("plain"),
             "--filter",
-            "heat",
+            "wave",
             "--out",
             local_run.to_str().unwrap(),
         ],
         &[],
     );
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
-    assert_eq!(curves(&heat), curves(&records(&local_run)));
+    assert_eq!(curves(&wave), curves(&records(&local_run)));
 
     // `cache verify` names a damaged object and removes it.
     let curve_objects = server.objects("wdd/nightly/curve");

@@ -1,5 +1,5 @@
 //! Collections end to end: the demo (matrix symmetric with a zero diagonal, .npy equal to the
-//! CSV, scores with NN >= 0.9 for wave + Fréchet, three valid figures with one series per
+//! CSV, scores with NN >= 0.9 for the default setting, three valid figures with one series per
 //! shape), `wdd matrix`, `wdd eval --json` and `wdd plot` in SVG and PNG.
 
 mod common;
@@ -141,4 +141,67 @@ fn demo_end_to_end_and_the_collection_commands() {
     let svg = is_svg(&pr);
     assert!(svg.contains("frechet") && svg.contains("l1"));
     assert!(svg.matches("<polyline").count() >= 2);
+}
+
+/// The selection protocol over two collections: `demo --hard` writes its collections with
+/// classes; `bench-retrieval A B` gives each setting intervals that hold its score, one pick,
+/// leave-one-collection-out for each, and the same file again on a second (cached) run.
+#[test]
+fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d");
+    ok(&["demo", "--hard", "--out", out.to_str().unwrap()]);
+    let kinds = out.join("hard/kinds");
+    let proportions = out.join("hard/proportions");
+    for c in [&kinds, &proportions] {
+        let classes = std::fs::read_to_string(c.join("classes.csv")).unwrap();
+        let n = classes.lines().count() - 1;
+        assert!(n >= 24, "{n} shapes in {}", c.display());
+        for line in classes.lines().skip(1) {
+            assert!(c.join(line.split(',').next().unwrap()).exists(), "{line}");
+        }
+    }
+    let cache = dir.path().join("cache");
+    let bench = dir.path().join("bench");
+    let run = || {
+        ok(&[
+            "bench-retrieval",
+            kinds.to_str().unwrap(),
+            proportions.to_str().unwrap(),
+            "--cache",
+            cache.to_str().unwrap(),
+            "--out",
+            bench.to_str().unwrap(),
+        ]);
+        std::fs::read_to_string(bench.join("bench-retrieval.json")).unwrap()
+    };
+    let first = run();
+    let v: serde_json::Value = serde_json::from_str(&first).unwrap();
+    let collections = v["collections"].as_array().unwrap();
+    assert_eq!(collections.len(), 2);
+    for c in collections {
+        let rows = c["rows"].as_array().unwrap();
+        assert_eq!(rows.len(), 50, "48 curve settings and two baselines");
+        for r in rows {
+            for m in ["nn", "ft", "st"] {
+                let (lo, x, hi) = (
+                    r[m]["lo"].as_f64().unwrap(),
+                    r[m]["value"].as_f64().unwrap(),
+                    r[m]["hi"].as_f64().unwrap(),
+                );
+                assert!(lo <= hi && (0.0..=1.0).contains(&x), "{m}: {r}");
+            }
+        }
+    }
+    assert_eq!(v["reference"], "wave zscore frechet");
+    let settings: Vec<&str> = v["standings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["setting"].as_str().unwrap())
+        .collect();
+    assert_eq!(settings.len(), 48);
+    assert!(settings.contains(&v["picked"].as_str().unwrap()));
+    assert_eq!(v["leave_one_out"].as_array().unwrap().len(), 2);
+    assert_eq!(run(), first, "seeded and cached: the same report");
 }

@@ -64,12 +64,12 @@ fn warm_reruns_and_parameter_changes_reuse_what_they_can() {
     }
     assert_eq!(curves(&warm), curves(&cold));
 
-    // A filter parameter: embeddings onwards are recomputed, eigenbases reused.
+    // Another filter and its parameter: embeddings onwards are recomputed, eigenbases reused.
     let band = ingest(
         &input,
         &cache,
         &dir.path().join("band.jsonl"),
-        &["--band", "10:40"],
+        &["--filter", "wave", "--band", "10:40"],
     );
     assert_eq!(count(&band.summary, "eigen", "computed"), 0);
     assert_eq!(count(&band.summary, "embedding", "computed"), 5);

@@ -80,9 +80,9 @@ fn curve_files_carry_their_axis_and_parameters() {
         r.stderr
     );
     // Other parameters: refused with both hashes.
-    let heat = dir.path().join("heat.json");
-    TestCommand::new(["curve", arg(&a), "--filter", "heat", "--out", arg(&heat)]).ok();
-    let r = TestCommand::new(["compare", arg(&heat), arg(&b)]).expect(2);
+    let wave = dir.path().join("wave.json");
+    TestCommand::new(["curve", arg(&a), "--filter", "wave", "--out", arg(&wave)]).ok();
+    let r = TestCommand::new(["compare", arg(&wave), arg(&b)]).expect(2);
     assert!(r.stderr.contains("not comparable"), "{}", r.stderr);
     // A CSV without the metadata line is refused, with how to fix it.
     let bare = dir.path().join("bare.csv");
@@ -183,7 +183,12 @@ fn collections_are_checked_before_they_are_compared() {
 fn degenerate_meshes_are_reported_and_fail_under_strict() {
     let dir = tempfile::tempdir().unwrap();
     let tri = dir.path().join("tri.obj");
-    std::fs::write(&tri, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    // Equilateral: its three vertices are alike, so every filter gives one distance.
+    std::fs::write(
+        &tri,
+        "v 0 0 0\nv 1 0 0\nv 0.5 0.8660254037844386 0\nf 1 2 3\n",
+    )
+    .unwrap();
     let r = TestCommand::new(["curve", arg(&tri)]).expect(0);
     let rec: Value = serde_json::from_str(&r.stdout).unwrap();
     let kinds: Vec<&str> = rec["warnings"]

@@ -4,7 +4,9 @@ For a triangle mesh ``M`` wdd computes the cotangent Laplacian ``L`` and lumped 
 the ``k`` smallest eigenpairs of ``L phi = lambda B phi`` (certified shift-invert Lanczos on a
 sparse Cholesky factor, no SciPy or SuiteSparse needed), a spectral embedding weighted by the
 wave kernel, the distribution of the embedding distances between *all* vertex pairs, and its
-CDF sampled at ``bins + 1`` points: the curve ``wdd(M)``. Two shapes are compared by the
+CDF sampled at ``bins + 1`` points: the curve ``wdd(M)`` (by default the heat kernel's
+diffusion distances, which the selection protocol in ``docs/retrieval.md`` chose; the paper's
+wave kernel is ``filter="wave"``, its whole setting ``preset="paper"``). Two shapes are compared by the
 discrete Fréchet distance between their curves. The method is that of "3D non-rigid shape
 similarity measure based on Fréchet distance between spectral distance distribution curve";
 ``docs/spec.md`` in the repository states every choice.
@@ -254,17 +256,21 @@ class Curve:
         return f"Curve({len(self.x)} points, axis={self.axis}{where})"
 
 
-def curve(mesh_or_V: Any, F: Any = None, filter: str = "wave", cache: Optional[PathLike] = None, **params: Any) -> Curve:
+def curve(mesh_or_V: Any, F: Any = None, filter: Optional[str] = None, cache: Optional[PathLike] = None,
+          **params: Any) -> Curve:
     """The curve ``wdd(M)`` of a mesh: a path, or ``V`` and ``F`` (cleaned as a file is).
 
     The same record as ``wdd curve`` on the command line, bit for bit. ``filter`` is the
-    spectral filter (``wave``, ``commute``, ``biharmonic``, ``heat``); every other parameter is
+    spectral filter (``heat``, the default, ``wave``, the paper's, ``commute``,
+    ``biharmonic``; ``preset="paper"`` is the paper's whole setting); every other parameter is
     a keyword named as in ``pipeline.toml``. With ``cache`` (a folder or a store URL), every
     artifact is taken from it when present and stored when computed; without, nothing is kept.
     ``strict=True`` raises :class:`MeshError` for degenerate input instead of warning.
     """
     path, V, F = _source(mesh_or_V, F)
-    rec, keys = _wdd.curve(path, V, F, _params(dict(params, filter=filter)), _cache(cache))
+    if filter is not None:
+        params = dict(params, filter=filter)
+    rec, keys = _wdd.curve(path, V, F, _params(params), _cache(cache))
     rec = json.loads(rec)
     keys = json.loads(keys)
     return Curve(rec["x"], rec["F"], rec["axis"], rec["mode"], rec["params_hash"], rec.get("path"),

@@ -1,7 +1,9 @@
 //! `wdd bench-retrieval INPUT`: the paper's Tables 4 and 5 on the user's data in one command:
 //! every filter x curve axis x curve distance, each with NN/FT/ST/E/DCG and the Dunn index,
 //! plus ShapeDNA and D2 baselines. Everything goes through the cache, so the eigenpairs are
-//! computed once for all cells.
+//! computed once for all cells. Over several collections it also applies the selection rule
+//! of [`wdd::selection`] (bootstrap intervals, not worse than the paper's setting anywhere,
+//! better across collections) and leave-one-collection-out.
 
 use super::StageArgs;
 use anyhow::{bail, Context, Result};
@@ -16,14 +18,21 @@ use wdd::curve::{Axis, Curve, DistanceKind};
 use wdd::embed::FilterKind;
 use wdd::pipeline::{self, IngestOptions};
 use wdd::retrieval::{self, DistanceMatrix};
+use wdd::selection::{self, Interval, Scored};
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
-    /// A folder, manifest CSV or file, as for `wdd ingest`.
-    pub input: PathBuf,
-    /// `path,class` CSV (default: the collection's own classes).
+    /// One or more collections (each a folder, manifest CSV or file, as for `wdd ingest`):
+    /// a table for each, one across them, the setting the selection rule picks and
+    /// leave-one-collection-out.
+    #[arg(required = true, num_args = 1..)]
+    pub input: Vec<PathBuf>,
+    /// `path,class` CSV (default: the collection's own classes; one input only).
     #[arg(long)]
     pub classes: Option<PathBuf>,
+    /// Seed of the bootstrap resamples (collection `i` uses `SEED + i`).
+    #[arg(long, default_value_t = 0, value_name = "SEED")]
+    pub bootstrap_seed: u64,
     /// Folder for bench-retrieval.md and bench-retrieval.json.
     #[arg(long, short, default_value = "bench-retrieval")]
     pub out: PathBuf,
@@ -33,38 +42,48 @@ pub struct BenchArgs {
     pub stages: StageArgs,
 }
 
+/// One setting's scores on one collection, each with its bootstrap interval.
 #[derive(Serialize, Clone)]
 struct Row {
     descriptor: String,
     axis: String,
     distance: String,
-    nn: f64,
-    ft: f64,
-    st: f64,
+    nn: Interval,
+    ft: Interval,
+    st: Interval,
+    dunn: Interval,
     e: f64,
     dcg: f64,
-    dunn: f64,
 }
 
-fn row(
-    descriptor: &str,
-    axis: &str,
-    distance: &str,
-    d: &DistanceMatrix,
-    classes: &[String],
-) -> Row {
-    let e = retrieval::evaluate(d, classes);
-    Row {
-        descriptor: descriptor.into(),
-        axis: axis.into(),
-        distance: distance.into(),
-        nn: e.all.nn,
-        ft: e.all.ft,
-        st: e.all.st,
-        e: e.all.e,
-        dcg: e.all.dcg,
-        dunn: e.dunn,
+/// A setting's name and matrix on one collection.
+struct Setting {
+    descriptor: String,
+    axis: String,
+    distance: String,
+    matrix: DistanceMatrix,
+}
+
+impl Setting {
+    fn name(&self) -> String {
+        if self.axis == "-" {
+            format!("{} {}", self.descriptor, self.distance)
+        } else {
+            format!("{} {} {}", self.descriptor, self.axis, self.distance)
+        }
     }
+    fn is_curve(&self) -> bool {
+        self.axis != "-"
+    }
+}
+
+/// One collection's settings (the 48 curve settings, then the baselines).
+struct Collection {
+    name: String,
+    labels: Vec<String>,
+    classes: Vec<String>,
+    settings: Vec<Setting>,
+    seconds: f64,
 }
 
 fn pairwise(labels: &[String], f: impl Fn(usize, usize) -> f64 + Sync) -> DistanceMatrix {
@@ -79,11 +98,209 @@ fn pairwise(labels: &[String], f: impl Fn(usize, usize) -> f64 + Sync) -> Distan
     }
 }
 
+/// The reference of the selection rule: the paper's setting.
+const PAPER: (&str, &str, &str) = ("wave", "zscore", "frechet");
+
+fn fmt(i: &Interval) -> String {
+    format!("{:.3} [{:.3}, {:.3}]", i.value, i.lo, i.hi)
+}
+
 pub fn run(a: BenchArgs) -> Result<ExitCode> {
+    if a.classes.is_some() && a.input.len() > 1 {
+        bail!("--classes applies to one input; give each collection its own classes.csv");
+    }
     let mut cfg = a.stages.config()?;
     a.store.apply(&mut cfg.pipeline);
     let cache = a.store.open(&cfg.pipeline)?;
-    let (inputs, _) = wdd::inputs::list(&a.input)?;
+    let opts = IngestOptions::default();
+    super::on_interrupt(&opts)?;
+    let mut collections = Vec::new();
+    for input in &a.input {
+        match collection(&a, input, &cfg, &cache, &opts)? {
+            Some(c) => collections.push(c),
+            None => return Ok(ExitCode::from(super::exit::INTERRUPTED)),
+        }
+    }
+    // Every collection has the same settings in the same order.
+    let names: Vec<String> = collections[0].settings.iter().map(Setting::name).collect();
+    let reference = collections[0]
+        .settings
+        .iter()
+        .position(|s| (s.descriptor.as_str(), s.axis.as_str(), s.distance.as_str()) == PAPER)
+        .expect("the paper's setting is one of the curve settings");
+    let draws: Vec<Vec<Vec<usize>>> = collections
+        .iter()
+        .enumerate()
+        .map(|(i, c)| selection::draws(c.labels.len(), a.bootstrap_seed + i as u64))
+        .collect();
+    // scored[setting][collection]
+    let scored: Vec<Vec<Scored>> = (0..names.len())
+        .into_par_iter()
+        .map(|s| {
+            collections
+                .iter()
+                .map(|c| Scored::new(&c.settings[s].matrix, &c.classes))
+                .collect()
+        })
+        .collect();
+    let mut md = String::new();
+    let mut json_collections = Vec::new();
+    for (ci, c) in collections.iter().enumerate() {
+        let rows: Vec<Row> = c
+            .settings
+            .par_iter()
+            .enumerate()
+            .map(|(si, st)| {
+                let iv = selection::intervals(&scored[si][ci], &draws[ci]);
+                let e = retrieval::evaluate(&st.matrix, &c.classes);
+                Row {
+                    descriptor: st.descriptor.clone(),
+                    axis: st.axis.clone(),
+                    distance: st.distance.clone(),
+                    nn: iv[0],
+                    ft: iv[1],
+                    st: iv[2],
+                    dunn: iv[3],
+                    e: e.all.e,
+                    dcg: e.all.dcg,
+                }
+            })
+            .collect();
+        md.push_str(&format!(
+            "## {} ({} meshes, {} classes; k = {}; {:.0} s)\n\nScores on the whole collection, with 95 % bootstrap intervals over queries ({} resamples, seed {}).\n\n| descriptor | axis | distance | NN | FT | ST | Dunn | E | DCG |\n|---|---|---|---|---|---|---|---|---|\n",
+            c.name,
+            c.labels.len(),
+            c.classes.iter().collect::<std::collections::BTreeSet<_>>().len(),
+            cfg.eigen.k,
+            c.seconds,
+            selection::RESAMPLES,
+            a.bootstrap_seed + ci as u64
+        ));
+        for r in &rows {
+            md.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.3} |\n",
+                r.descriptor,
+                r.axis,
+                r.distance,
+                fmt(&r.nn),
+                fmt(&r.ft),
+                fmt(&r.st),
+                fmt(&r.dunn),
+                r.e,
+                r.dcg
+            ));
+        }
+        md.push('\n');
+        json_collections.push(serde_json::json!({
+            "name": c.name, "meshes": c.labels.len(), "seed": a.bootstrap_seed + ci as u64, "rows": rows,
+        }));
+    }
+    // The rule over the curve settings only (the baselines are shown, not chosen).
+    let curve_settings: Vec<usize> = (0..names.len())
+        .filter(|&s| collections[0].settings[s].is_curve())
+        .collect();
+    let candidates: Vec<Vec<Scored>> = curve_settings.iter().map(|&s| scored[s].clone()).collect();
+    let ref_in = curve_settings.iter().position(|&s| s == reference).unwrap();
+    let (pick, standings) = selection::choose(&candidates, ref_in, &draws);
+    let loco = selection::leave_one_out(&candidates, ref_in, &draws);
+    let mean = |s: usize, m: usize| {
+        scored[s].iter().map(|x| x.full()[m]).sum::<f64>() / collections.len() as f64
+    };
+    let min = |s: usize, m: usize| {
+        scored[s]
+            .iter()
+            .map(|x| x.full()[m])
+            .fold(f64::INFINITY, f64::min)
+    };
+    md.push_str(&format!(
+        "## Across the {} collections\n\nMean (and worst) over collections; gain: the paired `(NN + FT + ST) / 3` gain over the paper's setting ({}), averaged over collections, with its interval; not worse: on how many collections no score is significantly below the paper's.\n\n| setting | NN | FT | ST | Dunn | gain | not worse |\n|---|---|---|---|---|---|---|\n",
+        collections.len(),
+        names[reference]
+    ));
+    for s in 0..names.len() {
+        let standing = curve_settings
+            .iter()
+            .position(|&x| x == s)
+            .map(|i| &standings[i]);
+        let (gain, nw) = match standing {
+            Some(st) => (
+                fmt(&st.mean_gain),
+                format!(
+                    "{}/{}",
+                    st.not_worse.iter().filter(|&&b| b).count(),
+                    collections.len()
+                ),
+            ),
+            None => ("-".into(), "-".into()),
+        };
+        md.push_str(&format!(
+            "| {} | {:.3} ({:.3}) | {:.3} ({:.3}) | {:.3} ({:.3}) | {:.3} ({:.3}) | {gain} | {nw} |\n",
+            names[s],
+            mean(s, 0),
+            min(s, 0),
+            mean(s, 1),
+            min(s, 1),
+            mean(s, 2),
+            min(s, 2),
+            mean(s, 3),
+            min(s, 3),
+        ));
+    }
+    let chosen = curve_settings[pick];
+    md.push_str(&format!(
+        "\n**The rule picks: {}**{}\n",
+        names[chosen],
+        if chosen == reference {
+            " (no setting is not worse on every collection and better across them)"
+        } else {
+            ""
+        }
+    ));
+    let mut loco_rows = Vec::new();
+    if collections.len() > 1 {
+        md.push_str("\n## Leave one collection out\n\nThe setting the rule picks on the other collections, scored on the one left out, beside the paper's setting there.\n\n| left out | picked on the others | its NN | its FT | its ST | paper NN | paper FT | paper ST |\n|---|---|---|---|---|---|---|---|\n");
+        for (ci, &p) in loco.iter().enumerate() {
+            let s = curve_settings[p];
+            let (x, y) = (scored[s][ci].full(), scored[reference][ci].full());
+            md.push_str(&format!(
+                "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+                collections[ci].name, names[s], x[0], x[1], x[2], y[0], y[1], y[2]
+            ));
+            loco_rows.push(serde_json::json!({
+                "left_out": collections[ci].name, "picked": names[s],
+                "scores": x, "paper": y,
+            }));
+        }
+    }
+    std::fs::create_dir_all(&a.out)?;
+    std::fs::write(a.out.join("bench-retrieval.md"), &md)?;
+    let standings_json: Vec<_> = curve_settings
+        .iter()
+        .zip(&standings)
+        .map(|(&s, st)| serde_json::json!({"setting": names[s], "standing": st}))
+        .collect();
+    std::fs::write(
+        a.out.join("bench-retrieval.json"),
+        serde_json::to_string_pretty(&serde_json::json!({
+            "k": cfg.eigen.k, "resamples": selection::RESAMPLES, "reference": names[reference],
+            "collections": json_collections, "standings": standings_json,
+            "picked": names[chosen], "leave_one_out": loco_rows,
+        }))? + "\n",
+    )?;
+    outln!("{}", md.trim_end());
+    eprintln!("written to {}", a.out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Every setting's matrix on one collection; `None` when interrupted.
+fn collection(
+    a: &BenchArgs,
+    input: &std::path::Path,
+    cfg: &wdd::config::Config,
+    cache: &wdd::cache::Cache,
+    opts: &IngestOptions,
+) -> Result<Option<Collection>> {
+    let (inputs, _) = wdd::inputs::list(input)?;
     let class_map: HashMap<String, String> = match &a.classes {
         Some(p) => super::eval::read_classes(p)?,
         None => inputs
@@ -97,12 +314,11 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
         .collect();
     if inputs.len() < 2 {
         bail!(
-            "need at least two meshes with classes (give --classes or a folder with classes.csv)"
+            "{}: need at least two meshes with classes (give --classes or a folder with classes.csv)",
+            input.display()
         );
     }
     let t0 = std::time::Instant::now();
-    let opts = IngestOptions::default();
-    super::on_interrupt(&opts)?;
     let settings = 8;
     let bar = super::progress((settings * inputs.len()) as u64, "curves");
     // Curves for every filter and axis; meshes that fail anywhere are left out everywhere.
@@ -118,7 +334,7 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
             c.embedding.filter = filter;
             c.curve.axis = axis;
             let mut got = HashMap::new();
-            let s = pipeline::ingest(inputs.clone(), &c, &cache, &opts, |r| {
+            let s = pipeline::ingest(inputs.clone(), &c, cache, opts, |r| {
                 if let Some(b) = &bar {
                     b.set_message(format!("{} {}", filter.name(), axis.name()));
                     b.inc(1);
@@ -146,7 +362,7 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
                     axis.name(),
                     curves.len()
                 );
-                return Ok(ExitCode::from(super::exit::INTERRUPTED));
+                return Ok(None);
             }
             let computed: usize = s.stages.values().map(|c| c.computed).sum();
             let line = format!(
@@ -180,18 +396,16 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
         .filter(|n| curves.iter().all(|(_, m)| m.contains_key(n)))
         .collect();
     let classes: Vec<String> = labels.iter().map(|l| class_map[l].clone()).collect();
-    let mut rows = Vec::new();
+    let mut settings = Vec::new();
     for ((filter, axis), map) in &curves {
         let cs: Vec<Curve> = labels.iter().map(|l| map[l].clone()).collect();
         for kind in DistanceKind::ALL {
-            let d = retrieval::matrix(labels.clone(), &cs, kind, cfg.curve.ground);
-            rows.push(row(
-                filter.name(),
-                &format!("{axis:?}").to_lowercase(),
-                kind.name(),
-                &d,
-                &classes,
-            ));
+            settings.push(Setting {
+                descriptor: filter.name().into(),
+                axis: axis.name().into(),
+                distance: kind.name().into(),
+                matrix: retrieval::matrix(labels.clone(), &cs, kind, cfg.curve.ground),
+            });
         }
     }
     // Baselines, from the cached meshes and spectra.
@@ -200,7 +414,7 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
     let arts: Vec<pipeline::ShapeArtifacts> = labels
         .iter()
         .map(|l| {
-            pipeline::shape_artifacts(by_name[l.as_str()], &cfg, &cache).with_context(|| l.clone())
+            pipeline::shape_artifacts(by_name[l.as_str()], cfg, cache).with_context(|| l.clone())
         })
         .collect::<Result<_>>()?;
     let dna: Vec<Vec<f64>> = arts
@@ -208,41 +422,34 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
         .map(|s| baselines::shape_dna(&s.eigenvalues, s.n_zero, s.area))
         .collect();
     let len = dna.iter().map(Vec::len).min().unwrap_or(0);
-    let d = pairwise(&labels, |i, j| {
-        baselines::euclidean(&dna[i][..len], &dna[j][..len])
-    });
-    rows.push(row("shapedna", "-", "euclidean", &d, &classes));
+    let baseline = |descriptor: &str, distance: &str, matrix| Setting {
+        descriptor: descriptor.into(),
+        axis: "-".into(),
+        distance: distance.into(),
+        matrix,
+    };
+    settings.push(baseline(
+        "shapedna",
+        "euclidean",
+        pairwise(&labels, |i, j| {
+            baselines::euclidean(&dna[i][..len], &dna[j][..len])
+        }),
+    ));
     let d2p = baselines::D2Params::default();
     let d2: Vec<Vec<f64>> = arts
         .par_iter()
         .map(|s| baselines::d2(&s.mesh, &d2p))
         .collect();
-    let d = pairwise(&labels, |i, j| baselines::l1(&d2[i], &d2[j]));
-    rows.push(row("d2", "-", "l1", &d, &classes));
-
-    let mut md = format!(
-        "Retrieval on {} ({} meshes, {} classes; k = {}; {:.0}s)\n\n| descriptor | axis | distance | NN | FT | ST | E | DCG | Dunn |\n|---|---|---|---|---|---|---|---|---|\n",
-        a.input.display(),
-        labels.len(),
-        classes.iter().collect::<std::collections::BTreeSet<_>>().len(),
-        cfg.eigen.k,
-        t0.elapsed().as_secs_f64()
-    );
-    for r in &rows {
-        md.push_str(&format!(
-            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
-            r.descriptor, r.axis, r.distance, r.nn, r.ft, r.st, r.e, r.dcg, r.dunn
-        ));
-    }
-    std::fs::create_dir_all(&a.out)?;
-    std::fs::write(a.out.join("bench-retrieval.md"), &md)?;
-    std::fs::write(
-        a.out.join("bench-retrieval.json"),
-        serde_json::to_string_pretty(
-            &serde_json::json!({"meshes": labels.len(), "k": cfg.eigen.k, "rows": rows}),
-        )? + "\n",
-    )?;
-    outln!("{}", md.trim_end());
-    eprintln!("written to {}", a.out.display());
-    Ok(ExitCode::SUCCESS)
+    settings.push(baseline(
+        "d2",
+        "l1",
+        pairwise(&labels, |i, j| baselines::l1(&d2[i], &d2[j])),
+    ));
+    Ok(Some(Collection {
+        name: input.display().to_string(),
+        labels,
+        classes,
+        settings,
+        seconds: t0.elapsed().as_secs_f64(),
+    }))
 }
