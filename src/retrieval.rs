@@ -231,6 +231,90 @@ pub struct Evaluation {
     pub classes: BTreeMap<String, Scores>,
     /// Queries left out because their class has one member.
     pub skipped_singletons: usize,
+    /// Class pairs by how often one's shapes appear in the other's first tier, most first
+    /// (pairs never confused are left out).
+    pub confused: Vec<Confusion>,
+    /// Each scorable query's first answer of another class, earliest first (a rank of 1 is a
+    /// wrong nearest neighbour).
+    pub first_wrong: Vec<FirstWrong>,
+}
+
+/// Two classes and how many first-tier answers mixed them up (either way).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Confusion {
+    /// One class (the smaller name).
+    pub a: String,
+    /// The other.
+    pub b: String,
+    /// Answers of one class in the first tier of a query of the other.
+    pub count: usize,
+}
+
+/// A query's first answer of another class.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct FirstWrong {
+    /// The query's label.
+    pub query: String,
+    /// Its class.
+    pub class: String,
+    /// The answer's rank (1 = nearest).
+    pub rank: usize,
+    /// The answer's label.
+    pub answer: String,
+    /// The answer's class.
+    pub answer_class: String,
+    /// Their distance.
+    pub distance: f64,
+}
+
+/// What got confused: class pairs mixed in first tiers, and each query's first wrong answer.
+pub fn confusions(d: &DistanceMatrix, classes: &[String]) -> (Vec<Confusion>, Vec<FirstWrong>) {
+    let n = d.n();
+    let mut pairs: BTreeMap<(String, String), usize> = BTreeMap::new();
+    let mut first = Vec::new();
+    for q in 0..n {
+        let members = classes.iter().filter(|c| **c == classes[q]).count();
+        if members < 2 {
+            continue;
+        }
+        let mut order: Vec<usize> = (0..n).filter(|&i| i != q).collect();
+        order.sort_by(|&a, &b| d.get(q, a).total_cmp(&d.get(q, b)).then(a.cmp(&b)));
+        for &i in &order[..members - 1] {
+            if classes[i] != classes[q] {
+                let (a, b) = if classes[q] < classes[i] {
+                    (&classes[q], &classes[i])
+                } else {
+                    (&classes[i], &classes[q])
+                };
+                *pairs.entry((a.clone(), b.clone())).or_default() += 1;
+            }
+        }
+        if let Some((rank, &i)) = order
+            .iter()
+            .enumerate()
+            .find(|(_, &i)| classes[i] != classes[q])
+        {
+            first.push(FirstWrong {
+                query: d.labels[q].clone(),
+                class: classes[q].clone(),
+                rank: rank + 1,
+                answer: d.labels[i].clone(),
+                answer_class: classes[i].clone(),
+                distance: d.get(q, i),
+            });
+        }
+    }
+    let mut confused: Vec<Confusion> = pairs
+        .into_iter()
+        .map(|((a, b), count)| Confusion { a, b, count })
+        .collect();
+    confused.sort_by(|x, y| {
+        y.count
+            .cmp(&x.count)
+            .then_with(|| (&x.a, &x.b).cmp(&(&y.a, &y.b)))
+    });
+    first.sort_by(|x, y| x.rank.cmp(&y.rank).then_with(|| x.query.cmp(&y.query)));
+    (confused, first)
 }
 
 /// Scores a distance matrix against class labels (one per row).
@@ -242,6 +326,7 @@ pub fn evaluate(d: &DistanceMatrix, classes: &[String]) -> Evaluation {
         .map(|q| score_query(q, classes, |i| d.get(q, i)))
         .collect();
     let scored: Vec<Scores> = per.iter().flatten().cloned().collect();
+    let (confused, first_wrong) = confusions(d, classes);
     let mut by_class: BTreeMap<String, Vec<Scores>> = BTreeMap::new();
     for (q, s) in per.iter().enumerate() {
         if let Some(s) = s {
@@ -260,6 +345,8 @@ pub fn evaluate(d: &DistanceMatrix, classes: &[String]) -> Evaluation {
             .map(|(c, v)| (c, average(&v)))
             .collect(),
         skipped_singletons: per.iter().filter(|s| s.is_none()).count(),
+        confused,
+        first_wrong,
     }
 }
 
@@ -501,6 +588,34 @@ mod tests {
         assert_eq!(e.all.queries, 2);
         // Dunn: min inter 1 (a1-b) over max intra 3.
         assert!((e.dunn - 1.0 / 3.0).abs() < 1e-12);
+        // What got confused: a1's first tier (one answer) is b, a2's is c; both first wrong
+        // answers are nearest neighbours.
+        let pairs: Vec<(&str, &str, usize)> = e
+            .confused
+            .iter()
+            .map(|c| (c.a.as_str(), c.b.as_str(), c.count))
+            .collect();
+        assert_eq!(pairs, [("a", "b", 1), ("a", "c", 1)]);
+        let first: Vec<(&str, usize, &str)> = e
+            .first_wrong
+            .iter()
+            .map(|f| (f.query.as_str(), f.rank, f.answer.as_str()))
+            .collect();
+        assert_eq!(first, [("a1", 1, "b"), ("a2", 1, "c")]);
+        assert_eq!(e.first_wrong[0].distance, 1.0);
+        // A perfect ranking confuses nothing; its first wrong answers come after the class.
+        let p = m(
+            &["a1", "a2", "b1", "b2"],
+            &[
+                &[0.0, 1.0, 5.0, 6.0],
+                &[1.0, 0.0, 5.0, 6.0],
+                &[5.0, 5.0, 0.0, 1.0],
+                &[6.0, 6.0, 1.0, 0.0],
+            ],
+        );
+        let e = evaluate(&p, &cls(&["a", "a", "b", "b"]));
+        assert!(e.confused.is_empty());
+        assert!(e.first_wrong.iter().all(|f| f.rank == 2));
     }
 
     #[test]

@@ -90,6 +90,14 @@ fn demo_end_to_end_and_the_collection_commands() {
     ]))
     .unwrap();
     assert_eq!(e["nn"], scores["nn"]);
+    // What got confused: every scorable query has its first wrong answer, ranked from 1, and
+    // the confusion counts are those of the first tiers.
+    let first = e["first_wrong"].as_array().unwrap();
+    assert_eq!(first.len(), 25);
+    assert!(first.iter().all(|f| f["rank"].as_u64().unwrap() >= 1));
+    let wrong_nn = first.iter().filter(|f| f["rank"] == 1).count() as f64;
+    assert!((1.0 - wrong_nn / 25.0 - e["nn"].as_f64().unwrap()).abs() < 1e-12);
+    assert!(e["confused"].is_array());
     let e_path = dir.path().join("e.json");
     std::fs::write(&e_path, e.to_string()).unwrap();
     let png = dir.path().join("c.png");

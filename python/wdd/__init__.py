@@ -384,8 +384,10 @@ def evaluate(D: Any, labels: Sequence[Any]) -> Dict[str, Any]:
     (first and second tier: the share of its class in the ``C - 1`` and ``2(C - 1)`` nearest,
     for a class of ``C``), ``e`` (E-measure at 32), ``dcg``, ``pr`` (interpolated precision at
     ``recall``), averaged over queries, and per class in ``classes``; ``dunn`` is the Dunn
-    index (smallest between-class over largest within-class distance). Queries whose class
-    has one member are skipped and counted.
+    index (smallest between-class over largest within-class distance). ``confused`` lists
+    class pairs by how often one's shapes sit in the other's first tier, ``first_wrong`` each
+    query's first answer of another class (rank 1: a wrong nearest neighbour). Queries whose
+    class has one member are skipped and counted.
     """
     D = np.ascontiguousarray(D, dtype=np.float64)
     return json.loads(_wdd.evaluate(D, [str(l) for l in labels]))

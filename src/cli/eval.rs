@@ -72,6 +72,28 @@ pub fn print_table(e: &Evaluation, w: &mut impl Write) -> std::io::Result<()> {
             e.skipped_singletons
         )?;
     }
+    if !e.confused.is_empty() {
+        writeln!(w)?;
+        writeln!(
+            w,
+            "most confused classes (answers of one in the other's first tier):"
+        )?;
+        for c in e.confused.iter().take(10) {
+            writeln!(w, "  {} <-> {}: {}", c.a, c.b, c.count)?;
+        }
+    }
+    let early: Vec<_> = e.first_wrong.iter().filter(|f| f.rank == 1).collect();
+    if !early.is_empty() {
+        writeln!(w)?;
+        writeln!(w, "wrong nearest neighbours ({}):", early.len())?;
+        for f in early.iter().take(10) {
+            writeln!(
+                w,
+                "  {} ({}) -> {} ({}), distance {:.4}",
+                f.query, f.class, f.answer, f.answer_class, f.distance
+            )?;
+        }
+    }
     Ok(())
 }
 
