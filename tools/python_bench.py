@@ -21,7 +21,6 @@ import tempfile
 import threading
 import time
 
-import numpy as np
 import scipy.sparse.linalg as sla
 
 import wdd
