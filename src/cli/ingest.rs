@@ -105,10 +105,8 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
     let mut cfg = a.stages.config()?;
     a.store.apply(&mut cfg.pipeline);
     let shard = a.shard.resolve()?;
-    if !threads_given && cfg.pipeline.threads > 0 {
-        let _ = rayon::ThreadPoolBuilder::new()
-            .num_threads(cfg.pipeline.threads)
-            .build_global();
+    if !threads_given {
+        super::compute_threads(cfg.pipeline.threads)?;
     }
     let (listing, mut skipped) = wdd::inputs::list(&a.input)?;
     if listing.is_empty() && skipped.is_empty() {

@@ -491,6 +491,19 @@ pub fn progress(total: u64, unit: &str) -> Option<indicatif::ProgressBar> {
     })
 }
 
+/// Sizes the compute pool (rayon's global pool, which every stage runs on): the one place
+/// the binary decides parallelism (`--threads`, else `pipeline.threads` for `ingest`; 0 means
+/// one thread per core). The object store's two I/O threads are not compute.
+pub fn compute_threads(n: usize) -> Result<()> {
+    if n == 0 {
+        return Ok(());
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build_global()
+        .with_context(|| format!("starting {n} compute threads"))
+}
+
 /// Whether the error comes from writing to a closed pipe (`wdd ... | head`).
 fn is_broken_pipe(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
@@ -504,9 +517,10 @@ pub fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     init_logging(cli.verbose);
     if let Some(t) = cli.threads {
-        let _ = rayon::ThreadPoolBuilder::new()
-            .num_threads(t)
-            .build_global();
+        if let Err(e) = compute_threads(t) {
+            eprintln!("wdd: error: {}", message(&e));
+            return std::process::ExitCode::from(exit::FATAL);
+        }
     }
     let threads_given = cli.threads.is_some();
     let result = match cli.command {
