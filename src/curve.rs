@@ -53,6 +53,27 @@ impl Curve {
             sample: None,
         }
     }
+
+    /// [`Curve::from_points`] for points from outside (a file, Python): `x` and `F` of one
+    /// length of at least 2, every value finite; the error says which check failed.
+    pub fn checked_points(
+        x: Vec<f64>,
+        f: Vec<f64>,
+        axis: Axis,
+        mode: impl Into<String>,
+    ) -> Result<Curve, String> {
+        if x.len() != f.len() || x.len() < 2 {
+            return Err(format!(
+                "x and F must have the same length >= 2 (got {} and {})",
+                x.len(),
+                f.len()
+            ));
+        }
+        if x.iter().chain(&f).any(|v| !v.is_finite()) {
+            return Err("non-finite value".into());
+        }
+        Ok(Curve::from_points(x, f, axis, mode))
+    }
 }
 
 /// Builds the curve of a histogram. With zero spread (all distances equal), `x` is all zero.

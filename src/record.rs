@@ -270,18 +270,8 @@ pub fn read_curve(path: &Path) -> Result<CurveFile, RecordError> {
         let mode = m.mode.unwrap_or_else(|| "exact".into());
         (m.x, m.f, m.axis, mode, hash)
     };
-    if x.len() != f.len() || x.len() < 2 {
-        return Err(bad(format!(
-            "x and F must have the same length >= 2 (got {} and {})",
-            x.len(),
-            f.len()
-        )));
-    }
-    if x.iter().chain(&f).any(|v| !v.is_finite()) {
-        return Err(bad("non-finite value".into()));
-    }
     Ok(CurveFile {
-        curve: Curve::from_points(x, f, axis, mode),
+        curve: Curve::checked_points(x, f, axis, mode).map_err(bad)?,
         params_hash,
     })
 }

@@ -399,19 +399,9 @@ fn points(
     f: PyReadonlyArray1<'_, f64>,
     axis: &str,
 ) -> PyResult<Curve> {
-    let (x, f) = (x.as_array().to_vec(), f.as_array().to_vec());
-    if x.len() != f.len() || x.len() < 2 {
-        return Err(value_error(format!(
-            "x and F must have the same length >= 2 (got {} and {})",
-            x.len(),
-            f.len()
-        )));
-    }
-    if x.iter().chain(&f).any(|v| !v.is_finite()) {
-        return Err(value_error("a curve has a non-finite value"));
-    }
     let axis: Axis = axis.parse().map_err(value_error)?;
-    Ok(Curve::from_points(x, f, axis, String::from("exact")))
+    Curve::checked_points(x.as_array().to_vec(), f.as_array().to_vec(), axis, "exact")
+        .map_err(|e| value_error(format!("a curve: {e}")))
 }
 
 /// The distance between two curves.
