@@ -6,6 +6,9 @@ COPY Cargo.toml Cargo.lock ./
 COPY src src
 COPY benches benches
 COPY examples examples
+# The Python package is a workspace member: its manifest must be there (it is not built).
+COPY python/Cargo.toml python/Cargo.toml
+COPY python/src python/src
 RUN cargo build --release --locked --bin wdd
 
 FROM debian:bookworm-slim

@@ -109,6 +109,36 @@ pub struct Config {
     pub curve: CurveParams,
     /// The collection runner.
     pub pipeline: PipelineParams,
+    /// Who may be trusted in the cache. (Left out of serialisations at its default, so
+    /// parameter hashes of earlier versions hold; never part of a parameter hash.)
+    #[serde(skip_serializing_if = "CacheParams::is_default")]
+    pub cache: CacheParams,
+}
+
+/// The cache's trust settings: `[cache]`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CacheParams {
+    /// A file holding the cache secret (empty: none). With one, entries are written with a
+    /// MAC and only entries with this secret's MAC are read ([`crate::cache::secret`]).
+    /// `$WDD_CACHE_SECRET_FILE` overrides it. The secret itself is never a parameter.
+    pub secret_file: String,
+}
+
+impl CacheParams {
+    fn is_default(&self) -> bool {
+        *self == CacheParams::default()
+    }
+
+    /// The secret file configured, if any.
+    pub fn secret_file(&self) -> Option<&std::path::Path> {
+        (!self.secret_file.is_empty()).then(|| self.secret_file.as_ref())
+    }
+
+    /// The secret of `$WDD_CACHE_SECRET_FILE`, else of `secret_file`, else none.
+    pub fn secret(&self) -> Result<Option<crate::cache::Secret>, crate::cache::SecretError> {
+        crate::cache::Secret::resolve(self.secret_file())
+    }
 }
 
 /// A bad configuration: the key and what is wrong with it.
@@ -340,6 +370,7 @@ impl Config {
         c.pipeline.strict = true;
         c.histogram.precision = crate::histogram::Precision::F32;
         c.histogram.kernel = crate::histogram::KernelChoice::Portable;
+        c.cache.secret_file = "-".into();
         fn walk(v: &serde_json::Value, prefix: &str, out: &mut Vec<String>) {
             for (k, v) in v.as_object().expect("a table") {
                 let path = if prefix.is_empty() {
@@ -404,6 +435,7 @@ impl Config {
     pub fn params_hash(&self) -> String {
         let mut c = self.clone();
         c.pipeline = PipelineParams::default();
+        c.cache = CacheParams::default();
         // Which build ran changes no result.
         c.histogram.kernel = crate::histogram::KernelChoice::Auto;
         let json = serde_json::to_vec(&serde_json::to_value(&c).expect("config")).expect("json");

@@ -575,9 +575,15 @@ fn bad_cache_urls_and_shards_are_clear_errors() {
     }
 }
 
-/// The container arguments and literal environment of a manifest in deploy/k8s (the simple
-/// block-list form those files use), with `$(VAR)` references expanded.
-fn manifest_args(path: &Path) -> (Vec<String>, Option<u32>) {
+/// The container arguments (with `$(VAR)` references expanded), `completions` and literal
+/// environment of a manifest in deploy/k8s (the simple block-list form those files use).
+fn manifest_args(
+    path: &Path,
+) -> (
+    Vec<String>,
+    Option<u32>,
+    std::collections::HashMap<String, String>,
+) {
     let text = std::fs::read_to_string(path).unwrap();
     let mut args = Vec::new();
     let mut env = std::collections::HashMap::new();
@@ -599,7 +605,7 @@ fn manifest_args(path: &Path) -> (Vec<String>, Option<u32>) {
             }
         }
         if let Some(n) = t.strip_prefix("- name: ") {
-            name = Some(n.trim().to_string());
+            name = Some(n.split('#').next().unwrap().trim().to_string());
         } else if let (Some(v), Some(n)) = (t.strip_prefix("value: "), name.take()) {
             env.insert(n, v.split('#').next().unwrap().trim().to_string());
         }
@@ -613,7 +619,7 @@ fn manifest_args(path: &Path) -> (Vec<String>, Option<u32>) {
             },
         )
         .collect();
-    (args, completions)
+    (args, completions, env)
 }
 
 #[test]
@@ -631,7 +637,22 @@ fn the_kubernetes_manifests_run_as_written() {
         _ => a,
     };
     std::fs::create_dir_all(dir.path().join("results")).unwrap();
-    let (job, completions) = manifest_args(&repo.join("deploy/k8s/job.yaml"));
+    let secret = dir.path().join("cache.secret");
+    std::fs::write(&secret, "a cache secret for the manifests\n").unwrap();
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&secret, std::fs::Permissions::from_mode(0o400)).unwrap();
+    }
+    // The Secret volume, mounted where the manifests say.
+    let local = |a: String| match a.as_str() {
+        "/etc/wdd-secret/cache.secret" => secret.display().to_string(),
+        _ => local(a),
+    };
+    let (job, completions, job_env) = manifest_args(&repo.join("deploy/k8s/job.yaml"));
+    let secret_env = |env: &std::collections::HashMap<String, String>| {
+        local(env["WDD_CACHE_SECRET_FILE"].clone())
+    };
+    let job_secret = secret_env(&job_env);
     let job: Vec<String> = job.into_iter().map(local).collect();
     let n = completions.expect("completions");
     let shards_flag = job.iter().position(|a| a == "--shards").unwrap();
@@ -645,16 +666,34 @@ fn the_kubernetes_manifests_run_as_written() {
         let o = wdd_env(
             &server,
             &refs,
-            &[("JOB_COMPLETION_INDEX", &index.to_string())],
+            &[
+                ("JOB_COMPLETION_INDEX", &index.to_string()),
+                ("WDD_CACHE_SECRET_FILE", &job_secret),
+            ],
         );
         assert_eq!(o.status.code(), Some(0), "pod {index}: {}", text(&o));
     }
-    let (collect, _) = manifest_args(&repo.join("deploy/k8s/collect.yaml"));
+    let (collect, _, collect_env) = manifest_args(&repo.join("deploy/k8s/collect.yaml"));
     let collect: Vec<String> = collect.into_iter().map(local).collect();
     let refs: Vec<&str> = collect.iter().map(|s| s.as_str()).collect();
-    let o = wdd_env(&server, &refs, &[]);
+    let o = wdd_env(
+        &server,
+        &refs,
+        &[("WDD_CACHE_SECRET_FILE", &secret_env(&collect_env))],
+    );
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     assert_eq!(records(&dir.path().join("results/curves.jsonl")).len(), 6);
+    // The pods wrote keyed entries: a reader without the secret cannot check them.
+    let o = wdd_env(
+        &server,
+        &["cache", "verify", "--cache", "s3://my-bucket/wdd"],
+        &[],
+    );
+    assert!(
+        text(&o).contains("keyed entries not checked"),
+        "{}",
+        text(&o)
+    );
 }
 
 #[test]
@@ -664,6 +703,12 @@ fn the_slurm_scripts_run_as_written_and_rerun_one_task() {
     std::fs::write(input.join("broken.off"), "OFF\n3 1 0\n0 0 0\n1 0 0\n").unwrap();
     let broken_shard = wdd::shard::shard_of("broken.off", 3);
     let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let secret = dir.path().join("cache.secret");
+    std::fs::write(&secret, "a cache secret for the scripts\n").unwrap();
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&secret, std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
     let script = |name: &str, vars: &[(&str, String)]| {
         Command::new("bash")
             .arg(repo.join("deploy/slurm").join(name))
@@ -674,6 +719,7 @@ fn the_slurm_scripts_run_as_written_and_rerun_one_task() {
             .env("WDD_LOCAL_CACHE", dir.path().join("node-local"))
             .env("WDD_OUT", dir.path().join("out"))
             .env("SLURM_CPUS_PER_TASK", "1")
+            .env("WDD_CACHE_SECRET_FILE", &secret)
             .env_remove("WDD_SHARDS")
             .envs(vars.iter().map(|(k, v)| (*k, v.as_str())))
             .output()

@@ -150,7 +150,7 @@ fn rewrite_with_schema(path: &Path, schema: u32) {
         .chunks_exact(8)
         .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
         .collect();
-    let (header, padding) = entry::encode_header(stage, schema, &key, meta, &array);
+    let (header, padding) = entry::encode_header(stage, schema, &key, meta, &array, None);
     let mut out = header;
     out.extend_from_slice(meta);
     out.extend_from_slice(&padding);
@@ -333,6 +333,18 @@ impl wdd::cache::Store for Failing {
         }
         self.room.store(left - n, Ordering::SeqCst);
         self.inner.put_if_absent(s, k, parts)
+    }
+    fn replace(
+        &self,
+        s: &str,
+        k: &Key,
+        parts: &[&[u8]],
+        usable: &dyn Fn(&[u8]) -> bool,
+    ) -> std::io::Result<bool> {
+        if self.room.load(std::sync::atomic::Ordering::SeqCst) == 0 {
+            return Err(std::io::Error::new(self.error, format!("{:?}", self.error)));
+        }
+        self.inner.replace(s, k, parts, usable)
     }
     fn list(&self) -> std::io::Result<Vec<wdd::cache::store::Listed>> {
         self.inner.list()

@@ -113,7 +113,7 @@ fn cache_records_with_huge_length_prefixes_are_rejected_without_allocating_them(
             .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
             .collect();
         let key = Key([7; 32]);
-        let (header, padding) = entry::encode_header(A::STAGE, A::SCHEMA, &key, meta, &array);
+        let (header, padding) = entry::encode_header(A::STAGE, A::SCHEMA, &key, meta, &array, None);
         let cache = Cache::new(store);
         cache
             .store()

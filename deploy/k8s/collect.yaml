@@ -28,6 +28,8 @@ spec:
               value: nightly-2026-12-12
             - name: WDD_CACHE
               value: s3://my-bucket/wdd
+            - name: WDD_CACHE_SECRET_FILE     # checks the shards' records were written by jobs
+              value: /etc/wdd-secret/cache.secret   # holding the secret
             - name: AWS_REGION
               value: eu-west-1
             - name: AWS_ACCESS_KEY_ID
@@ -37,7 +39,10 @@ spec:
           volumeMounts:
             - { name: results, mountPath: /results }
             - { name: scratch, mountPath: /scratch }
+            - { name: cache-secret, mountPath: /etc/wdd-secret, readOnly: true }
       volumes:
+        - name: cache-secret
+          secret: { secretName: wdd-cache-secret, defaultMode: 0400 }
         - name: results
           persistentVolumeClaim: { claimName: wdd-results }
         - name: scratch

@@ -4,6 +4,9 @@
 #
 #   kubectl create secret generic wdd-s3 \
 #     --from-literal=AWS_ACCESS_KEY_ID=... --from-literal=AWS_SECRET_ACCESS_KEY=...
+#   head -c 32 /dev/urandom | base64 > cache.secret     # the cache secret (docs/cluster.md,
+#   kubectl create secret generic wdd-cache-secret \    #   "Who may write": writers and
+#     --from-file=cache.secret=cache.secret && shred -u cache.secret   # trusting readers only)
 #   kubectl apply -f deploy/k8s/job.yaml
 #   kubectl wait --for=condition=complete job/wdd-nightly --timeout=12h
 #   kubectl apply -f deploy/k8s/collect.yaml     # merge: curves.jsonl + matrix
@@ -41,6 +44,8 @@ spec:
               value: nightly-2026-12-12     # one name per run; reruns reuse it
             - name: WDD_CACHE
               value: s3://my-bucket/wdd
+            - name: WDD_CACHE_SECRET_FILE     # entries and run objects carry a MAC under it
+              value: /etc/wdd-secret/cache.secret
             - name: AWS_REGION
               value: eu-west-1
             # - name: AWS_ENDPOINT          # S3-compatible stores (MinIO, Ceph, R2, ...)
@@ -55,7 +60,10 @@ spec:
           volumeMounts:
             - { name: meshes, mountPath: /data/meshes, readOnly: true }
             - { name: scratch, mountPath: /scratch }
+            - { name: cache-secret, mountPath: /etc/wdd-secret, readOnly: true }
       volumes:
+        - name: cache-secret            # a file readable by the pod's user only (0400)
+          secret: { secretName: wdd-cache-secret, defaultMode: 0400 }
         - name: meshes
           persistentVolumeClaim: { claimName: mesh-collection, readOnly: true }
         - name: scratch

@@ -25,6 +25,10 @@ WDD_LOCAL_CACHE=${WDD_LOCAL_CACHE:-${TMPDIR:-/tmp}/wdd-cache-${USER:-wdd}}
 # S3-compatible stores), GOOGLE_SERVICE_ACCOUNT, or AZURE_STORAGE_ACCOUNT_NAME / _KEY, from
 # the submitting environment (--export=ALL) or a file sourced here.
 [[ -n "${WDD_ENV_FILE:-}" ]] && source "$WDD_ENV_FILE"
+# The cache secret (docs/cluster.md, "Who may write"): a file only you can read, e.g.
+#   umask 077; head -c 32 /dev/urandom | base64 > ~/.config/wdd/cache.secret
+# exported as WDD_CACHE_SECRET_FILE (its path, never the secret itself, on the submit line:
+# --export=ALL,WDD_CACHE_SECRET_FILE=...). wdd refuses a secret file others can read.
 
 export WDD_SHARDS=${WDD_SHARDS:-${SLURM_ARRAY_TASK_COUNT:?not inside a job array}}
 exec "$WDD" --threads "${SLURM_CPUS_PER_TASK:-2}" ingest "$WDD_INPUT" \

@@ -18,6 +18,8 @@ WDD_CACHE=${WDD_CACHE:-s3://my-bucket/wdd}
 WDD_OUT=${WDD_OUT:-results/$WDD_RUN}
 WDD_LOCAL_CACHE=${WDD_LOCAL_CACHE:-${TMPDIR:-/tmp}/wdd-cache-${USER:-wdd}}
 [[ -n "${WDD_ENV_FILE:-}" ]] && source "$WDD_ENV_FILE"
+# With WDD_CACHE_SECRET_FILE set (as for wdd-array.sh), only records the shards wrote under
+# the secret are merged.
 
 mkdir -p "$WDD_OUT"
 exec "$WDD" collect "$WDD_RUN" \

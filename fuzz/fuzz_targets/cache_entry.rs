@@ -33,6 +33,21 @@ impl Store for MemStore {
         m.insert(k, Arc::new(parts.concat()));
         Ok(true)
     }
+    fn replace(
+        &self,
+        stage: &str,
+        key: &Key,
+        parts: &[&[u8]],
+        usable: &dyn Fn(&[u8]) -> bool,
+    ) -> io::Result<bool> {
+        let mut m = self.0.lock().unwrap();
+        let k = (stage.to_string(), *key);
+        if m.get(&k).is_some_and(|b| usable(b)) {
+            return Ok(false);
+        }
+        m.insert(k, Arc::new(parts.concat()));
+        Ok(true)
+    }
     fn list(&self) -> io::Result<Vec<Listed>> {
         Ok(Vec::new())
     }
@@ -74,7 +89,7 @@ fn offer<A: Artifact>(data: &[u8], wrap: bool) {
             .chunks_exact(8)
             .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
             .collect();
-        let (header, padding) = entry::encode_header(A::STAGE, A::SCHEMA, &KEY, meta, &array);
+        let (header, padding) = entry::encode_header(A::STAGE, A::SCHEMA, &KEY, meta, &array, None);
         [&header[..], meta, &padding, entry::array_bytes(&array)].concat()
     } else {
         data.to_vec()

@@ -150,7 +150,12 @@ fn config(params: &str) -> PyResult<Config> {
 fn open_cache(location: Option<&str>, cfg: &Config) -> PyResult<Cache> {
     match location {
         None => Ok(Cache::none()),
-        Some(l) => Cache::at(l, &cfg.pipeline.local_cache).map_err(value_error),
+        Some(l) => {
+            let secret = cfg.cache.secret().map_err(value_error)?;
+            Ok(Cache::at(l, &cfg.pipeline.local_cache)
+                .map_err(value_error)?
+                .with_secret(secret))
+        }
     }
 }
 

@@ -55,8 +55,14 @@ def wdd_bin():
 def cli(wdd_bin, tmp_path):
     """Runs the CLI in a fresh folder; returns the completed process (check=True)."""
 
-    def run(*args, code=0):
-        r = subprocess.run([str(wdd_bin), *map(str, args)], cwd=tmp_path, capture_output=True, text=True)
+    def run(*args, code=0, env=None):
+        r = subprocess.run(
+            [str(wdd_bin), *map(str, args)],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            env=None if env is None else {**os.environ, **env},
+        )
         assert r.returncode == code, f"wdd {' '.join(map(str, args))}: exit {r.returncode}\n{r.stderr}"
         return r
 

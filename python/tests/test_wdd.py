@@ -314,3 +314,29 @@ def test_ctrl_c_raises_keyboard_interrupt_and_leaves_the_cache_valid(what, tmp_p
     # Every entry written before the stop verifies (exit 0: nothing removed).
     if cache.exists():
         cli("cache", "verify", "--cache", cache)
+
+
+def test_a_cache_secret_keys_the_entries_python_writes_and_reads(cli, collection, tmp_path):
+    secret = tmp_path / "team.secret"
+    secret.write_text("a python team secret 0123456789\n")
+    secret.chmod(0o600)
+    cache = tmp_path / "cache"
+    keyed = {r["path"]: r["F"].tolist() for r in wdd.ingest(collection, cache=cache, secret_file=str(secret))}
+    # The CLI with the same secret reads everything; without it, nothing keyed is read.
+    summary, out = tmp_path / "s.json", tmp_path / "r.jsonl"
+    cli("ingest", collection, "--cache", cache, "--summary", summary, "-o", out,
+        env={"WDD_CACHE_SECRET_FILE": str(secret)})
+    s = json.loads(summary.read_text())
+    assert s["cache_rejected"] == 0 and s["stages"]["curve"]["computed"] == 0, s
+    run = wdd.ingest(collection, cache=cache)
+    plain = {r["path"]: r["F"].tolist() for r in run}
+    assert plain == keyed
+    assert run.summary["cache_keyed_unread"] >= len(keyed)
+    (tmp_path / "short").write_text("short")
+    (tmp_path / "short").chmod(0o600)
+    (tmp_path / "exposed").write_text("a secret that everyone can read\n")
+    (tmp_path / "exposed").chmod(0o644)
+    for name, says in [("missing", "missing"), ("short", "holds 5 bytes"), ("exposed", "mode 644")]:
+        bad = tmp_path / name
+        with pytest.raises(ValueError, match=says):
+            wdd.curve(next(iter(sorted(collection.iterdir()))), cache=cache, secret_file=str(bad))

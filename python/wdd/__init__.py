@@ -28,7 +28,11 @@ that cannot be used raises :class:`MeshError` (a ``ValueError``) with ``file``, 
 ``reason``. Heavy calls release the GIL, and Ctrl-C stops them promptly with
 ``KeyboardInterrupt`` (a stop is process-wide: other threads' wdd calls stop too). With a
 ``cache`` folder, every artifact is stored under its content key in the same layout as the
-``wdd`` command line, so a curve computed by one is reused by the other.
+``wdd`` command line, so a curve computed by one is reused by the other. A shared cache
+written under a cache secret is read with the same secret: ``$WDD_CACHE_SECRET_FILE``, or
+``secret_file="path"`` (the parameter ``cache.secret_file``; a file readable by its owner
+only). Entries without that secret's MAC are then recomputed, never served; an unusable
+secret file raises ``ValueError``.
 """
 
 from __future__ import annotations

@@ -7,18 +7,29 @@
 //! bincode; eigenvectors and embeddings are raw 64-aligned `f64` arrays that are read back as
 //! memory-mapped views ([`F64Array`]). Every read re-hashes the entry; a corrupt, truncated,
 //! foreign or older-schema entry is logged, removed and reported as a miss, so the caller
-//! recomputes it. A write that fails (read-only or full disk) is logged once and the run goes
-//! on without caching.
+//! recomputes it, and the recomputed value replaces whatever is left under the key
+//! ([`Store::replace`]). A write that fails (read-only or full disk) is logged once and the
+//! run goes on without caching.
+//!
+//! With a [`Secret`] ([`secret`]) every entry written carries a MAC instead of a plain hash,
+//! and every entry read must carry one this secret made: a well-formed entry written by
+//! anyone else (a plain one, or another secret's) is *rejected*, counted once per run
+//! ([`Cache::trust_counts`]), never served, and replaced by the recomputed value. A cache
+//! without a secret reads plain entries only and leaves keyed ones alone. The run objects in
+//! the same store (plans, records, matrix blocks) are sealed the same way ([`objects`]).
 
 pub mod entry;
 pub mod keys;
+pub mod objects;
 #[cfg(feature = "remote")]
 pub mod remote;
+pub mod secret;
 pub mod store;
 
 pub use keys::Key;
 #[cfg(feature = "remote")]
 pub use remote::RemoteStore;
+pub use secret::{Secret, SecretError};
 pub use store::{FileStore, NullStore, Store};
 
 use crate::array::F64Array;
@@ -29,8 +40,9 @@ use crate::histogram::PairHistogram;
 use crate::mesh::{Mesh, MeshReport};
 use crate::operators::Operators;
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
+use std::collections::HashSet;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 /// A value the cache can store: a stage name, a schema version and an encoding as a bincode
 /// record plus an optional flat array.
@@ -265,17 +277,120 @@ pub struct WriteError {
 
 /// The typed cache over a store.
 pub struct Cache {
-    store: Arc<dyn Store>,
+    /// The store, its run objects sealed by the secret.
+    store: Arc<objects::Sealed>,
     write_failed: AtomicBool,
+    secret: Option<Secret>,
+    seen: Mutex<Seen>,
+}
+
+/// Entries this cache found unusable, each noted once.
+#[derive(Default)]
+struct Seen {
+    /// Keys whose entry was unusable: a put replaces what is there instead of keeping it.
+    unusable: HashSet<(&'static str, Key)>,
+    /// Of those, how many failed the trust check ([`entry::EntryError::is_rejection`]).
+    rejected: usize,
+    /// Keyed entries passed over for want of a secret.
+    keyed: HashSet<(&'static str, Key)>,
+}
+
+/// What the trust checks of a cache turned away so far, each entry counted once.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct TrustCounts {
+    /// Entries rejected under the secret (plain ones, or MACs that fail): not served,
+    /// recomputed and replaced.
+    pub rejected: usize,
+    /// Keyed entries a cache without a secret could not check (recomputed, left in place).
+    pub keyed_unread: usize,
+}
+
+impl std::ops::Sub for TrustCounts {
+    type Output = TrustCounts;
+    fn sub(self, before: TrustCounts) -> TrustCounts {
+        TrustCounts {
+            rejected: self.rejected - before.rejected,
+            keyed_unread: self.keyed_unread - before.keyed_unread,
+        }
+    }
 }
 
 impl Cache {
     /// A cache over `store`.
     pub fn new(store: Arc<dyn Store>) -> Self {
         Cache {
-            store,
+            store: Arc::new(objects::Sealed::new(store, None)),
             write_failed: AtomicBool::new(false),
+            secret: None,
+            seen: Mutex::new(Seen::default()),
         }
+    }
+
+    /// The same cache with entries keyed by `secret` (none: plain entries).
+    pub fn with_secret(mut self, secret: Option<Secret>) -> Self {
+        if let Some(s) = &secret {
+            tracing::debug!("cache entries are keyed (secret id {})", s.id_hex());
+        }
+        self.store = Arc::new(objects::Sealed::new(
+            self.store.inner().clone(),
+            secret.clone(),
+        ));
+        self.secret = secret;
+        self
+    }
+
+    /// The secret entries are keyed with, if any.
+    pub fn secret(&self) -> Option<&Secret> {
+        self.secret.as_ref()
+    }
+
+    /// What the trust checks have turned away so far.
+    pub fn trust_counts(&self) -> TrustCounts {
+        let seen = self.seen.lock().unwrap();
+        TrustCounts {
+            rejected: seen.rejected,
+            keyed_unread: seen.keyed.len(),
+        }
+    }
+
+    /// Whether `bytes` is a usable entry of this stage and key for this cache.
+    fn usable<A: Artifact>(&self, key: &Key) -> impl Fn(&[u8]) -> bool + '_ {
+        let key = *key;
+        move |b: &[u8]| entry::verify(b, A::STAGE, A::SCHEMA, &key, self.secret.as_ref()).is_ok()
+    }
+
+    /// Notes an unusable entry (logged once per key and run) and removes it.
+    fn discard<A: Artifact>(&self, key: &Key, why: &entry::EntryError) {
+        let first = {
+            let mut seen = self.seen.lock().unwrap();
+            let first = seen.unusable.insert((A::STAGE, *key));
+            if first && why.is_rejection() {
+                seen.rejected += 1;
+            }
+            first
+        };
+        if first {
+            match why {
+                e if e.is_rejection() => tracing::warn!(
+                    stage = A::STAGE,
+                    key = %key,
+                    "cache entry rejected ({e}); not served, recomputing and replacing it"
+                ),
+                e @ entry::EntryError::Version { .. } => tracing::warn!(
+                    stage = A::STAGE,
+                    key = %key,
+                    "unusable cache entry removed ({e}: written by another version of wdd, not read); recomputing"
+                ),
+                e => tracing::warn!(
+                    stage = A::STAGE,
+                    key = %key,
+                    "unusable cache entry removed ({e}); recomputing"
+                ),
+            }
+        }
+        let _ = self
+            .store
+            .discard_damaged(A::STAGE, key, &self.usable::<A>(key));
     }
 
     /// A cache that keeps nothing (every artifact is computed).
@@ -320,35 +435,51 @@ impl Cache {
                 return None;
             }
         };
-        let decoded = entry::verify(&blob, A::STAGE, A::SCHEMA, key)
-            .map_err(|e| match e {
-                entry::EntryError::Version { .. } => {
-                    format!("{e}: written by another version of wdd, not read")
+        let layout = match entry::verify(&blob, A::STAGE, A::SCHEMA, key, self.secret.as_ref()) {
+            Ok(l) => l,
+            Err(entry::EntryError::NoSecret) => {
+                let mut seen = self.seen.lock().unwrap();
+                if seen.keyed.is_empty() {
+                    tracing::warn!(
+                        "the cache holds keyed entries and this run has no cache secret \
+                         (${}, cache.secret_file): they are recomputed, not read, and left in place",
+                        secret::ENV
+                    );
                 }
-                e => e.to_string(),
-            })
-            .and_then(|layout| {
-                let (off, len) = layout.array;
-                let array = match &blob {
-                    store::Blob::Mapped(map) if len > 0 => F64Array::mapped(map.clone(), off, len)
-                        .ok_or_else(|| "misaligned array".to_string())?,
-                    _ => F64Array::from(
-                        blob[off..off + len * 8]
-                            .chunks_exact(8)
-                            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-                            .collect::<Vec<_>>(),
-                    ),
-                };
-                A::decode(&blob[layout.meta.0..layout.meta.1], array)
-            });
+                if seen.keyed.insert((A::STAGE, *key)) {
+                    tracing::debug!(stage = A::STAGE, key = %key, "keyed entry not read (no secret)");
+                }
+                return None;
+            }
+            Err(e) => {
+                self.discard::<A>(key, &e);
+                return None;
+            }
+        };
+        let (off, len) = layout.array;
+        let array = match &blob {
+            store::Blob::Mapped(map) if len > 0 => F64Array::mapped(map.clone(), off, len)
+                .ok_or_else(|| "misaligned array".to_string()),
+            _ => Ok(F64Array::from(
+                blob[off..off + len * 8]
+                    .chunks_exact(8)
+                    .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+                    .collect::<Vec<_>>(),
+            )),
+        };
+        let decoded = array.and_then(|a| A::decode(&blob[layout.meta.0..layout.meta.1], a));
         match decoded {
             Ok(a) => {
                 self.store.touch(A::STAGE, key);
                 Some(a)
             }
             Err(why) => {
-                tracing::warn!(stage = A::STAGE, key = %key, "unusable cache entry removed ({why}); recomputing");
-                let _ = self.store.discard_damaged(A::STAGE, key);
+                // Verified yet undecodable: written by a broken build (or a secret holder).
+                let first = self.seen.lock().unwrap().unusable.insert((A::STAGE, *key));
+                if first {
+                    tracing::warn!(stage = A::STAGE, key = %key, "unusable cache entry removed ({why}); recomputing");
+                }
+                let _ = self.store.discard_damaged(A::STAGE, key, &|_| false);
                 None
             }
         }
@@ -363,22 +494,29 @@ impl Cache {
             return Ok(());
         }
         let (meta, array) = a.encode();
-        let (header, padding) = entry::encode_header(A::STAGE, A::SCHEMA, key, &meta, array);
-        self.store
-            .put_if_absent(
-                A::STAGE,
-                key,
-                &[&header, &meta, &padding, entry::array_bytes(array)],
-            )
-            .map(|_| ())
-            .map_err(|source| {
-                self.write_failed.store(true, Ordering::Relaxed);
-                WriteError {
-                    stage: A::STAGE,
-                    location: self.store.location(),
-                    source,
-                }
-            })
+        let (header, padding) =
+            entry::encode_header(A::STAGE, A::SCHEMA, key, &meta, array, self.secret.as_ref());
+        let parts: [&[u8]; 4] = [&header, &meta, &padding, entry::array_bytes(array)];
+        let replacing = self
+            .seen
+            .lock()
+            .unwrap()
+            .unusable
+            .contains(&(A::STAGE, *key));
+        let written = if replacing {
+            self.store
+                .replace(A::STAGE, key, &parts, &self.usable::<A>(key))
+        } else {
+            self.store.put_if_absent(A::STAGE, key, &parts)
+        };
+        written.map(|_| ()).map_err(|source| {
+            self.write_failed.store(true, Ordering::Relaxed);
+            WriteError {
+                stage: A::STAGE,
+                location: self.store.location(),
+                source,
+            }
+        })
     }
 }
 
@@ -457,12 +595,18 @@ pub struct VerifyReport {
     pub ok: usize,
     /// Entries removed, with the reason.
     pub removed: Vec<(String, String, String)>,
+    /// Of those, entries that failed the trust check under the secret (plain, or a MAC that
+    /// fails).
+    pub rejected: usize,
+    /// Keyed entries left unchecked for want of a secret.
+    pub keyed_unchecked: usize,
     /// Leftover temporary files of interrupted writes removed.
     pub temporaries: usize,
 }
 
-/// Re-hashes every entry; removes (and reports) those that fail, and stale temporaries.
-pub fn verify_all(store: &dyn Store) -> std::io::Result<VerifyReport> {
+/// Re-hashes every entry (checking MACs under `secret`); removes (and reports) those that
+/// fail, and stale temporaries. Without a secret, keyed entries are counted and left.
+pub fn verify_all(store: &dyn Store, secret: Option<&Secret>) -> std::io::Result<VerifyReport> {
     let mut report = VerifyReport {
         temporaries: store.clean_temporaries(std::time::Duration::from_secs(600))?,
         ..Default::default()
@@ -472,9 +616,19 @@ pub fn verify_all(store: &dyn Store) -> std::io::Result<VerifyReport> {
             (_, None) => Some("unknown stage folder".to_string()),
             (Err(err), _) => Some(err.to_string()),
             (Ok(None), _) => continue,
-            (Ok(Some(blob)), Some(schema)) => entry::verify(&blob, &e.stage, schema, &e.key)
-                .err()
-                .map(|x| x.to_string()),
+            (Ok(Some(blob)), Some(schema)) => {
+                match entry::verify(&blob, &e.stage, schema, &e.key, secret) {
+                    Ok(_) => None,
+                    Err(entry::EntryError::NoSecret) => {
+                        report.keyed_unchecked += 1;
+                        continue;
+                    }
+                    Err(x) => {
+                        report.rejected += usize::from(x.is_rejection());
+                        Some(x.to_string())
+                    }
+                }
+            }
         };
         match why {
             None => report.ok += 1,
@@ -483,6 +637,60 @@ pub fn verify_all(store: &dyn Store) -> std::io::Result<VerifyReport> {
                 report.removed.push((e.stage, e.key.hex(), w));
             }
         }
+    }
+    Ok(report)
+}
+
+/// Result of [`rekey`].
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct RekeyReport {
+    /// Entries the new secret already verified.
+    pub current: usize,
+    /// Entries verified under the old secret (or plain) and rewritten under the new one.
+    pub rekeyed: usize,
+    /// Entries neither verified (stage, key, why): left for readers to reject and replace.
+    pub unverified: Vec<(String, String, String)>,
+}
+
+/// Rewrites every entry that verifies under `old` (`None`: plain entries, trusted as they
+/// are) with a MAC under `new`; the payloads are unchanged, so no artifact is recomputed.
+/// Entries that verify under neither are reported and left (a mistyped old secret costs
+/// nothing).
+pub fn rekey(
+    store: &dyn Store,
+    new: &Secret,
+    old: Option<&Secret>,
+) -> std::io::Result<RekeyReport> {
+    let mut report = RekeyReport::default();
+    for e in store.list()? {
+        let Some(schema) = schema_of(&e.stage) else {
+            report
+                .unverified
+                .push((e.stage, e.key.hex(), "unknown stage folder".into()));
+            continue;
+        };
+        let Some(blob) = store.get_origin(&e.stage, &e.key)? else {
+            continue;
+        };
+        let is_new = |b: &[u8]| entry::verify(b, &e.stage, schema, &e.key, Some(new)).is_ok();
+        if is_new(&blob) {
+            report.current += 1;
+            continue;
+        }
+        if let Err(why) = entry::verify(&blob, &e.stage, schema, &e.key, old) {
+            report
+                .unverified
+                .push((e.stage, e.key.hex(), why.to_string()));
+            continue;
+        }
+        let header = entry::reseal_header(&blob, Some(new));
+        store.replace(
+            &e.stage,
+            &e.key,
+            &[&header, &blob[entry::HEADER..]],
+            &is_new,
+        )?;
+        report.rekeyed += 1;
     }
     Ok(report)
 }
@@ -555,7 +763,7 @@ mod tests {
         assert!(cache.get::<Curve>(&k(5)).is_none());
         let usage = stats(cache.store()).unwrap();
         assert_eq!(usage.len(), 6);
-        assert_eq!(verify_all(cache.store()).unwrap().ok, 6);
+        assert_eq!(verify_all(cache.store(), None).unwrap().ok, 6);
         let (removed, _) = gc(cache.store(), 0).unwrap();
         assert_eq!(removed, 6);
     }
@@ -608,5 +816,179 @@ mod tests {
         // And the intact entry still reads.
         std::fs::write(&path, &good).unwrap();
         assert_eq!(cache.get::<Embedding>(&key).unwrap().weights, emb.weights);
+    }
+
+    fn embedding(w: f64) -> Embedding {
+        Embedding {
+            n: 3,
+            dim: 2,
+            data: vec![w; 6].into(),
+            weights: vec![w, 2.0],
+        }
+    }
+
+    fn secret(s: &str) -> Secret {
+        Secret::from_bytes(s.as_bytes()).unwrap()
+    }
+
+    #[test]
+    fn a_secret_rejects_planted_entries_counts_them_once_and_replaces_them() {
+        let dir = tempfile::tempdir().unwrap();
+        let key = Key([1; 32]);
+        let (right, forged) = (embedding(1.0), embedding(9.0));
+        // A well-formed plain entry with other numbers: served by a cache without a secret.
+        Cache::open(dir.path()).put(&key, &forged).unwrap();
+        assert_eq!(
+            Cache::open(dir.path())
+                .get::<Embedding>(&key)
+                .unwrap()
+                .weights,
+            forged.weights
+        );
+        let keyed = Cache::open(dir.path()).with_secret(Some(secret("the team's cache secret")));
+        for _ in 0..3 {
+            assert!(keyed.get::<Embedding>(&key).is_none(), "never served");
+        }
+        assert_eq!(keyed.trust_counts().rejected, 1, "counted once");
+        keyed.put(&key, &right).unwrap();
+        assert_eq!(keyed.get::<Embedding>(&key).unwrap().weights, right.weights);
+        // Another secret's entry (a planted keyed one): rejected and replaced too.
+        let other = Cache::open(dir.path()).with_secret(Some(secret("a guessed other secret")));
+        assert!(other.get::<Embedding>(&key).is_none());
+        other.put(&key, &forged).unwrap();
+        assert!(keyed.get::<Embedding>(&key).is_none());
+        assert_eq!(
+            keyed.trust_counts().rejected,
+            1,
+            "already noted in this run"
+        );
+        keyed.put(&key, &right).unwrap();
+        let fresh = Cache::open(dir.path()).with_secret(Some(secret("the team's cache secret")));
+        assert_eq!(fresh.get::<Embedding>(&key).unwrap().weights, right.weights);
+        assert_eq!(fresh.trust_counts(), TrustCounts::default());
+        // Without a secret the keyed entry is neither read nor removed, and a put keeps it.
+        let plain = Cache::open(dir.path());
+        assert!(plain.get::<Embedding>(&key).is_none());
+        plain.put(&key, &forged).unwrap();
+        assert_eq!(plain.trust_counts().keyed_unread, 1);
+        assert_eq!(fresh.get::<Embedding>(&key).unwrap().weights, right.weights);
+        let r = verify_all(plain.store(), None).unwrap();
+        assert_eq!((r.ok, r.keyed_unchecked, r.removed.len()), (0, 1, 0));
+        let r = verify_all(plain.store(), fresh.secret()).unwrap();
+        assert_eq!((r.ok, r.rejected, r.removed.len()), (1, 0, 0));
+    }
+
+    /// A store that keeps a bad entry in place (deletes refused, as for a writer without
+    /// delete permission): the recomputed value still replaces it.
+    struct NoDelete(FileStore);
+
+    impl Store for NoDelete {
+        fn get(&self, s: &str, k: &Key) -> std::io::Result<Option<store::Blob>> {
+            self.0.get(s, k)
+        }
+        fn contains(&self, s: &str, k: &Key) -> bool {
+            self.0.contains(s, k)
+        }
+        fn put_if_absent(&self, s: &str, k: &Key, p: &[&[u8]]) -> std::io::Result<bool> {
+            self.0.put_if_absent(s, k, p)
+        }
+        fn replace(
+            &self,
+            s: &str,
+            k: &Key,
+            p: &[&[u8]],
+            u: &dyn Fn(&[u8]) -> bool,
+        ) -> std::io::Result<bool> {
+            self.0.replace(s, k, p, u)
+        }
+        fn list(&self) -> std::io::Result<Vec<store::Listed>> {
+            self.0.list()
+        }
+        fn remove(&self, _: &str, _: &Key) -> std::io::Result<()> {
+            Err(std::io::ErrorKind::PermissionDenied.into())
+        }
+        fn touch(&self, s: &str, k: &Key) {
+            self.0.touch(s, k)
+        }
+        fn clean_temporaries(&self, a: std::time::Duration) -> std::io::Result<usize> {
+            self.0.clean_temporaries(a)
+        }
+        fn location(&self) -> String {
+            self.0.location()
+        }
+        fn put_object(&self, n: &str, b: &[u8]) -> std::io::Result<()> {
+            self.0.put_object(n, b)
+        }
+        fn get_object(&self, n: &str) -> std::io::Result<Option<Vec<u8>>> {
+            self.0.get_object(n)
+        }
+        fn list_objects(&self, p: &str) -> std::io::Result<Vec<String>> {
+            self.0.list_objects(p)
+        }
+    }
+
+    #[test]
+    fn a_bad_entry_that_cannot_be_removed_is_replaced_and_a_good_one_is_left() {
+        let dir = tempfile::tempdir().unwrap();
+        let key = Key([5; 32]);
+        let s = secret("the team's cache secret");
+        Cache::open(dir.path()).put(&key, &embedding(9.0)).unwrap();
+        let cache = Cache::new(Arc::new(NoDelete(FileStore::new(dir.path())))).with_secret(Some(s));
+        assert!(cache.get::<Embedding>(&key).is_none());
+        assert!(cache.contains::<Embedding>(&key), "the delete was refused");
+        cache.put(&key, &embedding(1.0)).unwrap();
+        assert_eq!(
+            cache.get::<Embedding>(&key).unwrap().weights,
+            vec![1.0, 2.0]
+        );
+        // Replacing a key whose entry is good now leaves it.
+        let good = |_: &[u8]| true;
+        assert!(!cache
+            .store()
+            .replace("embedding", &key, &[b"junk"], &good)
+            .unwrap());
+        assert_eq!(
+            cache.get::<Embedding>(&key).unwrap().weights,
+            vec![1.0, 2.0]
+        );
+    }
+
+    #[test]
+    fn rekey_keeps_payloads_and_leaves_what_neither_secret_verifies() {
+        let dir = tempfile::tempdir().unwrap();
+        let (old, new) = (
+            secret("the old cache secret!"),
+            secret("the new cache secret!"),
+        );
+        let by_old = Cache::open(dir.path()).with_secret(Some(old.clone()));
+        by_old.put(&Key([1; 32]), &embedding(1.0)).unwrap();
+        by_old.put(&Key([2; 32]), &embedding(2.0)).unwrap();
+        Cache::open(dir.path())
+            .put(&Key([3; 32]), &embedding(3.0))
+            .unwrap();
+        let store = by_old.store();
+        let r = rekey(store, &new, Some(&old)).unwrap();
+        assert_eq!((r.rekeyed, r.current, r.unverified.len()), (2, 0, 1));
+        assert!(
+            r.unverified[0].2.contains("not keyed"),
+            "{:?}",
+            r.unverified
+        );
+        let by_new = Cache::open(dir.path()).with_secret(Some(new.clone()));
+        assert_eq!(
+            by_new.get::<Embedding>(&Key([2; 32])).unwrap().weights,
+            vec![2.0, 2.0]
+        );
+        assert!(
+            by_old.get::<Embedding>(&Key([1; 32])).is_none(),
+            "the old secret is out"
+        );
+        let r = rekey(store, &new, None).unwrap();
+        assert_eq!((r.rekeyed, r.current, r.unverified.len()), (1, 1, 0));
+        assert_eq!(
+            by_new.get::<Embedding>(&Key([3; 32])).unwrap().weights,
+            vec![3.0, 2.0]
+        );
+        assert_eq!(by_new.trust_counts(), TrustCounts::default());
     }
 }

@@ -8,7 +8,9 @@
 //! first. Reads go through a local [`FileStore`]: an entry fetched once is streamed into it and
 //! memory-mapped from there, so large arrays are viewed in place as with a local cache, and a
 //! second read costs no request. Every read is still verified by the [`Cache`](super::Cache)
-//! above; an entry found unusable is removed from both places. The object store's own retries
+//! above; an entry found unusable is removed from both places, and its recomputed value
+//! replaces it with a conditional write on the version judged (`PutMode::Update`, S3
+//! `If-Match`), so a bad entry, damaged or planted, never keeps its key. The object store's own retries
 //! (exponential back-off on 5xx and timeouts) apply to every request.
 //!
 //! The interface is synchronous (the pipeline's workers are plain threads): every call blocks
@@ -35,6 +37,8 @@ pub struct RemoteStore {
     runtime: tokio::runtime::Runtime,
     /// Set once the store has refused a conditional put (then: check, then overwrite).
     no_conditional_put: AtomicBool,
+    /// Set once the store has refused a conditional overwrite (then: overwrite).
+    no_conditional_update: AtomicBool,
     /// After a request failed for want of the store (network, server, credentials, after the
     /// client's own retries): until when further reads, and writes, fail at once, and why.
     /// A failed read closes both; a failed write only writes (read-only credentials still read).
@@ -136,6 +140,7 @@ impl RemoteStore {
             local: FileStore::copies(local),
             runtime,
             no_conditional_put: AtomicBool::new(false),
+            no_conditional_update: AtomicBool::new(false),
             outage: [Mutex::new(None), Mutex::new(None)],
         })
     }
@@ -303,6 +308,63 @@ impl RemoteStore {
             .map(|_| true)
             .map_err(to_io)
     }
+
+    /// [`Store::replace`] on the store: the entry there is fetched with its version and judged;
+    /// an unusable one is overwritten only if still that version (else judged again).
+    fn replace_remote(
+        &self,
+        path: &ObjectPath,
+        payload: PutPayload,
+        usable: &dyn Fn(&[u8]) -> bool,
+    ) -> io::Result<bool> {
+        for _ in 0..4 {
+            let got = self.request(Access::Read, async {
+                let r = self.store.get(path).await?;
+                let meta = r.meta.clone();
+                Ok((meta, r.bytes().await?))
+            });
+            let version = match got {
+                Err(object_store::Error::NotFound { .. }) => {
+                    if self.put_remote(path, payload.clone())? {
+                        return Ok(true);
+                    }
+                    continue;
+                }
+                Err(e) => return Err(to_io(e)),
+                Ok((_, bytes)) if usable(&bytes) => return Ok(false),
+                Ok((meta, _)) => object_store::UpdateVersion {
+                    e_tag: meta.e_tag,
+                    version: meta.version,
+                },
+            };
+            if version.e_tag.is_some() && !self.no_conditional_update.load(Ordering::Relaxed) {
+                let opts = PutOptions::from(PutMode::Update(version));
+                match self.request(
+                    Access::Write,
+                    self.store.put_opts(path, payload.clone(), opts),
+                ) {
+                    Ok(_) => return Ok(true),
+                    // Changed since it was judged: judge the new one.
+                    Err(object_store::Error::Precondition { .. })
+                    | Err(object_store::Error::NotFound { .. }) => continue,
+                    Err(object_store::Error::NotImplemented { .. }) => {
+                        tracing::warn!(
+                            store = %self.url,
+                            "the object store refuses conditional overwrites; unusable entries are overwritten unconditionally"
+                        );
+                        self.no_conditional_update.store(true, Ordering::Relaxed);
+                    }
+                    Err(e) => return Err(to_io(e)),
+                }
+            }
+            // Each upload is atomic; at worst an honest writer's equal entry is overwritten.
+            return self
+                .request(Access::Write, self.store.put(path, payload))
+                .map(|_| true)
+                .map_err(to_io);
+        }
+        Ok(false)
+    }
 }
 
 impl Store for RemoteStore {
@@ -353,6 +415,24 @@ impl Store for RemoteStore {
         Ok(wrote)
     }
 
+    fn replace(
+        &self,
+        stage: &str,
+        key: &Key,
+        parts: &[&[u8]],
+        usable: &dyn Fn(&[u8]) -> bool,
+    ) -> io::Result<bool> {
+        let payload: PutPayload = parts
+            .iter()
+            .map(|p| bytes::Bytes::copy_from_slice(p))
+            .collect();
+        let wrote = self.replace_remote(&self.entry(stage, key), payload, usable)?;
+        if let Err(e) = self.local.replace(stage, key, parts, usable) {
+            tracing::debug!(stage, key = %key, "local copy not kept: {e}");
+        }
+        Ok(wrote)
+    }
+
     fn list(&self) -> io::Result<Vec<Listed>> {
         let metas: Vec<object_store::ObjectMeta> = self
             .request(
@@ -390,7 +470,12 @@ impl Store for RemoteStore {
         }
     }
 
-    fn discard_damaged(&self, stage: &str, key: &Key) -> io::Result<()> {
+    fn discard_damaged(
+        &self,
+        stage: &str,
+        key: &Key,
+        usable: &dyn Fn(&[u8]) -> bool,
+    ) -> io::Result<()> {
         let had_copy = self.local.contains(stage, key);
         if let Err(e) = self.local.remove(stage, key) {
             tracing::debug!(stage, key = %key, "local copy not removed: {e}");
@@ -398,12 +483,9 @@ impl Store for RemoteStore {
         if had_copy {
             // The copy may have been damaged here (copies are not synced): keep the store's
             // entry for everyone else if it is whole.
-            let intact = match (self.get_origin(stage, key)?, super::schema_of(stage)) {
-                (Some(blob), Some(schema)) => {
-                    super::entry::verify(&blob, stage, schema, key).is_ok()
-                }
-                (None, _) => return Ok(()),
-                (Some(_), None) => false,
+            let intact = match self.get_origin(stage, key)? {
+                Some(blob) => usable(&blob),
+                None => return Ok(()),
             };
             if intact {
                 tracing::debug!(stage, key = %key, "damaged local copy dropped; the stored entry is whole");
@@ -496,6 +578,28 @@ mod tests {
         s.remove("eigen", &k).unwrap();
         assert!(s.get("eigen", &k).unwrap().is_none());
         assert!(s.list().unwrap().is_empty());
+    }
+
+    #[test]
+    fn a_bad_entry_is_overwritten_by_version_and_a_good_one_is_left() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = memory(&dir.path().join("local"));
+        let k = Key([6; 32]);
+        let good = |b: &[u8]| b.starts_with(b"good");
+        assert!(s.put_if_absent("curve", &k, &[b"planted"]).unwrap());
+        // Write-once keeps it from a plain put ...
+        assert!(!s.put_if_absent("curve", &k, &[b"good 1"]).unwrap());
+        // ... a replacement overwrites it, in the store and in the local copy.
+        assert!(s.replace("curve", &k, &[b"good 1"], &good).unwrap());
+        assert_eq!(&*s.get_origin("curve", &k).unwrap().unwrap(), b"good 1");
+        assert_eq!(&*s.local.get("curve", &k).unwrap().unwrap(), b"good 1");
+        // A racing replacement finds a good entry and leaves it.
+        assert!(!s.replace("curve", &k, &[b"good 2"], &good).unwrap());
+        assert_eq!(&*s.get_origin("curve", &k).unwrap().unwrap(), b"good 1");
+        // Absent: created.
+        s.remove("curve", &k).unwrap();
+        assert!(s.replace("curve", &k, &[b"good 3"], &good).unwrap());
+        assert_eq!(&*s.get("curve", &k).unwrap().unwrap(), b"good 3");
     }
 
     #[test]

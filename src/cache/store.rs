@@ -59,11 +59,29 @@ pub trait Store: Send + Sync {
     fn list(&self) -> io::Result<Vec<Listed>>;
     /// Deletes an entry (absent is fine).
     fn remove(&self, stage: &str, key: &Key) -> io::Result<()>;
-    /// Deletes an entry that [`Store::get`] returned damaged. Stores that returned a local
-    /// copy delete the copy, and their own entry only if it is damaged too.
-    fn discard_damaged(&self, stage: &str, key: &Key) -> io::Result<()> {
+    /// Deletes an entry that [`Store::get`] returned unusable. Stores that returned a local
+    /// copy delete the copy, and their own entry only if `usable` rejects it too.
+    fn discard_damaged(
+        &self,
+        stage: &str,
+        key: &Key,
+        usable: &dyn Fn(&[u8]) -> bool,
+    ) -> io::Result<()> {
+        let _ = usable;
         self.remove(stage, key)
     }
+    /// Stores `parts` under a key whose entry was found unusable, so that a bad entry cannot
+    /// keep the key (write-once would otherwise keep it for ever): creates the entry when
+    /// absent; leaves one that `usable` accepts (someone replaced it meanwhile); otherwise
+    /// overwrites it, atomically, and on object stores only if it is still the entry judged
+    /// (a conditional write on its version). `Ok(true)` if this call wrote.
+    fn replace(
+        &self,
+        stage: &str,
+        key: &Key,
+        parts: &[&[u8]],
+        usable: &dyn Fn(&[u8]) -> bool,
+    ) -> io::Result<bool>;
     /// Records a use, for least-recently-used collection.
     fn touch(&self, stage: &str, key: &Key);
     /// Whether it keeps what is put (false for [`NullStore`]: the cache then skips encoding).
@@ -121,6 +139,15 @@ impl Store for NullStore {
         false
     }
     fn put_if_absent(&self, _: &str, _: &Key, _: &[&[u8]]) -> io::Result<bool> {
+        Ok(false)
+    }
+    fn replace(
+        &self,
+        _: &str,
+        _: &Key,
+        _: &[&[u8]],
+        _: &dyn Fn(&[u8]) -> bool,
+    ) -> io::Result<bool> {
         Ok(false)
     }
     fn list(&self) -> io::Result<Vec<Listed>> {
@@ -215,8 +242,21 @@ impl FileStore {
         key: &Key,
         write: impl FnOnce(&mut File) -> io::Result<()>,
     ) -> io::Result<bool> {
+        self.write_entry(stage, key, write, false)
+    }
+
+    /// Writes an entry through a temporary file: linked into place unless one is there, or
+    /// (`over`) renamed over whatever is there. Readers that mapped the old file keep its
+    /// bytes (a rename never changes a file in place).
+    fn write_entry(
+        &self,
+        stage: &str,
+        key: &Key,
+        write: impl FnOnce(&mut File) -> io::Result<()>,
+        over: bool,
+    ) -> io::Result<bool> {
         let path = self.path(stage, key);
-        if path.exists() {
+        if !over && path.exists() {
             return Ok(false);
         }
         let dir = path.parent().expect("entry has a folder");
@@ -229,6 +269,9 @@ impl FileStore {
                 f.sync_all()?;
             }
             drop(f);
+            if over {
+                return fs::rename(&tmp, &path).map(|_| true);
+            }
             match fs::hard_link(&tmp, &path) {
                 Ok(()) => Ok(true),
                 Err(e) if e.kind() == io::ErrorKind::AlreadyExists => Ok(false),
@@ -301,6 +344,35 @@ impl Store for FileStore {
             }
             Ok(())
         })
+    }
+
+    fn replace(
+        &self,
+        stage: &str,
+        key: &Key,
+        parts: &[&[u8]],
+        usable: &dyn Fn(&[u8]) -> bool,
+    ) -> io::Result<bool> {
+        let write = |f: &mut File| {
+            for p in parts {
+                f.write_all(p)?;
+            }
+            Ok(())
+        };
+        // A folder has no conditional rename: the check and the rename are apart by the time
+        // of one write, in which an honest writer could only have put an equal entry.
+        for _ in 0..4 {
+            match self.get(stage, key)? {
+                None => {
+                    if self.write_entry(stage, key, write, false)? {
+                        return Ok(true);
+                    }
+                }
+                Some(b) if usable(&b) => return Ok(false),
+                Some(_) => return self.write_entry(stage, key, write, true),
+            }
+        }
+        Ok(false)
     }
 
     fn list(&self) -> io::Result<Vec<Listed>> {

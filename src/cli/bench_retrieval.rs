@@ -111,7 +111,7 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
     }
     let mut cfg = a.stages.config()?;
     a.store.apply(&mut cfg.pipeline);
-    let cache = a.store.open(&cfg.pipeline)?;
+    let cache = a.store.open(&cfg)?;
     let opts = IngestOptions::default();
     super::on_interrupt(&opts)?;
     let mut collections = Vec::new();

@@ -47,7 +47,7 @@ pub fn run(a: CompareArgs) -> Result<ExitCode> {
     let kind = a.distance.map_or(cfg.curve.distance, |d| d.0);
     check_mesh_input(&a.a)?;
     check_mesh_input(&a.b)?;
-    let cache = a.store.open(&cfg.pipeline)?;
+    let cache = a.store.open(&cfg)?;
     let (fa, fb) = rayon::join(
         || curve_of(&a.a, &cfg, &cache),
         || curve_of(&a.b, &cfg, &cache),

@@ -55,7 +55,7 @@ pub fn run(a: CurveArgs) -> Result<ExitCode> {
     a.store.apply(&mut cfg.pipeline);
     let out = Output::resolve(a.out.as_deref(), &["json", "csv"], "json")?;
     check_mesh_input(&a.mesh)?;
-    let cache = a.store.open(&cfg.pipeline)?;
+    let cache = a.store.open(&cfg)?;
     let rec = record_of(&a.mesh, &cfg, &cache)?;
     super::report_warnings(&a.mesh, &rec.warnings, cfg.pipeline.strict)?;
     let mut w = out.writer()?;

@@ -260,7 +260,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
     write_collection(&meshes, &shapes)?;
     // The main job: ingest the collection through the cached pipeline.
     let (inputs, _) = wdd::inputs::list(&meshes)?;
-    let cache = a.store.open(&cfg.pipeline)?;
+    let cache = a.store.open(&cfg)?;
     let jsonl = a.out.join("curves.jsonl");
     let mut out = std::io::BufWriter::new(std::fs::File::create(&jsonl)?);
     let mut records = Vec::new();

@@ -112,7 +112,7 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
     if listing.is_empty() && skipped.is_empty() {
         bail!("{}: no meshes (.obj, .off, .ply) found", a.input.display());
     }
-    let cache = a.store.open(&cfg.pipeline)?;
+    let cache = a.store.open(&cfg)?;
     let run = a.shard.run.as_deref();
     skipped.retain(|s| shard.owns(&s.path));
     if let Some(run) = run {
@@ -275,6 +275,19 @@ fn print_summary(s: &Summary, cache: String) {
         eprintln!(
             "warning: {} cache writes failed; those artifacts were not cached",
             s.cache_write_failures
+        );
+    }
+    if s.cache_rejected > 0 {
+        eprintln!(
+            "warning: {} cache entries rejected by the cache secret (not keyed, or a MAC that \
+             fails); none was served, each was recomputed and replaced",
+            s.cache_rejected
+        );
+    }
+    if s.cache_keyed_unread > 0 {
+        eprintln!(
+            "note: {} keyed cache entries not read (no cache secret); recomputed",
+            s.cache_keyed_unread
         );
     }
 }

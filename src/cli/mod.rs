@@ -103,13 +103,13 @@ impl ComputeStoreArgs {
         self.store.apply(p);
     }
 
-    /// Opens the cache of `p` (the configuration with these flags applied), or none with
-    /// `--no-cache`.
-    pub fn open(&self, p: &wdd::config::PipelineParams) -> Result<wdd::cache::Cache> {
+    /// Opens the cache of `cfg` (the configuration with these flags applied), keyed by its
+    /// secret, or none with `--no-cache`.
+    pub fn open(&self, cfg: &wdd::config::Config) -> Result<wdd::cache::Cache> {
         if self.no_cache {
             return Ok(wdd::cache::Cache::none());
         }
-        open_cache(p)
+        open_cache(&cfg.pipeline, &cfg.cache)
     }
 }
 
@@ -126,18 +126,25 @@ impl StoreArgs {
 }
 
 impl StoreArgs {
-    /// Opens the cache these flags name (the defaults otherwise), for commands without stage
-    /// parameters.
+    /// Opens the cache these flags name (the defaults otherwise), keyed by the secret of
+    /// `$WDD_CACHE_SECRET_FILE`, for commands without stage parameters.
     pub fn open(&self) -> Result<wdd::cache::Cache> {
         let mut p = wdd::config::PipelineParams::default();
         self.apply(&mut p);
-        open_cache(&p)
+        open_cache(&p, &Default::default())
     }
 }
 
-/// Opens the cache the parameters name.
-pub fn open_cache(p: &wdd::config::PipelineParams) -> Result<wdd::cache::Cache> {
-    wdd::cache::Cache::at(&p.cache, &p.local_cache).context("opening the cache")
+/// Opens the cache the parameters name, keyed by the secret they (or the environment) name:
+/// a secret file that is named but unusable is an error, never a fallback to plain entries.
+pub fn open_cache(
+    p: &wdd::config::PipelineParams,
+    trust: &wdd::config::CacheParams,
+) -> Result<wdd::cache::Cache> {
+    let secret = trust.secret().context("reading the cache secret")?;
+    Ok(wdd::cache::Cache::at(&p.cache, &p.local_cache)
+        .context("opening the cache")?
+        .with_secret(secret))
 }
 
 /// Which share of a collection this process takes, and the run it belongs to.

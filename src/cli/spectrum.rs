@@ -25,7 +25,7 @@ pub fn run(a: SpectrumArgs) -> Result<ExitCode> {
     let mut cfg = a.stages.config()?;
     a.store.apply(&mut cfg.pipeline);
     check_mesh_input(&a.mesh)?;
-    let cache = a.store.open(&cfg.pipeline)?;
+    let cache = a.store.open(&cfg)?;
     let clock = std::time::Instant::now();
     let s = pipeline::resolve_spectrum(&super::curve::input(&a.mesh), &cfg, &cache)
         .with_context(|| a.mesh.display().to_string())

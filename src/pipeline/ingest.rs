@@ -60,6 +60,7 @@ pub fn ingest(
     let names: Vec<String> = inputs.iter().map(|i| i.name.clone()).collect();
     let cap = cfg.pipeline.channel_capacity.max(1);
     let ctx = Ctx::new(cache, cfg);
+    let trust_before = cache.trust_counts();
     let mut summary = Summary {
         params_hash: cfg.params_hash(),
         ..Default::default()
@@ -167,6 +168,9 @@ pub fn ingest(
         summary.stages.get_mut(stage).unwrap().seconds = *t;
     }
     summary.cache_write_failures = ctx.write_failures.load(Ordering::Relaxed);
+    let trust = cache.trust_counts() - trust_before;
+    summary.cache_rejected = trust.rejected;
+    summary.cache_keyed_unread = trust.keyed_unread;
     summary.interrupted = opts.stop.load(Ordering::Relaxed) || crate::cancel::requested();
     // Meshes after the last one taken never started; the stopped ones are already listed.
     let taken = opts.started.load(Ordering::SeqCst).min(names.len());

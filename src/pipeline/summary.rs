@@ -136,6 +136,11 @@ pub struct Summary {
     pub stages: BTreeMap<Stage, StageCount>,
     /// Cache writes that failed (the run went on without caching them).
     pub cache_write_failures: usize,
+    /// Cache entries the secret rejected in this run (plain ones, or MACs that fail), each
+    /// counted once: none was served; each was recomputed and replaced.
+    pub cache_rejected: usize,
+    /// Keyed cache entries this run could not check for want of a secret (recomputed, left).
+    pub cache_keyed_unread: usize,
     /// Whether the run was stopped early (Ctrl-C).
     pub interrupted: bool,
     /// Wall-clock seconds.

@@ -76,6 +76,17 @@ pub struct Run {
 }
 
 pub fn ingest(input: &Path, cache: &Path, out: &Path, extra: &[&str]) -> Run {
+    ingest_env(input, cache, out, extra, &[])
+}
+
+/// [`ingest`] with environment variables set.
+pub fn ingest_env(
+    input: &Path,
+    cache: &Path,
+    out: &Path,
+    extra: &[&str],
+    env: &[(&str, &std::ffi::OsStr)],
+) -> Run {
     let summary = out.with_extension("summary.json");
     let mut args = vec![
         "ingest",
@@ -88,7 +99,11 @@ pub fn ingest(input: &Path, cache: &Path, out: &Path, extra: &[&str]) -> Run {
         summary.to_str().unwrap(),
     ];
     args.extend_from_slice(extra);
-    let o = wdd(&args);
+    let mut cmd = super::TestCommand::new(&args);
+    for (k, v) in env {
+        cmd = cmd.env(k, v);
+    }
+    let o = cmd.output();
     let text = std::fs::read_to_string(out).unwrap_or_default();
     Run {
         records: text
