@@ -154,35 +154,91 @@ impl Default for GroundMetric {
 }
 
 impl GroundMetric {
-    fn dist(&self, a: (f64, f64), b: (f64, f64)) -> f64 {
-        (self.wx * (a.0 - b.0)).hypot(self.wf * (a.1 - b.1))
+    /// The squared ground distance (the dynamic programmes work on squares: `sqrt` is
+    /// monotone, so minima and maxima of squares are the squares of minima and maxima, and one
+    /// square root at the end replaces one per cell).
+    #[inline]
+    fn dist2(&self, a: (f64, f64), b: (f64, f64)) -> f64 {
+        let (dx, df) = (self.wx * (a.0 - b.0), self.wf * (a.1 - b.1));
+        dx * dx + df * df
+    }
+
+    /// The ground distance `sqrt((wx dx)^2 + (wf dF)^2)`, as the distances compute it.
+    #[inline]
+    pub fn dist(&self, a: (f64, f64), b: (f64, f64)) -> f64 {
+        self.dist2(a, b).sqrt()
     }
 }
 
 /// Distance between two curves. Index-aligned distances need equal lengths (else NaN).
 pub fn distance(a: &Curve, b: &Curve, kind: DistanceKind, ground: GroundMetric) -> f64 {
-    let pa: Vec<(f64, f64)> = a.x.iter().copied().zip(a.f.iter().copied()).collect();
-    let pb: Vec<(f64, f64)> = b.x.iter().copied().zip(b.f.iter().copied()).collect();
-    match kind {
-        DistanceKind::Frechet => frechet(&pa, &pb, ground),
-        DistanceKind::Hausdorff => hausdorff(&pa, &pb, ground),
-        DistanceKind::L1 => aligned(&a.f, &b.f, |x, y| {
-            x.iter().zip(y).map(|(p, q)| (p - q).abs()).sum()
-        }),
-        DistanceKind::Linf => aligned(&a.f, &b.f, |x, y| {
-            x.iter()
-                .zip(y)
-                .map(|(p, q)| (p - q).abs())
-                .fold(0.0, f64::max)
-        }),
-        DistanceKind::Correlation => aligned(&a.f, &b.f, correlation_distance),
-        DistanceKind::Cosine => aligned(&a.f, &b.f, cosine_distance),
-    }
+    distance_within((&a.x, &a.f), (&b.x, &b.f), kind, ground, f64::INFINITY)
+        .unwrap_or(f64::INFINITY)
 }
 
-fn aligned(a: &[f64], b: &[f64], f: impl Fn(&[f64], &[f64]) -> f64) -> f64 {
+/// A curve as its `(x, F)` columns.
+pub type Columns<'a> = (&'a [f64], &'a [f64]);
+
+/// [`distance`] on columns, abandoned as soon as it must exceed `limit`: `None` then, else
+/// the distance, bit for bit what [`distance`] gives (the same operations in the same order;
+/// `distance` is this with an infinite limit). Abandoning: Fréchet once a whole row of the
+/// coupling table exceeds `limit` (every coupling crosses every row), Hausdorff once one
+/// point is farther than `limit` from the other set, L1 once the partial sum and L∞ once the
+/// running maximum exceed it. Correlation and cosine are computed whole.
+pub fn distance_within(
+    a: Columns<'_>,
+    b: Columns<'_>,
+    kind: DistanceKind,
+    ground: GroundMetric,
+    limit: f64,
+) -> Option<f64> {
+    let at = |c: Columns<'_>, i: usize| (c.0[i], c.1[i]);
+    match kind {
+        DistanceKind::Frechet => frechet_within(
+            a.0.len(),
+            |i| at(a, i),
+            b.0.len(),
+            |j| at(b, j),
+            ground,
+            limit,
+        ),
+        DistanceKind::Hausdorff => hausdorff_within(
+            a.0.len(),
+            |i| at(a, i),
+            b.0.len(),
+            |j| at(b, j),
+            ground,
+            limit,
+        ),
+        DistanceKind::L1 => aligned(a.1, b.1, |x, y| {
+            let mut s = 0.0;
+            for (p, q) in x.iter().zip(y) {
+                s += (p - q).abs();
+                if s > limit {
+                    return None;
+                }
+            }
+            Some(s)
+        }),
+        DistanceKind::Linf => aligned(a.1, b.1, |x, y| {
+            let mut m = 0.0f64;
+            for (p, q) in x.iter().zip(y) {
+                m = m.max((p - q).abs());
+                if m > limit {
+                    return None;
+                }
+            }
+            Some(m)
+        }),
+        DistanceKind::Correlation => aligned(a.1, b.1, |x, y| Some(correlation_distance(x, y))),
+        DistanceKind::Cosine => aligned(a.1, b.1, |x, y| Some(cosine_distance(x, y))),
+    }
+    .filter(|d| !(*d > limit))
+}
+
+fn aligned(a: &[f64], b: &[f64], f: impl Fn(&[f64], &[f64]) -> Option<f64>) -> Option<f64> {
     if a.len() != b.len() {
-        return f64::NAN;
+        return Some(f64::NAN);
     }
     f(a, b)
 }
@@ -190,15 +246,33 @@ fn aligned(a: &[f64], b: &[f64], f: impl Fn(&[f64], &[f64]) -> f64) -> f64 {
 /// Discrete Fréchet distance between polylines `p` and `q` (Eiter & Mannila 1994), one row
 /// of the coupling table at a time along the shorter curve.
 pub fn frechet(p: &[(f64, f64)], q: &[(f64, f64)], g: GroundMetric) -> f64 {
-    let (long, short) = if p.len() >= q.len() { (p, q) } else { (q, p) };
-    if short.is_empty() {
-        return f64::NAN;
+    frechet_within(p.len(), |i| p[i], q.len(), |j| q[j], g, f64::INFINITY).unwrap_or(f64::INFINITY)
+}
+
+/// [`frechet`] on points given by index, `None` once a whole row exceeds `limit`.
+fn frechet_within(
+    np: usize,
+    p: impl Fn(usize) -> (f64, f64),
+    nq: usize,
+    q: impl Fn(usize) -> (f64, f64),
+    g: GroundMetric,
+    limit: f64,
+) -> Option<f64> {
+    if np < nq {
+        return frechet_within(nq, q, np, p, g, limit);
     }
-    let mut row = vec![0.0f64; short.len()];
-    for (i, &a) in long.iter().enumerate() {
+    // Rows along the longer curve `p`, columns along the shorter `q`.
+    if nq == 0 {
+        return Some(f64::NAN);
+    }
+    // Squared distances throughout (see `GroundMetric::dist2`).
+    let mut row = vec![0.0f64; nq];
+    for i in 0..np {
+        let a = p(i);
         let mut diag = 0.0; // row[j-1] of the previous row
-        for (j, &b) in short.iter().enumerate() {
-            let d = g.dist(a, b);
+        let mut least = f64::INFINITY;
+        for j in 0..nq {
+            let d = g.dist2(a, q(j));
             let up = row[j];
             row[j] = match (i, j) {
                 (0, 0) => d,
@@ -206,24 +280,48 @@ pub fn frechet(p: &[(f64, f64)], q: &[(f64, f64)], g: GroundMetric) -> f64 {
                 (_, 0) => up.max(d),
                 _ => up.min(diag).min(row[j - 1]).max(d),
             };
+            least = least.min(row[j]);
             diag = up;
         }
+        if least.sqrt() > limit {
+            return None;
+        }
     }
-    row[short.len() - 1]
+    Some(row[nq - 1].sqrt())
 }
 
 /// Symmetric Hausdorff distance between the point sets `p` and `q`.
 pub fn hausdorff(p: &[(f64, f64)], q: &[(f64, f64)], g: GroundMetric) -> f64 {
-    let directed = |a: &[(f64, f64)], b: &[(f64, f64)]| {
-        a.iter()
-            .map(|&x| {
-                b.iter()
-                    .map(|&y| g.dist(x, y))
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .fold(0.0, f64::max)
-    };
-    directed(p, q).max(directed(q, p))
+    hausdorff_within(p.len(), |i| p[i], q.len(), |j| q[j], g, f64::INFINITY)
+        .unwrap_or(f64::INFINITY)
+}
+
+/// [`hausdorff`] on points given by index, `None` once one point is beyond `limit`.
+fn hausdorff_within(
+    np: usize,
+    p: impl Fn(usize) -> (f64, f64),
+    nq: usize,
+    q: impl Fn(usize) -> (f64, f64),
+    g: GroundMetric,
+    limit: f64,
+) -> Option<f64> {
+    let directed =
+        |na: usize, a: &dyn Fn(usize) -> (f64, f64), nb: usize, b: &dyn Fn(usize) -> (f64, f64)| {
+            let mut worst = 0.0f64;
+            for i in 0..na {
+                let x = a(i);
+                let near = (0..nb)
+                    .map(|j| g.dist(x, b(j)))
+                    .fold(f64::INFINITY, f64::min);
+                worst = worst.max(near);
+                if worst > limit {
+                    return None;
+                }
+            }
+            Some(worst)
+        };
+    let pq = directed(np, &p, nq, &q)?;
+    Some(pq.max(directed(nq, &q, np, &p)?))
 }
 
 fn mean(x: &[f64]) -> f64 {

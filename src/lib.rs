@@ -53,6 +53,7 @@ pub mod eigen;
 pub mod embed;
 pub mod histogram;
 pub mod inputs;
+pub mod knn;
 pub mod mesh;
 pub mod operators;
 pub mod pipeline;

@@ -340,3 +340,24 @@ def test_a_cache_secret_keys_the_entries_python_writes_and_reads(cli, collection
         bad = tmp_path / name
         with pytest.raises(ValueError, match=says):
             wdd.curve(next(iter(sorted(collection.iterdir()))), cache=cache, secret_file=str(bad))
+
+
+def test_the_knn_graph_loads_in_one_line_with_scipy(cli, collection, tmp_path):
+    import scipy.sparse
+
+    records = tmp_path / "curves.jsonl"
+    cli("ingest", collection, "--cache", tmp_path / "cache", "-o", records)
+    cli("knn", records, "-k", "2", "-o", tmp_path / "knn.npz")
+    cli("knn", records, "-k", "2", "-o", tmp_path / "knn.csv")
+    g = scipy.sparse.load_npz(tmp_path / "knn.npz")
+    paths = (tmp_path / "knn.paths.txt").read_text().splitlines()
+    n = len(paths)
+    assert g.shape == (n, n) and g.nnz == 2 * n
+    rows = [l.split(",") for l in (tmp_path / "knn.csv").read_text().splitlines()[1:]]
+    for path, neighbour, rank, distance in rows:
+        i, j = paths.index(path), paths.index(neighbour)
+        assert g[i, j] == float(distance)
+    # The graph's distances are the matrix's.
+    D = wdd.matrix(records)
+    r, c = g.nonzero()
+    np.testing.assert_array_equal(np.asarray(g[r, c]).ravel(), D[r, c])

@@ -18,6 +18,7 @@ mod curve;
 mod demo;
 mod eval;
 mod ingest;
+mod knn;
 mod matrix;
 mod output;
 #[cfg(feature = "plot")]
@@ -72,6 +73,12 @@ enum Command {
     Cache(cache::CacheArgs),
     /// Builds a small synthetic collection and compares its shapes (no input needed).
     Demo(demo::DemoArgs),
+    /// Writes an index of ingested curves (.wddx) for fast exact nearest-curve queries.
+    Index(knn::IndexArgs),
+    /// The K curves nearest to a mesh or a curve, in an index or records, exactly.
+    Query(knn::QueryArgs),
+    /// The exact k-NN graph of a collection (CSV, or a SciPy sparse .npz).
+    Knn(knn::KnnArgs),
 }
 
 /// Where the cache is (overriding `pipeline.toml`).
@@ -543,6 +550,9 @@ pub fn main() -> std::process::ExitCode {
         Command::Plot(a) => plot::run(a),
         Command::BenchRetrieval(a) => bench_retrieval::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Index(a) => knn::index(a),
+        Command::Query(a) => knn::query(a),
+        Command::Knn(a) => knn::knn(a),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,512 @@
+//! Nearest curves without the full matrix: exact top-k queries and k-NN graphs.
+//!
+//! The answer is the one brute force gives — every distance computed with
+//! [`curve::distance_within`], sorted by distance then by collection order — found by
+//! computing few full distances:
+//!
+//! 1. **Bounds.** Every candidate gets a lower bound on its distance to the query, in O(P):
+//!    - *pivots*, for the distances that are metrics (Fréchet, Hausdorff, L1, L∞): with the
+//!      distances `d(c, p)` from every curve to P pivot curves stored in the index, the
+//!      triangle inequality gives `d(q, c) >= |d(q, p) - d(c, p)|` for each pivot;
+//!    - *end points*: the discrete Fréchet distance is at least the ground distance between
+//!      the first points and between the last points (every coupling pairs them), and L1 and
+//!      L∞ are at least the gap between first and between last values.
+//!
+//!    Correlation and cosine distances are not metrics and have no bound here: they are
+//!    computed for every candidate (brute force, O(m) each).
+//! 2. **A first answer.** The K candidates of least bound are computed; the K-th distance τ is
+//!    an upper bound on the answer's.
+//! 3. **Survivors.** Candidates whose bound is at most τ are visited in bound order, each
+//!    distance abandoned as soon as it must exceed τ ([`curve::distance_within`]); τ shrinks
+//!    as better ones are found, and the visit stops at the first bound above τ.
+//!
+//! Bounds from pivots are computed distances, each within a few ulps of the exact one, so
+//! each is lowered by `1e-10 (d(q,p) + d(c,p))` before use: a candidate is never pruned by
+//! rounding. The end-point bounds are the very values the dynamic programme takes a maximum
+//! over, so they need no slack. Ties at the K-th distance go to the earlier curve, as in
+//! brute force.
+
+pub mod index;
+
+use crate::curve::{self, Columns, DistanceKind, GroundMetric};
+use rayon::prelude::*;
+
+/// One neighbour: its position in the collection and its distance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Neighbour {
+    /// Curve index.
+    pub index: usize,
+    /// Distance to the query.
+    pub distance: f64,
+}
+
+/// What a search computed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct SearchStats {
+    /// Candidates (the collection, less an excluded query).
+    pub candidates: usize,
+    /// Candidates the bounds did not rule out, whose distance was started.
+    pub evaluated: usize,
+    /// Of those, distances abandoned once past the K-th.
+    pub abandoned: usize,
+    /// Distances to pivots (for the bounds).
+    pub pivot_distances: usize,
+}
+
+/// Curves of one length as columns: curve `i` is `x[i m..(i+1) m]`, `f[i m..(i+1) m]`, and
+/// its end points `ends[4 i..4 i + 4]` = `(x_0, F_0, x_last, F_last)` (kept apart so that the
+/// bounds of a million curves read 32 MB, not the curves).
+#[derive(Clone, Copy)]
+pub struct CurveSet<'a> {
+    /// Number of curves.
+    pub n: usize,
+    /// Points per curve.
+    pub m: usize,
+    /// x values, curve after curve.
+    pub x: &'a [f64],
+    /// F values, curve after curve.
+    pub f: &'a [f64],
+    /// End points, four values per curve ([`ends`]).
+    pub ends: &'a [f64],
+}
+
+impl<'a> CurveSet<'a> {
+    /// Curve `i`'s columns.
+    pub fn curve(&self, i: usize) -> Columns<'a> {
+        let r = i * self.m..(i + 1) * self.m;
+        (&self.x[r.clone()], &self.f[r])
+    }
+
+    /// Curve `i`'s end points.
+    fn end(&self, i: usize) -> Ends {
+        let e = &self.ends[4 * i..4 * i + 4];
+        [e[0], e[1], e[2], e[3]]
+    }
+}
+
+/// `(x_0, F_0, x_last, F_last)`.
+type Ends = [f64; 4];
+
+/// The end points of curves of `m` points given as columns (what [`CurveSet::ends`] holds).
+pub fn ends(m: usize, x: &[f64], f: &[f64]) -> Vec<f64> {
+    x.chunks_exact(m)
+        .zip(f.chunks_exact(m))
+        .flat_map(|(x, f)| [x[0], f[0], x[m - 1], f[m - 1]])
+        .collect()
+}
+
+fn ends_of(c: Columns<'_>) -> Ends {
+    let l = c.0.len() - 1;
+    [c.0[0], c.1[0], c.0[l], c.1[l]]
+}
+
+/// A search's answer and what it took.
+#[derive(Clone, Debug, Default)]
+pub struct Search {
+    /// The nearest, best first.
+    pub neighbours: Vec<Neighbour>,
+    /// Counts.
+    pub stats: SearchStats,
+    /// Every curve whose points were read (pivots and evaluated candidates): a store that
+    /// verifies lazily checks these.
+    pub read: Vec<u32>,
+}
+
+/// Distances from every curve to a few pivot curves (row `i`: curve `i`'s `P` distances).
+#[derive(Clone, Copy)]
+pub struct Pivots<'a> {
+    /// The pivots' indices in the collection.
+    pub ids: &'a [u64],
+    /// `n x P`, row-major.
+    pub table: &'a [f64],
+}
+
+/// Whether `kind` is a metric (its pivots bound it).
+pub fn is_metric(kind: DistanceKind) -> bool {
+    matches!(
+        kind,
+        DistanceKind::Frechet | DistanceKind::Hausdorff | DistanceKind::L1 | DistanceKind::Linf
+    )
+}
+
+/// Relative slack taken off every pivot bound (see the module header).
+const SLACK: f64 = 1e-10;
+
+/// The end-point lower bound of `kind` between two curves of equal length (0 where there is
+/// none).
+fn end_bound(a: Ends, b: Ends, kind: DistanceKind, g: GroundMetric) -> f64 {
+    match kind {
+        DistanceKind::Frechet => {
+            g_dist(g, (a[0], a[1]), (b[0], b[1])).max(g_dist(g, (a[2], a[3]), (b[2], b[3])))
+        }
+        DistanceKind::L1 | DistanceKind::Linf => (a[1] - b[1]).abs().max((a[3] - b[3]).abs()),
+        _ => 0.0,
+    }
+}
+
+/// The ground distance exactly as the dynamic programme computes it, so that the end-point
+/// bound is never above the distance by rounding.
+fn g_dist(g: GroundMetric, a: (f64, f64), b: (f64, f64)) -> f64 {
+    g.dist(a, b)
+}
+
+/// The pivot lower bound of curve `row` given the query's pivot distances.
+fn pivot_bound(query_to_pivots: &[f64], row: &[f64]) -> f64 {
+    query_to_pivots
+        .iter()
+        .zip(row)
+        .map(|(a, b)| (a - b).abs() - SLACK * (a + b))
+        .fold(0.0, f64::max)
+}
+
+/// Orders `(distance, index)` as brute force does: by distance (NaN last), then index.
+fn before(a: (f64, usize), b: (f64, usize)) -> bool {
+    match a.0.total_cmp(&b.0) {
+        std::cmp::Ordering::Less => !a.0.is_nan(),
+        std::cmp::Ordering::Greater => b.0.is_nan() && !a.0.is_nan(),
+        std::cmp::Ordering::Equal => a.1 < b.1,
+    }
+}
+
+/// The `k` nearest so far, best first.
+struct Best {
+    k: usize,
+    list: Vec<Neighbour>,
+}
+
+impl Best {
+    /// The distance a candidate must not exceed to enter (infinite until full).
+    fn limit(&self) -> f64 {
+        if self.list.len() < self.k {
+            f64::INFINITY
+        } else {
+            self.list[self.k - 1].distance
+        }
+    }
+
+    fn offer(&mut self, n: Neighbour) {
+        let key = (n.distance, n.index);
+        if self.list.len() == self.k {
+            let last = self.list[self.k - 1];
+            if !before(key, (last.distance, last.index)) {
+                return;
+            }
+            self.list.pop();
+        }
+        let at = self
+            .list
+            .iter()
+            .position(|o| before(key, (o.distance, o.index)))
+            .unwrap_or(self.list.len());
+        self.list.insert(at, n);
+    }
+}
+
+/// The `k` curves of `set` nearest to `query` (best first; ties by index), leaving out
+/// `exclude` (a query that is itself in the set), with what it took. `pivots` (if any) must
+/// have been computed with this `kind` and `ground`; the query has `set.m` points.
+pub fn nearest(
+    set: CurveSet<'_>,
+    pivots: Option<Pivots<'_>>,
+    query: Columns<'_>,
+    k: usize,
+    kind: DistanceKind,
+    ground: GroundMetric,
+    exclude: Option<usize>,
+) -> Search {
+    let mut stats = SearchStats {
+        candidates: set.n - usize::from(exclude.is_some_and(|e| e < set.n)),
+        ..Default::default()
+    };
+    let mut read: Vec<u32> = Vec::new();
+    if k == 0 || stats.candidates == 0 {
+        return Search {
+            stats,
+            ..Default::default()
+        };
+    }
+    let query_ends = ends_of(query);
+    // 1. Bounds.
+    let to_pivots: Option<Vec<f64>> = pivots.filter(|_| is_metric(kind)).map(|p| {
+        stats.pivot_distances = p.ids.len();
+        read.extend(p.ids.iter().map(|&i| i as u32));
+        p.ids
+            .iter()
+            .map(|&id| {
+                curve::distance_within(query, set.curve(id as usize), kind, ground, f64::INFINITY)
+                    .unwrap_or(f64::INFINITY)
+            })
+            .collect()
+    });
+    let bound = |i: usize| -> f64 {
+        let mut b = end_bound(query_ends, set.end(i), kind, ground);
+        if let (Some(q), Some(p)) = (&to_pivots, pivots) {
+            let np = p.ids.len();
+            b = b.max(pivot_bound(q, &p.table[i * np..(i + 1) * np]));
+        }
+        b
+    };
+    let mut order: Vec<(f64, u32)> = (0..set.n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .filter(|&i| Some(i) != exclude)
+        .map(|i| (bound(i), i as u32))
+        .collect();
+    let cmp = |a: &(f64, u32), b: &(f64, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+    // 2. A first answer from the K least bounds.
+    let first = k.min(order.len());
+    if first < order.len() {
+        order.select_nth_unstable_by(first - 1, cmp);
+    }
+    let mut best = Best {
+        k,
+        list: Vec::with_capacity(k + 1),
+    };
+    let mut evaluate = |i: usize, best: &mut Best, stats: &mut SearchStats| {
+        stats.evaluated += 1;
+        read.push(i as u32);
+        match curve::distance_within(query, set.curve(i), kind, ground, best.limit()) {
+            Some(d) => best.offer(Neighbour {
+                index: i,
+                distance: d,
+            }),
+            None => stats.abandoned += 1,
+        }
+    };
+    for &(_, i) in &order[..first] {
+        evaluate(i as usize, &mut best, &mut stats);
+    }
+    // 3. The survivors, in bound order, until a bound passes the K-th distance.
+    let limit = best.limit();
+    let mut rest: Vec<(f64, u32)> = order[first..]
+        .iter()
+        .copied()
+        .filter(|&(b, _)| !(b > limit))
+        .collect();
+    rest.sort_unstable_by(cmp);
+    for (b, i) in rest {
+        if b > best.limit() {
+            break;
+        }
+        evaluate(i as usize, &mut best, &mut stats);
+    }
+    Search {
+        neighbours: best.list,
+        stats,
+        read,
+    }
+}
+
+/// Brute force: every distance, sorted by distance then index (the reference of the tests).
+pub fn nearest_brute(
+    set: CurveSet<'_>,
+    query: Columns<'_>,
+    k: usize,
+    kind: DistanceKind,
+    ground: GroundMetric,
+    exclude: Option<usize>,
+) -> Vec<Neighbour> {
+    let mut all: Vec<Neighbour> = (0..set.n)
+        .filter(|&i| Some(i) != exclude)
+        .map(|i| Neighbour {
+            index: i,
+            distance: curve::distance_within(query, set.curve(i), kind, ground, f64::INFINITY)
+                .unwrap_or(f64::INFINITY),
+        })
+        .collect();
+    all.sort_by(|a, b| {
+        if before((a.distance, a.index), (b.distance, b.index)) {
+            std::cmp::Ordering::Less
+        } else {
+            std::cmp::Ordering::Greater
+        }
+    });
+    all.truncate(k);
+    all
+}
+
+/// Chooses `count` pivots by farthest-first traversal from curve 0 (each next pivot the curve
+/// farthest from those chosen) and returns their indices and the `n x count` table.
+pub fn choose_pivots(
+    set: CurveSet<'_>,
+    count: usize,
+    kind: DistanceKind,
+    ground: GroundMetric,
+) -> (Vec<u64>, Vec<f64>) {
+    let count = count.min(set.n);
+    let mut ids: Vec<u64> = Vec::with_capacity(count);
+    let mut columns: Vec<Vec<f64>> = Vec::with_capacity(count);
+    let mut nearest_pivot = vec![f64::INFINITY; set.n];
+    let mut next = 0usize;
+    for _ in 0..count {
+        ids.push(next as u64);
+        let pivot = set.curve(next);
+        let col: Vec<f64> = (0..set.n)
+            .into_par_iter()
+            .with_min_len(256)
+            .map(|i| {
+                curve::distance_within(set.curve(i), pivot, kind, ground, f64::INFINITY)
+                    .unwrap_or(f64::INFINITY)
+            })
+            .collect();
+        for (m, d) in nearest_pivot.iter_mut().zip(&col) {
+            *m = m.min(*d);
+        }
+        columns.push(col);
+        next = (0..set.n)
+            .max_by(|&a, &b| {
+                nearest_pivot[a]
+                    .total_cmp(&nearest_pivot[b])
+                    .then(b.cmp(&a))
+            })
+            .unwrap_or(0);
+    }
+    let mut table = vec![0.0; set.n * count];
+    for (p, col) in columns.iter().enumerate() {
+        for (i, d) in col.iter().enumerate() {
+            table[i * count + p] = *d;
+        }
+    }
+    (ids, table)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Monotone CDF-like curves on a shared or a jittered x grid, some of them equal (ties).
+    fn curves(n: usize, m: usize, seed: u64, shared_x: bool) -> (Vec<f64>, Vec<f64>) {
+        let mut s = seed;
+        let mut rnd = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut x, mut f) = (Vec::new(), Vec::new());
+        for c in 0..n {
+            if c % 7 == 3 {
+                // A copy of the previous curve: a tie.
+                let from = (c - 1) * m;
+                x.extend_from_within(from..from + m);
+                f.extend_from_within(from..from + m);
+                continue;
+            }
+            let (shift, power) = (rnd() * 0.4, 0.5 + rnd() * 2.5);
+            let x0 = if shared_x { 0.0 } else { -2.0 + rnd() };
+            let x1 = if shared_x { 1.0 } else { 2.0 + 3.0 * rnd() };
+            for i in 0..m {
+                let t = i as f64 / (m - 1) as f64;
+                x.push(x0 + (x1 - x0) * t);
+                f.push(((t + shift).min(1.0)).powf(power));
+            }
+        }
+        (x, f)
+    }
+
+    #[test]
+    fn nearest_is_brute_force_for_every_distance_with_and_without_pivots() {
+        let g = GroundMetric { wx: 1.0, wf: 2.0 };
+        for shared_x in [true, false] {
+            let (n, m) = (300, 24);
+            let (x, f) = curves(n, m, 7, shared_x);
+            let e = ends(m, &x, &f);
+            let set = CurveSet {
+                n,
+                m,
+                x: &x,
+                f: &f,
+                ends: &e,
+            };
+            for kind in DistanceKind::ALL {
+                let (ids, table) = choose_pivots(set, 6, kind, g);
+                let pivots = Pivots {
+                    ids: &ids,
+                    table: &table,
+                };
+                let (qx, qf) = curves(20, m, 99, shared_x);
+                let qe = ends(m, &qx, &qf);
+                let queries = CurveSet {
+                    n: 20,
+                    m,
+                    x: &qx,
+                    f: &qf,
+                    ends: &qe,
+                };
+                for k in [1, 5, 17] {
+                    for q in 0..20 {
+                        let want = nearest_brute(set, queries.curve(q), k, kind, g, None);
+                        for p in [Some(pivots), None] {
+                            let r = nearest(set, p, queries.curve(q), k, kind, g, None);
+                            assert_eq!(r.neighbours, want, "{kind:?} k {k} query {q}");
+                            assert!(r.stats.evaluated <= r.stats.candidates);
+                        }
+                    }
+                    // Members as queries, themselves excluded.
+                    for q in [0, 3, 4, 150] {
+                        let want = nearest_brute(set, set.curve(q), k, kind, g, Some(q));
+                        let r = nearest(set, Some(pivots), set.curve(q), k, kind, g, Some(q));
+                        assert_eq!(r.neighbours, want, "{kind:?} member {q}");
+                        assert_eq!(r.stats.candidates, n - 1);
+                        assert!(r.neighbours.iter().all(|nb| nb.index != q));
+                        if is_metric(kind) && k == 1 && shared_x {
+                            assert!(r.stats.evaluated < n / 2, "{kind:?}: {:?}", r.stats);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn ties_go_to_the_earlier_curve_and_k_beyond_n_returns_all() {
+        let m = 10;
+        let (x, f) = curves(8, m, 3, true);
+        let e = ends(m, &x, &f);
+        let set = CurveSet {
+            n: 8,
+            m,
+            x: &x,
+            f: &f,
+            ends: &e,
+        };
+        let g = GroundMetric::default();
+        // Curve 3 is a copy of curve 2: the query equal to them has both at distance 0.
+        let got = nearest(set, None, set.curve(2), 2, DistanceKind::Frechet, g, None).neighbours;
+        assert_eq!((got[0].index, got[1].index), (2, 3));
+        assert_eq!((got[0].distance, got[1].distance), (0.0, 0.0));
+        let all = nearest(set, None, set.curve(0), 50, DistanceKind::L1, g, Some(0)).neighbours;
+        assert_eq!(all.len(), 7);
+    }
+
+    #[test]
+    fn abandoned_distances_are_exact_when_kept() {
+        let m = 30;
+        let (x, f) = curves(40, m, 5, false);
+        let e = ends(m, &x, &f);
+        let set = CurveSet {
+            n: 40,
+            m,
+            x: &x,
+            f: &f,
+            ends: &e,
+        };
+        let g = GroundMetric::default();
+        for kind in DistanceKind::ALL {
+            for i in 1..40 {
+                let full =
+                    curve::distance_within(set.curve(0), set.curve(i), kind, g, f64::INFINITY)
+                        .unwrap();
+                assert!(end_bound(set.end(0), set.end(i), kind, g) <= full);
+                for limit in [full * 0.5, full, full * 2.0] {
+                    let got = curve::distance_within(set.curve(0), set.curve(i), kind, g, limit);
+                    if full <= limit {
+                        assert_eq!(got, Some(full), "{kind:?}");
+                    } else {
+                        assert_eq!(got, None, "{kind:?}");
+                    }
+                }
+            }
+        }
+    }
+}

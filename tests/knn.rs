@@ -1,0 +1,201 @@
+//! Nearest curves through the binary: `wdd index`, `wdd query` and `wdd knn` give exactly what
+//! brute force over `wdd matrix` gives (ties by collection order), for a mesh query (computed
+//! through the cache with the index's parameters), a curve-file query, records and an index;
+//! the k-NN graph as CSV and as a SciPy CSR `.npz`; parameters that differ and damaged
+//! indexes are errors that say so.
+
+mod common;
+
+use common::runs::{collection, ingest};
+use common::TestCommand;
+use serde_json::Value;
+use std::path::Path;
+
+fn arg(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// The distance matrix of the records (wdd matrix's CSV), with its labels.
+fn matrix(records: &Path, distance: &str) -> (Vec<String>, Vec<Vec<f64>>) {
+    let out = TestCommand::new(["matrix", arg(records), "--distance", distance])
+        .args(["--allow-duplicates"])
+        .ok();
+    let mut lines = out.lines();
+    let labels: Vec<String> = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .skip(1)
+        .map(String::from)
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').skip(1).map(|v| v.parse().unwrap()).collect())
+        .collect();
+    (labels, rows)
+}
+
+/// Brute force: row `q` sorted by distance then index, `q` itself left out if `exclude`.
+fn brute(row: &[f64], q: usize, exclude: bool, k: usize) -> Vec<(usize, f64)> {
+    let mut v: Vec<(usize, f64)> = row
+        .iter()
+        .copied()
+        .enumerate()
+        .filter(|(i, _)| !(exclude && *i == q))
+        .collect();
+    v.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+    v.truncate(k);
+    v
+}
+
+#[test]
+fn query_and_knn_equal_brute_force_over_the_matrix() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let cache = dir.path().join("cache");
+    let records = dir.path().join("curves.jsonl");
+    assert!(ingest(&input, &cache, &records, &[]).ok);
+    let index = dir.path().join("curves.wddx");
+    TestCommand::new(["index", arg(&records), "-o", arg(&index)]).expect(0);
+    for distance in ["frechet", "l1", "cosine"] {
+        let (labels, d) = matrix(&records, distance);
+        let n = labels.len();
+        for (q, name) in labels.iter().enumerate() {
+            // A mesh of the collection, through the cache: itself first at distance 0 (and
+            // its copy, if it has one, next at 0, in collection order).
+            for source in [&index, &records] {
+                let out = TestCommand::new(["query", arg(&input.join(name)), "--index"])
+                    .args([arg(source), "--top", "4", "--json", "--distance", distance])
+                    .args(["--cache", arg(&cache)])
+                    .ok();
+                let v: Value = serde_json::from_str(&out).unwrap();
+                let got: Vec<(String, f64)> = v["results"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|r| {
+                        (
+                            r["path"].as_str().unwrap().into(),
+                            r["distance"].as_f64().unwrap(),
+                        )
+                    })
+                    .collect();
+                let want: Vec<(String, f64)> = brute(&d[q], q, false, 4)
+                    .into_iter()
+                    .map(|(i, x)| (labels[i].clone(), x))
+                    .collect();
+                assert_eq!(got, want, "{distance} {name} in {}", source.display());
+            }
+        }
+        // The k-NN graph, itself left out.
+        let knn = dir.path().join(format!("knn-{distance}.csv"));
+        TestCommand::new([
+            "knn",
+            arg(&index),
+            "-k",
+            "3",
+            "-o",
+            arg(&knn),
+            "--distance",
+            distance,
+        ])
+        .expect(0);
+        let text = std::fs::read_to_string(&knn).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some("path,neighbour,rank,distance"));
+        let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+        assert_eq!(rows.len(), 3 * n);
+        for (q, chunk) in rows.chunks(3).enumerate() {
+            for (r, ((i, x), row)) in brute(&d[q], q, true, 3).into_iter().zip(chunk).enumerate() {
+                assert_eq!(row[0], labels[q]);
+                assert_eq!(row[1], labels[i], "{distance} row {q} rank {}", r + 1);
+                assert_eq!(row[2], (r + 1).to_string());
+                assert_eq!(row[3].parse::<f64>().unwrap(), x);
+            }
+        }
+    }
+}
+
+#[test]
+fn curve_queries_parameter_checks_and_damage() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let cache = dir.path().join("cache");
+    let records = dir.path().join("curves.jsonl");
+    assert!(ingest(&input, &cache, &records, &[]).ok);
+    let index = dir.path().join("curves.wddx");
+    TestCommand::new(["index", arg(&records), "-o", arg(&index)]).expect(0);
+    // A curve file of `wdd curve` is a query too, with the same answer as its mesh.
+    let mesh = input.join("torus_a.off");
+    let curve = dir.path().join("torus_a.json");
+    TestCommand::new([
+        "curve",
+        arg(&mesh),
+        "--cache",
+        arg(&cache),
+        "-o",
+        arg(&curve),
+    ])
+    .expect(0);
+    let by_mesh = TestCommand::new(["query", arg(&mesh), "--index", arg(&index), "--json"])
+        .args(["--cache", arg(&cache)])
+        .ok();
+    let by_curve = TestCommand::new(["query", arg(&curve), "--index", arg(&index), "--json"]).ok();
+    let results = |s: &str| serde_json::from_str::<Value>(s).unwrap()["results"].clone();
+    assert_eq!(results(&by_mesh), results(&by_curve));
+    // A curve of other parameters is refused, naming both hashes.
+    let paper = dir.path().join("paper.json");
+    TestCommand::new(["curve", arg(&mesh), "--preset", "paper", "-o", arg(&paper)])
+        .args(["--cache", arg(&cache)])
+        .expect(0);
+    let r = TestCommand::new(["query", arg(&paper), "--index", arg(&index)]).expect(2);
+    assert!(r.stderr.contains("not comparable"), "{}", r.stderr);
+    // Parameters given for a mesh query must be the index's: the difference is named.
+    let r = TestCommand::new([
+        "query",
+        arg(&mesh),
+        "--index",
+        arg(&index),
+        "--preset",
+        "paper",
+    ])
+    .args(["--cache", arg(&cache)])
+    .expect(2);
+    assert!(
+        r.stderr.contains("differ from the index's: "),
+        "{}",
+        r.stderr
+    );
+    assert!(
+        r.stderr.contains("curve.axis") || r.stderr.contains("embedding.filter"),
+        "{}",
+        r.stderr
+    );
+    // An index built without its records' parameters answers curves, not meshes.
+    let blind = dir.path().join("blind.wddx");
+    TestCommand::new([
+        "index",
+        arg(&records),
+        "-o",
+        arg(&blind),
+        "--preset",
+        "paper",
+    ])
+    .expect(0);
+    TestCommand::new(["query", arg(&curve), "--index", arg(&blind)]).expect(0);
+    let r = TestCommand::new(["query", arg(&mesh), "--index", arg(&blind)]).expect(2);
+    assert!(r.stderr.contains("not known here"), "{}", r.stderr);
+    // A damaged index: refused, and named.
+    let mut bytes = std::fs::read(&index).unwrap();
+    let last = bytes.len() - 3;
+    bytes[last] ^= 0x40;
+    std::fs::write(&index, &bytes).unwrap();
+    let r = TestCommand::new(["knn", arg(&index), "-k", "2", "-o"])
+        .args([arg(&dir.path().join("k.csv"))])
+        .run();
+    assert_ne!(r.code, Some(0));
+    assert!(r.stderr.contains("checksum mismatch"), "{}", r.stderr);
+    bytes.truncate(100);
+    std::fs::write(&index, &bytes).unwrap();
+    let r = TestCommand::new(["query", arg(&curve), "--index", arg(&index)]).expect(2);
+    assert!(r.stderr.contains("curves.wddx"), "{}", r.stderr);
+}
