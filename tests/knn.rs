@@ -47,15 +47,38 @@ fn brute(row: &[f64], q: usize, exclude: bool, k: usize) -> Vec<(usize, f64)> {
     v
 }
 
+/// The test collection ingested into `dir/cache` and indexed.
+struct Indexed {
+    input: std::path::PathBuf,
+    cache: std::path::PathBuf,
+    records: std::path::PathBuf,
+    index: std::path::PathBuf,
+}
+
+fn indexed(dir: &Path) -> Indexed {
+    let input = collection(dir);
+    let cache = dir.join("cache");
+    let records = dir.join("curves.jsonl");
+    assert!(ingest(&input, &cache, &records, &[]).ok);
+    let index = dir.join("curves.wddx");
+    TestCommand::new(["index", arg(&records), "-o", arg(&index)]).expect(0);
+    Indexed {
+        input,
+        cache,
+        records,
+        index,
+    }
+}
+
 #[test]
 fn query_and_knn_equal_brute_force_over_the_matrix() {
     let dir = tempfile::tempdir().unwrap();
-    let input = collection(dir.path());
-    let cache = dir.path().join("cache");
-    let records = dir.path().join("curves.jsonl");
-    assert!(ingest(&input, &cache, &records, &[]).ok);
-    let index = dir.path().join("curves.wddx");
-    TestCommand::new(["index", arg(&records), "-o", arg(&index)]).expect(0);
+    let Indexed {
+        input,
+        cache,
+        records,
+        index,
+    } = indexed(dir.path());
     for distance in ["frechet", "l1", "cosine"] {
         let (labels, d) = matrix(&records, distance);
         let n = labels.len();
@@ -118,12 +141,12 @@ fn query_and_knn_equal_brute_force_over_the_matrix() {
 #[test]
 fn curve_queries_parameter_checks_and_damage() {
     let dir = tempfile::tempdir().unwrap();
-    let input = collection(dir.path());
-    let cache = dir.path().join("cache");
-    let records = dir.path().join("curves.jsonl");
-    assert!(ingest(&input, &cache, &records, &[]).ok);
-    let index = dir.path().join("curves.wddx");
-    TestCommand::new(["index", arg(&records), "-o", arg(&index)]).expect(0);
+    let Indexed {
+        input,
+        cache,
+        records,
+        index,
+    } = indexed(dir.path());
     // A curve file of `wdd curve` is a query too, with the same answer as its mesh.
     let mesh = input.join("torus_a.off");
     let curve = dir.path().join("torus_a.json");
