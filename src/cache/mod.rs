@@ -507,7 +507,17 @@ impl Cache {
             self.store
                 .replace(A::STAGE, key, &parts, &self.usable::<A>(key))
         } else {
-            self.store.put_if_absent(A::STAGE, key, &parts)
+            match self.store.put_if_absent(A::STAGE, key, &parts) {
+                // Under a secret, an entry already there that this run never read (a stage
+                // recomputed because an earlier one was rejected, say) may be one anyone wrote:
+                // it is checked, and replaced unless it carries this secret's MAC. (Without a
+                // secret, whatever is there is left: it may be a keyed entry.)
+                Ok(false) if self.secret.is_some() => {
+                    self.store
+                        .replace(A::STAGE, key, &parts, &self.usable::<A>(key))
+                }
+                other => other,
+            }
         };
         written.map(|_| ()).map_err(|source| {
             self.write_failed.store(true, Ordering::Relaxed);
@@ -949,6 +959,28 @@ mod tests {
             .unwrap());
         assert_eq!(
             cache.get::<Embedding>(&key).unwrap().weights,
+            vec![1.0, 2.0]
+        );
+    }
+
+    #[test]
+    fn a_put_under_a_secret_replaces_an_unread_plain_entry_and_keeps_a_good_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let key = Key([8; 32]);
+        Cache::open(dir.path()).put(&key, &embedding(9.0)).unwrap();
+        let keyed = Cache::open(dir.path()).with_secret(Some(secret("the team's cache secret")));
+        // Recomputed without reading the entry first (as a stage after a rejected one is).
+        keyed.put(&key, &embedding(1.0)).unwrap();
+        let fresh = Cache::open(dir.path()).with_secret(Some(secret("the team's cache secret")));
+        assert_eq!(
+            fresh.get::<Embedding>(&key).unwrap().weights,
+            vec![1.0, 2.0]
+        );
+        // A good entry stays (write-once for honest writers), and a plain cache keeps keyed ones.
+        fresh.put(&key, &embedding(3.0)).unwrap();
+        Cache::open(dir.path()).put(&key, &embedding(4.0)).unwrap();
+        assert_eq!(
+            fresh.get::<Embedding>(&key).unwrap().weights,
             vec![1.0, 2.0]
         );
     }
