@@ -87,7 +87,8 @@ struct Collection {
     ends: Vec<f64>,
     m: usize,
     labels: Vec<(String, Option<String>)>,
-    pivots: Option<(Vec<u64>, Vec<f64>, DistanceKind)>,
+    /// Pivot ids and table, for the distance the collection was read for.
+    pivots: Option<(Vec<u64>, Vec<f64>)>,
     params_hash: Option<String>,
 }
 
@@ -129,13 +130,7 @@ fn collection(path: &Path, pivots_for: Option<DistanceKind>) -> Result<Collectio
             c.curve.x.len()
         );
     }
-    let mut x = Vec::with_capacity(curves.len() * m);
-    let mut f = Vec::with_capacity(curves.len() * m);
-    for c in &curves {
-        x.extend_from_slice(&c.curve.x);
-        f.extend_from_slice(&c.curve.f);
-    }
-    let ends = wdd::knn::ends(m, &x, &f);
+    let (x, f, ends) = wdd::knn::stack(m, curves.iter().map(|c| (&c.curve.x[..], &c.curve.f[..])));
     let mut c = Collection {
         set_x: x,
         set_f: f,
@@ -147,7 +142,7 @@ fn collection(path: &Path, pivots_for: Option<DistanceKind>) -> Result<Collectio
     };
     if let Some(kind) = pivots_for.filter(|k| wdd::knn::is_metric(*k)) {
         let (ids, table) = wdd::knn::choose_pivots(c.set(), 8, kind, GroundMetric::default());
-        c.pivots = Some((ids, table, kind));
+        c.pivots = Some((ids, table));
     }
     Ok(c)
 }
@@ -327,7 +322,8 @@ pub fn query(a: QueryArgs) -> Result<ExitCode> {
                 GroundMetric::default(),
                 None,
             );
-            (labelled(&c.labels, &s.neighbours), s.stats)
+            let label = |i: usize| (c.labels[i].0.as_str(), c.labels[i].1.as_deref());
+            (index::labelled(&s.neighbours, label), s.stats)
         }
     };
     let seconds = t.elapsed().as_secs_f64();
@@ -361,16 +357,6 @@ pub fn query(a: QueryArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn labelled(labels: &[(String, Option<String>)], ns: &[Neighbour]) -> Vec<index::Labelled> {
-    ns.iter()
-        .map(|n| index::Labelled {
-            path: labels[n.index].0.clone(),
-            class: labels[n.index].1.clone(),
-            distance: n.distance,
-        })
-        .collect()
-}
-
 pub fn knn(a: KnnArgs) -> Result<ExitCode> {
     let t = std::time::Instant::now();
     let ext = a.out.extension().and_then(|e| e.to_str()).unwrap_or("");
@@ -378,53 +364,43 @@ pub fn knn(a: KnnArgs) -> Result<ExitCode> {
         bail!("{}: wdd knn writes .csv or .npz", a.out.display());
     }
     let g = GroundMetric::default();
-    let (labels, rows, evaluated, candidates): Graph = if is_index(&a.curves) {
-        let ix = Index::open(&a.curves)?;
-        let kind = a.distance.map_or(ix.meta.distance, |d| d.0);
-        ix.verify_all()?;
-        let set = ix.curves();
-        let searches: Vec<_> = (0..ix.n)
-            .into_par_iter()
-            .map(|i| {
-                let p = ix.pivots().filter(|_| kind == ix.meta.distance);
-                wdd::knn::nearest(set, p, set.curve(i), a.k, kind, g, Some(i))
-            })
-            .collect();
-        let labels = (0..ix.n)
-            .map(|i| {
-                let (p, c) = ix.label(i);
-                (p.to_string(), c.map(str::to_string))
-            })
-            .collect();
-        let ev = searches.iter().map(|s| s.stats.evaluated).sum();
-        let ca = searches.iter().map(|s| s.stats.candidates).sum();
-        (
-            labels,
-            searches.into_iter().map(|s| s.neighbours).collect(),
-            ev,
-            ca,
-        )
-    } else {
-        let kind = a.distance.map_or(DistanceKind::Frechet, |d| d.0);
-        let c = collection(&a.curves, Some(kind))?;
-        let set = c.set();
-        let pivots = c
-            .pivots
-            .as_ref()
-            .map(|(ids, table, _)| wdd::knn::Pivots { ids, table });
-        let searches: Vec<_> = (0..set.n)
-            .into_par_iter()
-            .map(|i| wdd::knn::nearest(set, pivots, set.curve(i), a.k, kind, g, Some(i)))
-            .collect();
-        let ev = searches.iter().map(|s| s.stats.evaluated).sum();
-        let ca = searches.iter().map(|s| s.stats.candidates).sum();
-        (
-            c.labels,
-            searches.into_iter().map(|s| s.neighbours).collect(),
-            ev,
-            ca,
-        )
-    };
+    let (labels, searches): (Vec<(String, Option<String>)>, Vec<wdd::knn::Search>) =
+        if is_index(&a.curves) {
+            let ix = Index::open(&a.curves)?;
+            let kind = a.distance.map_or(ix.meta.distance, |d| d.0);
+            ix.verify_all()?;
+            let (set, pivots) = (
+                ix.curves(),
+                ix.pivots().filter(|_| kind == ix.meta.distance),
+            );
+            let searches = (0..ix.n)
+                .into_par_iter()
+                .map(|i| wdd::knn::nearest(set, pivots, set.curve(i), a.k, kind, g, Some(i)))
+                .collect();
+            let labels = (0..ix.n)
+                .map(|i| {
+                    let (p, c) = ix.label(i);
+                    (p.to_string(), c.map(str::to_string))
+                })
+                .collect();
+            (labels, searches)
+        } else {
+            let kind = a.distance.map_or(DistanceKind::Frechet, |d| d.0);
+            let c = collection(&a.curves, Some(kind))?;
+            let set = c.set();
+            let pivots = c
+                .pivots
+                .as_ref()
+                .map(|(ids, table)| wdd::knn::Pivots { ids, table });
+            let searches = (0..set.n)
+                .into_par_iter()
+                .map(|i| wdd::knn::nearest(set, pivots, set.curve(i), a.k, kind, g, Some(i)))
+                .collect();
+            (c.labels, searches)
+        };
+    let evaluated: usize = searches.iter().map(|s| s.stats.evaluated).sum();
+    let candidates: usize = searches.iter().map(|s| s.stats.candidates).sum();
+    let rows: Vec<Vec<Neighbour>> = searches.into_iter().map(|s| s.neighbours).collect();
     let write_err = |e: std::io::Error| anyhow::anyhow!("writing {}: {e}", a.out.display());
     if ext == "csv" {
         let mut w = std::io::BufWriter::new(std::fs::File::create(&a.out).map_err(write_err)?);
@@ -460,14 +436,6 @@ pub fn knn(a: KnnArgs) -> Result<ExitCode> {
     );
     Ok(ExitCode::SUCCESS)
 }
-
-/// Labels, each curve's neighbours, distances evaluated and candidates.
-type Graph = (
-    Vec<(String, Option<String>)>,
-    Vec<Vec<Neighbour>>,
-    usize,
-    usize,
-);
 
 fn csv_field(s: &str) -> String {
     if s.contains([',', '"', '\n']) {

@@ -130,13 +130,7 @@ pub fn write(
             e.path
         )));
     }
-    let mut x = Vec::with_capacity(n * m);
-    let mut f = Vec::with_capacity(n * m);
-    for e in entries {
-        x.extend_from_slice(e.x);
-        f.extend_from_slice(e.f);
-    }
-    let ends = super::ends(m, &x, &f);
+    let (x, f, ends) = super::stack(m, entries.iter().map(|e| (e.x, e.f)));
     let set = CurveSet {
         n,
         m,
@@ -497,19 +491,27 @@ pub struct Labelled {
     pub distance: f64,
 }
 
+/// Neighbours with their labels, `label(i)` giving curve `i`'s path and class.
+pub fn labelled<'a>(
+    ns: &[Neighbour],
+    label: impl Fn(usize) -> (&'a str, Option<&'a str>),
+) -> Vec<Labelled> {
+    ns.iter()
+        .map(|n| {
+            let (path, class) = label(n.index);
+            Labelled {
+                path: path.to_string(),
+                class: class.map(str::to_string),
+                distance: n.distance,
+            }
+        })
+        .collect()
+}
+
 impl Index {
     /// The labels of neighbours.
     pub fn labelled(&self, ns: &[Neighbour]) -> Vec<Labelled> {
-        ns.iter()
-            .map(|n| {
-                let (path, class) = self.label(n.index);
-                Labelled {
-                    path: path.to_string(),
-                    class: class.map(str::to_string),
-                    distance: n.distance,
-                }
-            })
-            .collect()
+        labelled(ns, |i| self.label(i))
     }
 }
 

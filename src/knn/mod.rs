@@ -95,6 +95,21 @@ pub fn ends(m: usize, x: &[f64], f: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// Curves of `m` points stacked into the columns of a [`CurveSet`]: `(x, F, ends)`.
+pub fn stack<'a>(
+    m: usize,
+    curves: impl ExactSizeIterator<Item = Columns<'a>>,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut x = Vec::with_capacity(curves.len() * m);
+    let mut f = Vec::with_capacity(curves.len() * m);
+    for (cx, cf) in curves {
+        x.extend_from_slice(cx);
+        f.extend_from_slice(cf);
+    }
+    let e = ends(m, &x, &f);
+    (x, f, e)
+}
+
 fn ends_of(c: Columns<'_>) -> Ends {
     let l = c.0.len() - 1;
     [c.0[0], c.1[0], c.0[l], c.1[l]]
@@ -137,17 +152,14 @@ const SLACK: f64 = 1e-10;
 fn end_bound(a: Ends, b: Ends, kind: DistanceKind, g: GroundMetric) -> f64 {
     match kind {
         DistanceKind::Frechet => {
-            g_dist(g, (a[0], a[1]), (b[0], b[1])).max(g_dist(g, (a[2], a[3]), (b[2], b[3])))
+            // The ground distance exactly as the dynamic programme computes it, so that the
+            // bound is never above the distance by rounding.
+            g.dist((a[0], a[1]), (b[0], b[1]))
+                .max(g.dist((a[2], a[3]), (b[2], b[3])))
         }
         DistanceKind::L1 | DistanceKind::Linf => (a[1] - b[1]).abs().max((a[3] - b[3]).abs()),
         _ => 0.0,
     }
-}
-
-/// The ground distance exactly as the dynamic programme computes it, so that the end-point
-/// bound is never above the distance by rounding.
-fn g_dist(g: GroundMetric, a: (f64, f64), b: (f64, f64)) -> f64 {
-    g.dist(a, b)
 }
 
 /// The pivot lower bound of curve `row` given the query's pivot distances.
