@@ -5,7 +5,7 @@
 //! Rankings exclude the query and break distance ties by collection order. Queries whose class
 //! has no other member cannot score and are left out of every average (and counted).
 
-use crate::curve::{distance, Curve, DistanceKind, GroundMetric};
+use crate::curve::{distances_within, Columns, Curve, DistanceKind, GroundMetric};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -56,8 +56,10 @@ pub fn upper_rows(
     let per_row: Vec<Vec<f64>> = rows
         .into_par_iter()
         .map(|i| {
-            (i + 1..n)
-                .map(|j| distance(&curves[i], &curves[j], kind, g))
+            let rest: Vec<Columns<'_>> = curves[i + 1..n].iter().map(Curve::columns).collect();
+            distances_within(curves[i].columns(), &rest, kind, g, f64::INFINITY)
+                .into_iter()
+                .map(|d| d.unwrap_or(f64::INFINITY))
                 .collect()
         })
         .collect();

@@ -16,7 +16,7 @@
 //! A shard with a plan but no records is unfinished; the merge names its meshes.
 
 use crate::cache::Store;
-use crate::curve::{Curve, DistanceKind};
+use crate::curve::{Columns, Curve, DistanceKind};
 use crate::inputs::Input;
 use crate::shard::Shard;
 use serde::{Deserialize, Serialize};
@@ -386,11 +386,21 @@ pub struct MatrixBlock {
 
 /// BLAKE3 of labels and curves (every shard of a matrix must have read the same ones).
 pub fn inputs_hash(labels: &[String], curves: &[Curve]) -> String {
+    columns_hash(
+        labels
+            .iter()
+            .map(String::as_str)
+            .zip(curves.iter().map(Curve::columns)),
+    )
+}
+
+/// [`inputs_hash`] of labelled curve columns.
+pub fn columns_hash<'a>(items: impl Iterator<Item = (&'a str, Columns<'a>)>) -> String {
     let mut h = blake3::Hasher::new();
-    for (l, c) in labels.iter().zip(curves) {
+    for (l, (x, f)) in items {
         h.update(l.as_bytes());
         h.update(b"\n");
-        for v in c.x.iter().chain(&c.f) {
+        for v in x.iter().chain(f) {
             h.update(&v.to_le_bytes());
         }
     }
@@ -432,13 +442,25 @@ pub fn matrix_blocks(
     shards: Option<u32>,
     tick: &mut dyn FnMut(u32, u32),
 ) -> Result<(Vec<MatrixBlock>, Vec<u32>), RunError> {
+    blocks(store, run, &format!("matrix/{}", kind.name()), shards, tick)
+}
+
+/// The objects `runs/RUN/WHAT/COUNT/INDEX.json` of every shard (the count found, or
+/// `shards`), parsed, and the shards missing.
+fn blocks<T: serde::de::DeserializeOwned>(
+    store: &dyn Store,
+    run: &str,
+    what: &str,
+    shards: Option<u32>,
+    tick: &mut dyn FnMut(u32, u32),
+) -> Result<(Vec<T>, Vec<u32>), RunError> {
     check_name(run)?;
-    let count = choose_count(store, run, &format!("matrix/{}", kind.name()), shards)?;
+    let count = choose_count(store, run, what, shards)?;
     let (mut found, mut missing) = (Vec::new(), Vec::new());
     for index in 0..count {
         crate::cancel::check().map_err(|_| RunError::Interrupted)?;
         tick(index, count);
-        let name = matrix_object(run, kind, Shard { index, count });
+        let name = format!("runs/{run}/{what}/{count}/{index}.json");
         match store.get_object(&name).map_err(io_err(store))? {
             None => missing.push(index),
             Some(bytes) => {
@@ -453,6 +475,111 @@ pub fn matrix_blocks(
     }
     tick(count, count);
     Ok((found, missing))
+}
+
+/// Rows of an exact k-NN graph computed by one shard (`wdd knn --run NAME --shard I/N`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KnnBlock {
+    /// Distance name.
+    pub distance: String,
+    /// Neighbours per row.
+    pub k: usize,
+    /// Shard index.
+    pub shard: u32,
+    /// Shard count.
+    pub shards: u32,
+    /// Curves in the collection.
+    pub n: usize,
+    /// First row.
+    pub start: usize,
+    /// One past the last row.
+    pub end: usize,
+    /// [`columns_hash`] of the labelled curves the rows were computed from.
+    pub inputs_hash: String,
+    /// The labels (in shard 0's block only; the others check `inputs_hash`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub labels: Vec<String>,
+    /// Row after row, `(neighbour, distance)` best first.
+    pub rows: KnnRows,
+}
+
+/// Rows of a k-NN graph: `(neighbour, distance)` best first.
+pub type KnnRows = Vec<Vec<(usize, f64)>>;
+
+fn knn_what(distance: &str, k: usize) -> String {
+    format!("knn/{distance}-k{k}")
+}
+
+/// Stores a shard's rows of a k-NN graph.
+pub fn put_knn_block(store: &dyn Store, run: &str, b: &KnnBlock) -> Result<(), RunError> {
+    check_name(run)?;
+    let name = format!(
+        "runs/{run}/{}/{}/{}.json",
+        knn_what(&b.distance, b.k),
+        b.shards,
+        b.shard
+    );
+    let json = serde_json::to_vec(b).expect("block");
+    store.put_object(&name, &json).map_err(io_err(store))
+}
+
+/// The blocks of a run's k-NN graph that are there, and the shards missing.
+pub fn knn_blocks(
+    store: &dyn Store,
+    run: &str,
+    kind: DistanceKind,
+    k: usize,
+    shards: Option<u32>,
+    tick: &mut dyn FnMut(u32, u32),
+) -> Result<(Vec<KnnBlock>, Vec<u32>), RunError> {
+    blocks(store, run, &knn_what(kind.name(), k), shards, tick)
+}
+
+/// The whole graph from every shard's block: labels and rows, or what is wrong (a missing
+/// shard, blocks of other curves, rows no block covers).
+pub fn assemble_knn(
+    blocks: Vec<KnnBlock>,
+    missing: &[u32],
+) -> Result<(Vec<String>, KnnRows), String> {
+    if !missing.is_empty() {
+        let m: Vec<String> = missing.iter().map(|m| m.to_string()).collect();
+        return Err(format!("k-NN shards missing: {}", m.join(", ")));
+    }
+    let hashes: std::collections::BTreeSet<&str> =
+        blocks.iter().map(|b| b.inputs_hash.as_str()).collect();
+    if hashes.len() > 1 {
+        return Err("k-NN shards were computed from different curves".into());
+    }
+    let Some(first) = blocks.iter().find(|b| b.shard == 0) else {
+        return Err("no shard 0 (which holds the labels)".into());
+    };
+    let (labels, n) = (first.labels.clone(), first.n);
+    if labels.len() != n {
+        return Err(format!(
+            "shard 0 has {} labels for {n} curves",
+            labels.len()
+        ));
+    }
+    let mut rows: Vec<Option<Vec<(usize, f64)>>> = vec![None; n];
+    for b in blocks {
+        if b.n != n || b.end > n || b.rows.len() != b.end - b.start {
+            return Err(format!(
+                "shard {} holds rows {}..{} ({} of them) of {}, expected {n}",
+                b.shard,
+                b.start,
+                b.end,
+                b.rows.len(),
+                b.n
+            ));
+        }
+        for (i, r) in (b.start..b.end).zip(b.rows) {
+            rows[i] = Some(r);
+        }
+    }
+    match rows.iter().position(Option::is_none) {
+        Some(i) => Err(format!("row {i} is in no shard's block")),
+        None => Ok((labels, rows.into_iter().flatten().collect())),
+    }
 }
 
 #[cfg(test)]

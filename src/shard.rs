@@ -76,6 +76,14 @@ impl Shard {
         shard_of(name, self.count) == self.index
     }
 
+    /// This shard's rows when every row costs about the same (the searches of a k-NN graph):
+    /// contiguous, as equal in number as `n` allows.
+    pub fn even_rows(&self, n: usize) -> Range<usize> {
+        let (i, c) = (self.index as u128, self.count as u128);
+        let at = |p: u128| (n as u128 * p / c) as usize;
+        at(i)..at(i + 1)
+    }
+
     /// This shard's rows of an `n x n` symmetric matrix of which each row `i` computes the
     /// pairs `(i, j > i)`: contiguous, with as equal a share of the `n(n-1)/2` pairs as rows
     /// allow.
@@ -278,6 +286,18 @@ mod tests {
             for (m, &s) in grown.iter().zip(&before) {
                 prop_assert_eq!(shard_of(m, count), s);
             }
+        }
+
+        #[test]
+        fn even_rows_cover_every_row_once_in_equal_parts(n in 0usize..5000, count in 1u32..40) {
+            let mut next = 0;
+            for index in 0..count {
+                let r = Shard { index, count }.even_rows(n);
+                prop_assert_eq!(r.start, next);
+                prop_assert!(r.len().abs_diff(n / count as usize) <= 1);
+                next = r.end;
+            }
+            prop_assert_eq!(next, n);
         }
 
         #[test]

@@ -18,7 +18,14 @@ pub struct CollectArgs {
     /// Also assembles the matrix computed by `wdd matrix --run NAME --shard I/N` (.csv or .npy).
     #[arg(long, value_name = "FILE")]
     pub matrix: Option<PathBuf>,
-    /// The matrix's distance.
+    /// Also assembles the k-NN graph computed by `wdd knn --run NAME --shard I/N` (.csv or
+    /// .npz).
+    #[arg(long, value_name = "FILE")]
+    pub knn: Option<PathBuf>,
+    /// The k-NN graph's neighbours per curve (its --k).
+    #[arg(long, short, default_value_t = 10)]
+    pub k: usize,
+    /// The matrix's or graph's distance.
     #[arg(long, default_value = "frechet")]
     pub distance: DistanceArg,
     /// The shard count, when a run was sharded more than one way.
@@ -40,36 +47,12 @@ fn some(names: &[String], n: usize) -> String {
     s
 }
 
-pub fn run(a: CollectArgs) -> Result<ExitCode> {
-    let output = super::output::Output::resolve(a.out.as_deref(), &["jsonl", "json"], "jsonl")?;
-    let cache = a.store.open()?;
-    let store = cache.store();
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    super::on_stop(stop, || "nothing is written".into())?;
-    let interrupted = || {
-        eprintln!(
-            "wdd: interrupted: run {} not collected, nothing written",
-            a.run
-        );
-        Ok(ExitCode::from(super::exit::INTERRUPTED))
-    };
-    let bar = |unit: &str| {
-        let mut bar: Option<indicatif::ProgressBar> = None;
-        let unit = unit.to_string();
-        move |done: u32, count: u32| {
-            let b = bar.get_or_insert_with(|| {
-                super::progress(count.into(), &unit).unwrap_or_else(indicatif::ProgressBar::hidden)
-            });
-            b.set_position(done.into());
-            if done == count {
-                b.finish_and_clear();
-            }
-        }
-    };
-    let c = match wdd::run::collect_with(store, &a.run, a.shards, &mut bar("shards")) {
-        Err(wdd::run::RunError::Interrupted) => return interrupted(),
-        r => r?,
-    };
+/// Writes the merged records and says what is missing or failed.
+fn report_records(
+    a: &CollectArgs,
+    c: &wdd::run::Collected,
+    output: &super::output::Output,
+) -> Result<()> {
     {
         let mut out = output.writer()?;
         for l in &c.records {
@@ -116,7 +99,50 @@ pub fn run(a: CollectArgs) -> Result<ExitCode> {
     for pr in &c.problems {
         eprintln!("problem: {pr}");
     }
-    let mut complete = c.complete();
+    Ok(())
+}
+
+pub fn run(a: CollectArgs) -> Result<ExitCode> {
+    let output = super::output::Output::resolve(a.out.as_deref(), &["jsonl", "json"], "jsonl")?;
+    let cache = a.store.open()?;
+    let store = cache.store();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    super::on_stop(stop, || "nothing is written".into())?;
+    let interrupted = || {
+        eprintln!(
+            "wdd: interrupted: run {} not collected, nothing written",
+            a.run
+        );
+        Ok(ExitCode::from(super::exit::INTERRUPTED))
+    };
+    let bar = |unit: &str| {
+        let mut bar: Option<indicatif::ProgressBar> = None;
+        let unit = unit.to_string();
+        move |done: u32, count: u32| {
+            let b = bar.get_or_insert_with(|| {
+                super::progress(count.into(), &unit).unwrap_or_else(indicatif::ProgressBar::hidden)
+            });
+            b.set_position(done.into());
+            if done == count {
+                b.finish_and_clear();
+            }
+        }
+    };
+    // A run may hold only a matrix or a graph (computed from a records file).
+    let c = match wdd::run::collect_with(store, &a.run, a.shards, &mut bar("shards")) {
+        Err(wdd::run::RunError::Interrupted) => return interrupted(),
+        Err(wdd::run::RunError::Empty { what, .. })
+            if what == "ingest" && (a.matrix.is_some() || a.knn.is_some()) =>
+        {
+            eprintln!("run {}: no records stored (only rows)", a.run);
+            None
+        }
+        r => Some(r?),
+    };
+    if let Some(c) = &c {
+        report_records(&a, c, &output)?;
+    }
+    let mut complete = c.as_ref().is_none_or(|c| c.complete());
     let mut matrix_report = serde_json::Value::Null;
     if let Some(path) = &a.matrix {
         let kind = a.distance.0;
@@ -162,10 +188,53 @@ pub fn run(a: CollectArgs) -> Result<ExitCode> {
         }
         matrix_report = serde_json::json!({ "missing_shards": missing, "problem": problem });
     }
+    let mut knn_report = serde_json::Value::Null;
+    if let Some(path) = &a.knn {
+        let kind = a.distance.0;
+        let (blocks, missing) =
+            match wdd::run::knn_blocks(store, &a.run, kind, a.k, a.shards, &mut bar("k-NN shards"))
+            {
+                Err(wdd::run::RunError::Interrupted) => return interrupted(),
+                r => r?,
+            };
+        let problem = match wdd::run::assemble_knn(blocks, &missing) {
+            Ok((labels, rows)) => {
+                let rows: Vec<Vec<wdd::knn::Neighbour>> = rows
+                    .into_iter()
+                    .map(|r| {
+                        r.into_iter()
+                            .map(|(index, distance)| wdd::knn::Neighbour { index, distance })
+                            .collect()
+                    })
+                    .collect();
+                super::knn::write_graph(path, &labels, &rows)?;
+                eprintln!(
+                    "{}: {}-NN graph of {} curves written",
+                    kind.name(),
+                    a.k,
+                    labels.len()
+                );
+                None
+            }
+            Err(pr) => {
+                eprintln!("k-NN graph not written: {pr}");
+                complete = false;
+                Some(pr)
+            }
+        };
+        knn_report = serde_json::json!({ "missing_shards": missing, "problem": problem });
+    }
     if let Some(path) = &a.summary {
-        let mut v = serde_json::to_value(&c)?;
-        v["records"] = c.records.len().into();
+        let mut v = match &c {
+            Some(c) => {
+                let mut v = serde_json::to_value(c)?;
+                v["records"] = c.records.len().into();
+                v
+            }
+            None => serde_json::json!({ "records": 0 }),
+        };
         v["matrix"] = matrix_report;
+        v["knn"] = knn_report;
         std::fs::write(path, serde_json::to_string_pretty(&v)? + "\n")
             .with_context(|| format!("writing {}", path.display()))?;
     }

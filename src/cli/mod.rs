@@ -79,6 +79,8 @@ enum Command {
     Query(knn::QueryArgs),
     /// The exact k-NN graph of a collection (CSV, or a SciPy sparse .npz).
     Knn(knn::KnnArgs),
+    /// Many realistic curves made from ingested ones (records or an index), for benchmarks.
+    SynthCurves(knn::SynthCurvesArgs),
 }
 
 /// Where the cache is (overriding `pipeline.toml`).
@@ -553,6 +555,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Index(a) => knn::index(a),
         Command::Query(a) => knn::query(a),
         Command::Knn(a) => knn::knn(a),
+        Command::SynthCurves(a) => knn::synth_curves(a),
     };
     match result {
         Ok(code) => code,

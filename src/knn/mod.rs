@@ -16,9 +16,10 @@
 //!    computed for every candidate (brute force, O(m) each).
 //! 2. **A first answer.** The K candidates of least bound are computed; the K-th distance τ is
 //!    an upper bound on the answer's.
-//! 3. **Survivors.** Candidates whose bound is at most τ are visited in bound order, each
-//!    distance abandoned as soon as it must exceed τ ([`curve::distance_within`]); τ shrinks
-//!    as better ones are found, and the visit stops at the first bound above τ.
+//! 3. **Survivors.** Candidates whose bound is at most τ are visited in bound order, a batch
+//!    of [`curve::lanes::LANES`] at a time (Fréchet distances in SIMD lanes,
+//!    [`curve::distances_within`]), each distance abandoned as soon as it must exceed τ; τ
+//!    shrinks as better ones are found, and the visit stops at the first bound above τ.
 //!
 //! Bounds from pivots are computed distances, each within a few ulps of the exact one, so
 //! each is lowered by `1e-10 (d(q,p) + d(c,p))` before use: a candidate is never pruned by
@@ -26,7 +27,9 @@
 //! over, so they need no slack. Ties at the K-th distance go to the earlier curve, as in
 //! brute force.
 
+pub mod graph;
 pub mod index;
+pub mod synth;
 
 use crate::curve::{self, Columns, DistanceKind, GroundMetric};
 use rayon::prelude::*;
@@ -242,12 +245,10 @@ pub fn nearest(
     let to_pivots: Option<Vec<f64>> = pivots.filter(|_| is_metric(kind)).map(|p| {
         stats.pivot_distances = p.ids.len();
         read.extend(p.ids.iter().map(|&i| i as u32));
-        p.ids
-            .iter()
-            .map(|&id| {
-                curve::distance_within(query, set.curve(id as usize), kind, ground, f64::INFINITY)
-                    .unwrap_or(f64::INFINITY)
-            })
+        let curves: Vec<Columns<'_>> = p.ids.iter().map(|&id| set.curve(id as usize)).collect();
+        curve::distances_within(query, &curves, kind, ground, f64::INFINITY)
+            .into_iter()
+            .map(|d| d.unwrap_or(f64::INFINITY))
             .collect()
     });
     let bound = |i: usize| -> f64 {
@@ -274,34 +275,28 @@ pub fn nearest(
         k,
         list: Vec::with_capacity(k + 1),
     };
-    let mut evaluate = |i: usize, best: &mut Best, stats: &mut SearchStats| {
-        stats.evaluated += 1;
-        read.push(i as u32);
-        match curve::distance_within(query, set.curve(i), kind, ground, best.limit()) {
-            Some(d) => best.offer(Neighbour {
-                index: i,
-                distance: d,
-            }),
-            None => stats.abandoned += 1,
+    // Distances a batch at a time (SIMD lanes for Fréchet), abandoned past the K-th so far.
+    let mut evaluate = |ids: &[u32], best: &mut Best, stats: &mut SearchStats| {
+        let curves: Vec<Columns<'_>> = ids.iter().map(|&i| set.curve(i as usize)).collect();
+        let got = curve::distances_within(query, &curves, kind, ground, best.limit());
+        stats.evaluated += ids.len();
+        read.extend_from_slice(ids);
+        for (&i, d) in ids.iter().zip(got) {
+            match d {
+                Some(d) => best.offer(Neighbour {
+                    index: i as usize,
+                    distance: d,
+                }),
+                None => stats.abandoned += 1,
+            }
         }
     };
-    for &(_, i) in &order[..first] {
-        evaluate(i as usize, &mut best, &mut stats);
-    }
-    // 3. The survivors, in bound order, until a bound passes the K-th distance.
-    let limit = best.limit();
-    let mut rest: Vec<(f64, u32)> = order[first..]
-        .iter()
-        .copied()
-        .filter(|&(b, _)| !(b > limit))
-        .collect();
-    rest.sort_unstable_by(cmp);
-    for (b, i) in rest {
-        if b > best.limit() {
-            break;
-        }
-        evaluate(i as usize, &mut best, &mut stats);
-    }
+    let ids: Vec<u32> = order[..first].iter().map(|&(_, i)| i).collect();
+    evaluate(&ids, &mut best, &mut stats);
+    // 3. The survivors.
+    visit(order.split_off(first), &mut best, |ids, best| {
+        evaluate(ids, best, &mut stats)
+    });
     Search {
         neighbours: best.list,
         stats,
@@ -309,7 +304,36 @@ pub fn nearest(
     }
 }
 
-/// Brute force: every distance, sorted by distance then index (the reference of the tests).
+/// Visits candidates `(bound, index)` in bound order, a batch of [`curve::lanes::LANES`] at a
+/// time, until a bound passes the K-th distance so far (`evaluate` computes a batch and offers
+/// it to `best`).
+fn visit(
+    mut candidates: Vec<(f64, u32)>,
+    best: &mut Best,
+    mut evaluate: impl FnMut(&[u32], &mut Best),
+) {
+    let limit = best.limit();
+    candidates.retain(|&(b, _)| !(b > limit));
+    candidates.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut next = candidates.iter().peekable();
+    let mut batch = Vec::with_capacity(curve::lanes::LANES);
+    loop {
+        batch.clear();
+        while batch.len() < curve::lanes::LANES {
+            match next.next_if(|&&(b, _)| !(b > best.limit())) {
+                Some(&(_, i)) => batch.push(i),
+                None => break,
+            }
+        }
+        if batch.is_empty() {
+            return;
+        }
+        evaluate(&batch, best);
+    }
+}
+
+/// Brute force: every distance, sorted by distance then index (the reference of the tests;
+/// Fréchet distances in SIMD lanes, each equal to the scalar programme's, `curve::lanes`).
 pub fn nearest_brute(
     set: CurveSet<'_>,
     query: Columns<'_>,
@@ -318,14 +342,17 @@ pub fn nearest_brute(
     ground: GroundMetric,
     exclude: Option<usize>,
 ) -> Vec<Neighbour> {
-    let mut all: Vec<Neighbour> = (0..set.n)
-        .filter(|&i| Some(i) != exclude)
-        .map(|i| Neighbour {
-            index: i,
-            distance: curve::distance_within(query, set.curve(i), kind, ground, f64::INFINITY)
-                .unwrap_or(f64::INFINITY),
-        })
-        .collect();
+    let ids: Vec<usize> = (0..set.n).filter(|&i| Some(i) != exclude).collect();
+    let curves: Vec<Columns<'_>> = ids.iter().map(|&i| set.curve(i)).collect();
+    let mut all: Vec<Neighbour> =
+        curve::distances_within(query, &curves, kind, ground, f64::INFINITY)
+            .into_iter()
+            .zip(ids)
+            .map(|(d, index)| Neighbour {
+                index,
+                distance: d.unwrap_or(f64::INFINITY),
+            })
+            .collect();
     all.sort_by(|a, b| {
         if before((a.distance, a.index), (b.distance, b.index)) {
             std::cmp::Ordering::Less
@@ -353,12 +380,14 @@ pub fn choose_pivots(
     for _ in 0..count {
         ids.push(next as u64);
         let pivot = set.curve(next);
-        let col: Vec<f64> = (0..set.n)
+        let col: Vec<f64> = (0..set.n.div_ceil(256))
             .into_par_iter()
-            .with_min_len(256)
-            .map(|i| {
-                curve::distance_within(set.curve(i), pivot, kind, ground, f64::INFINITY)
-                    .unwrap_or(f64::INFINITY)
+            .flat_map_iter(|c| {
+                let ids = 256 * c..(256 * (c + 1)).min(set.n);
+                let curves: Vec<Columns<'_>> = ids.map(|i| set.curve(i)).collect();
+                curve::distances_within(pivot, &curves, kind, ground, f64::INFINITY)
+                    .into_iter()
+                    .map(|d| d.unwrap_or(f64::INFINITY))
             })
             .collect();
         for (m, d) in nearest_pivot.iter_mut().zip(&col) {
@@ -383,11 +412,11 @@ pub fn choose_pivots(
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
 
     /// Monotone CDF-like curves on a shared or a jittered x grid, some of them equal (ties).
-    fn curves(n: usize, m: usize, seed: u64, shared_x: bool) -> (Vec<f64>, Vec<f64>) {
+    pub(super) fn curves(n: usize, m: usize, seed: u64, shared_x: bool) -> (Vec<f64>, Vec<f64>) {
         let mut s = seed;
         let mut rnd = move || {
             s = s

@@ -6,6 +6,8 @@
 //! between the polylines (Eiter & Mannila; `O(pq)` time, `O(min(p, q))` memory), the symmetric
 //! Hausdorff distance between their point sets, or index-aligned distances on the `F` vectors.
 
+pub mod lanes;
+
 use crate::histogram::{DistanceStats, PairHistogram, SampleBound};
 use serde::{Deserialize, Serialize};
 
@@ -42,6 +44,11 @@ pub struct Curve {
 }
 
 impl Curve {
+    /// Its `(x, F)` columns.
+    pub fn columns(&self) -> Columns<'_> {
+        (&self.x, &self.f)
+    }
+
     /// A curve from its points alone (as read back from files; the distance stats unknown).
     pub fn from_points(x: Vec<f64>, f: Vec<f64>, axis: Axis, mode: impl Into<String>) -> Curve {
         Curve {
@@ -234,6 +241,24 @@ pub fn distance_within(
         DistanceKind::Cosine => aligned(a.1, b.1, |x, y| Some(cosine_distance(x, y))),
     }
     .filter(|d| !(*d > limit))
+}
+
+/// [`distance_within`] from `a` to each of `bs`, bit for bit, Fréchet distances computed
+/// several at a time in SIMD lanes ([`lanes`]).
+pub fn distances_within(
+    a: Columns<'_>,
+    bs: &[Columns<'_>],
+    kind: DistanceKind,
+    ground: GroundMetric,
+    limit: f64,
+) -> Vec<Option<f64>> {
+    match kind {
+        DistanceKind::Frechet => lanes::frechet_many(a, bs, ground, limit),
+        _ => bs
+            .iter()
+            .map(|&b| distance_within(a, b, kind, ground, limit))
+            .collect(),
+    }
 }
 
 fn aligned(a: &[f64], b: &[f64], f: impl Fn(&[f64], &[f64]) -> Option<f64>) -> Option<f64> {
