@@ -1,10 +1,10 @@
 //! Nearest-curve benchmark: `cargo bench --bench knn [-- N ...]` (default 10000 100000).
 //!
-//! A collection of N realistic curves is generated from real ones: the curves of
+//! First the cost of one Fréchet distance (scalar, and each SIMD build this processor runs),
+//! then queries. A collection of N realistic curves is generated from real ones: the curves of
 //! `../shared/data/meshes` when present (ingested once into `target/knn-bench-cache`), else of a
-//! built-in synthetic collection. Each generated curve is a mixture `(1 - t) F_a + t F_b` of
-//! two curves of one class (t uniform in [0, 0.5]) whose increments are then perturbed by a
-//! factor `exp(0.1 z)` and renormalised, so it is again a CDF, of that class. The index is
+//! built-in synthetic collection, by `wdd::knn::synth` (mixtures of two curves of one class,
+//! increments perturbed and renormalised; what `wdd synth-curves` writes). The index is
 //! written (`knn::index::write`, 8 pivots, Fréchet) and mapped; 20 new curves of the same kind
 //! are queried for their top 10, and 3 of them by brute force (every distance), whose answers
 //! must be equal.
@@ -14,22 +14,6 @@ use wdd::cache::Cache;
 use wdd::config::Config;
 use wdd::curve::{DistanceKind, GroundMetric};
 use wdd::knn::index::{self, Entry, Index, Meta};
-
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (u, v) = (self.next().max(1e-300), self.next());
-        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
-    }
-}
 
 /// Curves as (class, x, F).
 type Curves = Vec<(String, Vec<f64>, Vec<f64>)>;
@@ -82,38 +66,89 @@ fn base() -> (String, Curves) {
     (label.to_string(), out)
 }
 
-fn generate(base: &[(String, Vec<f64>, Vec<f64>)], n: usize, rng: &mut Rng) -> Curves {
-    let mut by_class: std::collections::BTreeMap<&str, Vec<usize>> = Default::default();
-    for (i, b) in base.iter().enumerate() {
-        by_class.entry(&b.0).or_default().push(i);
-    }
-    let classes: Vec<&Vec<usize>> = by_class.values().collect();
-    (0..n)
-        .map(|i| {
-            let members = classes[i % classes.len()];
-            let a = &base[members[(rng.next() * members.len() as f64) as usize % members.len()]];
-            let b = &base[members[(rng.next() * members.len() as f64) as usize % members.len()]];
-            let t = 0.5 * rng.next();
-            let mix: Vec<f64> =
-                a.2.iter()
-                    .zip(&b.2)
-                    .map(|(p, q)| (1.0 - t) * p + t * q)
-                    .collect();
-            let mut f = Vec::with_capacity(mix.len());
-            let mut acc = 0.0;
-            let mut prev = 0.0;
-            for v in &mix {
-                acc += (v - prev).max(0.0) * (0.1 * rng.normal()).exp();
-                prev = *v;
-                f.push(acc);
-            }
-            let total = acc.max(1e-300);
-            for v in &mut f {
-                *v /= total;
-            }
-            (a.0.clone(), a.1.clone(), f)
-        })
+/// `n` curves made from `base` by `wdd::knn::synth` (what `wdd synth-curves` writes).
+fn generate(base: &Curves, n: usize, seed: u64) -> Curves {
+    let cols: Vec<(&str, wdd::curve::Columns<'_>)> = base
+        .iter()
+        .map(|(c, x, f)| (c.as_str(), (&x[..], &f[..])))
+        .collect();
+    wdd::knn::synth::generate(&cols, n, seed)
+        .map(|s| (s.class, s.x, s.f))
         .collect()
+}
+
+/// Microseconds per Fréchet distance of 100-point curves on one thread: the scalar programme
+/// and each build of the SIMD lanes this processor runs (forced), without a limit and under
+/// the 1 % quantile of the distances (the band); then the all-pairs matrix on every core.
+fn pair_costs(base: &Curves) {
+    use wdd::curve::lanes::{self, Build};
+    let curves = generate(base, 2000, 7);
+    let cols: Vec<wdd::curve::Columns<'_>> =
+        curves.iter().map(|(_, x, f)| (&x[..], &f[..])).collect();
+    let g = GroundMetric::default();
+    let (a, rest) = (cols[0], &cols[1..]);
+    let mut all: Vec<f64> = lanes::frechet_many(a, rest, g, f64::INFINITY)
+        .into_iter()
+        .flatten()
+        .collect();
+    all.sort_by(f64::total_cmp);
+    let q1 = all[all.len() / 100];
+    let reps = 5;
+    let time = |f: &dyn Fn() -> usize| {
+        let t = Instant::now();
+        let mut n = 0;
+        for _ in 0..reps {
+            n += f();
+        }
+        t.elapsed().as_secs_f64() * 1e6 / n as f64
+    };
+    println!(
+        "| Fréchet, 100-point curves, 1 thread | µs a pair | µs a pair under the 1 % quantile |"
+    );
+    println!("|---|---|---|");
+    let scalar = |limit: f64| {
+        rest.iter()
+            .filter(|&&b| {
+                wdd::curve::distance_within(a, b, DistanceKind::Frechet, g, limit).is_some()
+            })
+            .count();
+        rest.len()
+    };
+    println!(
+        "| scalar programme | {:.2} | {:.2} |",
+        time(&|| scalar(f64::INFINITY)),
+        time(&|| scalar(q1))
+    );
+    for b in Build::ALL {
+        if !b.available() {
+            println!("| lanes, {} | not on this processor | |", b.name());
+            continue;
+        }
+        let run = |limit: f64| lanes::frechet_many_with(b, a, rest, g, limit).len();
+        println!(
+            "| lanes, {} | {:.2} | {:.2} |",
+            b.name(),
+            time(&|| run(f64::INFINITY)),
+            time(&|| run(q1))
+        );
+    }
+    let as_curves: Vec<wdd::curve::Curve> = curves
+        .iter()
+        .map(|(_, x, f)| {
+            wdd::curve::Curve::from_points(x.clone(), f.clone(), wdd::curve::Axis::Unit, "exact")
+        })
+        .collect();
+    let labels: Vec<String> = (0..as_curves.len()).map(|i| i.to_string()).collect();
+    let t = Instant::now();
+    let d = wdd::retrieval::matrix(labels, &as_curves, DistanceKind::Frechet, g);
+    let pairs = d.n() * (d.n() - 1) / 2;
+    println!(
+        "\nall-pairs matrix of {} curves ({pairs} pairs) on {} threads: {:.2} s, {:.2} µs a pair\n",
+        d.n(),
+        rayon::current_num_threads(),
+        t.elapsed().as_secs_f64(),
+        t.elapsed().as_secs_f64() * 1e6 / pairs as f64
+    );
 }
 
 fn main() {
@@ -128,18 +163,18 @@ fn main() {
         sizes
     };
     let (label, base) = base();
+    pair_costs(&base);
     println!(
         "machine: {} cores; base curves: {} ({} curves); top 10, Fréchet, 8 pivots; 20 queries, 3 checked by brute force",
         rayon::current_num_threads(),
         label,
         base.len()
     );
-    println!("| curves | index build s | index MB | query median ms | query max ms | full evaluations (median) | abandoned (median) | brute force s (1 thread) | speed-up |");
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("| curves | index build s | index MB | query median ms | query max ms | envelope tests that ruled out (median) | distances started (median) | abandoned (median) | brute force s (1 thread, SIMD lanes) | speed-up |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     let g = GroundMetric::default();
     for n in sizes {
-        let mut rng = Rng(n as u64);
-        let curves = generate(&base, n, &mut rng);
+        let curves = generate(&base, n, n as u64);
         let names: Vec<String> = (0..n).map(|i| format!("c{i}")).collect();
         let entries: Vec<Entry> = curves
             .iter()
@@ -167,7 +202,7 @@ fn main() {
         let mb = std::fs::metadata(&path).unwrap().len() as f64 / 1e6;
         drop(entries);
         let ix = Index::open(&path).unwrap();
-        let queries = generate(&base, 20, &mut Rng(n as u64 + 1));
+        let queries = generate(&base, 20, n as u64 + 1);
         // Warm the map (as a query service would be).
         let _ = ix.search(
             (&queries[0].1, &queries[0].2),
@@ -176,7 +211,8 @@ fn main() {
             g,
             None,
         );
-        let (mut times, mut evals, mut aband) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut times, mut evals, mut aband, mut env) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut brute_s = Vec::new();
         for (qi, q) in queries.iter().enumerate() {
             let t = Instant::now();
@@ -186,6 +222,7 @@ fn main() {
             times.push(t.elapsed().as_secs_f64() * 1e3);
             evals.push(s.stats.evaluated);
             aband.push(s.stats.abandoned);
+            env.push(s.stats.envelope);
             if qi < 3 {
                 let t = Instant::now();
                 let all = wdd::knn::nearest_brute(
@@ -215,7 +252,8 @@ fn main() {
         let qmed = med(times);
         let bmed = med(brute_s);
         println!(
-            "| {n} | {build:.1} | {mb:.0} | {qmed:.2} | {qmax:.2} | {} | {} | {bmed:.2} | {:.0}x |",
+            "| {n} | {build:.1} | {mb:.0} | {qmed:.2} | {qmax:.2} | {} | {} | {} | {bmed:.2} | {:.0}x |",
+            medu(env),
             medu(evals),
             medu(aband),
             bmed * 1e3 / qmed

@@ -222,3 +222,160 @@ fn curve_queries_parameter_checks_and_damage() {
     let r = TestCommand::new(["query", arg(&curve), "--index", arg(&index)]).expect(2);
     assert!(r.stderr.contains("curves.wddx"), "{}", r.stderr);
 }
+
+/// A text file's contents.
+fn text(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap()
+}
+
+/// `wdd knn CURVES -k K -o OUT [more]`.
+fn knn(curves: &Path, k: &str, out: &Path, more: &[&str]) -> common::Ran {
+    TestCommand::new(["knn", arg(curves), "-k", k, "-o", arg(out)])
+        .args(more.iter().copied())
+        .run()
+}
+
+#[test]
+fn updated_and_sharded_graphs_are_the_graph_from_scratch() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let Indexed { records, .. } = indexed(d);
+    // A few hundred curves made from the six: the first 300 of 330 are the same curves.
+    let (s300, s330) = (d.join("s300.jsonl"), d.join("s330.jsonl"));
+    for (n, out) in [("300", &s300), ("330", &s330)] {
+        TestCommand::new(["synth-curves", arg(&records), "-n", n, "-o", arg(out)]).expect(0);
+    }
+    assert!(text(&s330).starts_with(&text(&s300)));
+    for distance in ["frechet", "l1"] {
+        let scratch = |curves: &Path, name: &str| {
+            let out = d.join(format!("{name}-{distance}.csv"));
+            assert_eq!(
+                knn(curves, "5", &out, &["--distance", distance]).code,
+                Some(0)
+            );
+            out
+        };
+        let (g300, g330) = (scratch(&s300, "g300"), scratch(&s330, "g330"));
+        // Added curves: from the CSV and from the .npz, equal to the graph from scratch.
+        let npz = d.join(format!("g300-{distance}.npz"));
+        assert_eq!(
+            knn(&s300, "5", &npz, &["--distance", distance]).code,
+            Some(0)
+        );
+        for previous in [&g300, &npz] {
+            let out = d.join("updated.csv");
+            let r = knn(
+                &s330,
+                "5",
+                &out,
+                &["--distance", distance, "--update", arg(previous)],
+            );
+            assert_eq!(r.code, Some(0), "{}", r.stderr);
+            assert!(r.stderr.contains("30 curves added"), "{}", r.stderr);
+            assert_eq!(
+                text(&out),
+                text(&g330),
+                "{distance} from {}",
+                previous.display()
+            );
+        }
+        // Removed curves (and one added back in the middle): rows that listed them are
+        // searched again.
+        let all = text(&s330);
+        let kept: String = all
+            .lines()
+            .enumerate()
+            .filter(|(i, _)| ![4, 17, 200].contains(i))
+            .map(|(_, l)| format!("{l}\n"))
+            .collect();
+        let fewer = d.join("fewer.jsonl");
+        std::fs::write(&fewer, kept).unwrap();
+        let g_fewer = scratch(&fewer, "gfewer");
+        let out = d.join("updated.csv");
+        let r = knn(
+            &fewer,
+            "5",
+            &out,
+            &["--distance", distance, "--update", arg(&g330)],
+        );
+        assert_eq!(r.code, Some(0), "{}", r.stderr);
+        assert!(r.stderr.contains("3 removed"), "{}", r.stderr);
+        assert_eq!(text(&out), text(&g_fewer), "{distance} after removals");
+        let r = knn(
+            &s330,
+            "5",
+            &out,
+            &["--distance", distance, "--update", arg(&g_fewer)],
+        );
+        assert_eq!(r.code, Some(0), "{}", r.stderr);
+        assert_eq!(text(&out), text(&g330), "{distance} after adding back");
+        // Shards through the store, collected.
+        let cache = d.join(format!("runs-{distance}"));
+        for i in 0..3 {
+            let shard = format!("{i}/3");
+            TestCommand::new(["knn", arg(&s330), "-k", "5", "--distance", distance])
+                .args(["--run", "night", "--shard", &shard, "--cache", arg(&cache)])
+                .expect(0);
+        }
+        let collected = d.join("collected.csv");
+        TestCommand::new(["collect", "night", "--knn", arg(&collected), "-k", "5"])
+            .args(["--distance", distance, "--cache", arg(&cache)])
+            .expect(0);
+        assert_eq!(text(&collected), text(&g330), "{distance} from shards");
+    }
+    // What an update refuses, and says why.
+    let g300 = d.join("g300-frechet.csv");
+    let out = d.join("refused.csv");
+    let r = knn(&s330, "6", &out, &["--update", arg(&g300)]);
+    assert_eq!(r.code, Some(2));
+    assert!(r.stderr.contains("not min(--k 6"), "{}", r.stderr);
+    let r = knn(
+        &s330,
+        "5",
+        &out,
+        &["--update", arg(&g300), "--distance", "linf"],
+    );
+    assert_eq!(r.code, Some(2));
+    assert!(r.stderr.contains("another distance"), "{}", r.stderr);
+    let mut reordered: Vec<String> = text(&s330).lines().map(String::from).collect();
+    reordered.swap(1, 2);
+    let shuffled = d.join("shuffled.jsonl");
+    std::fs::write(&shuffled, reordered.join("\n") + "\n").unwrap();
+    let r = knn(&shuffled, "5", &out, &["--update", arg(&g300)]);
+    assert_eq!(r.code, Some(2));
+    assert!(r.stderr.contains("another order"), "{}", r.stderr);
+    assert!(!out.exists(), "nothing written when refused");
+    // A missing shard: the graph is not written, and collect fails.
+    let cache = d.join("runs-missing");
+    TestCommand::new(["knn", arg(&s300), "-k", "5", "--run", "part"])
+        .args(["--shard", "0/2", "--cache", arg(&cache)])
+        .expect(0);
+    let r = TestCommand::new(["collect", "part", "--knn", arg(&out), "-k", "5"])
+        .args(["--cache", arg(&cache)])
+        .run();
+    assert_ne!(r.code, Some(0));
+    assert!(r.stderr.contains("k-NN shards missing: 1"), "{}", r.stderr);
+    assert!(!out.exists());
+}
+
+#[test]
+fn synthetic_curves_as_an_index_are_the_records_indexed() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let Indexed { records, .. } = indexed(d);
+    let (jsonl, wddx) = (d.join("s.jsonl"), d.join("s.wddx"));
+    for out in [&jsonl, &wddx] {
+        TestCommand::new(["synth-curves", arg(&records), "-n", "500", "-o", arg(out)])
+            .args(["--seed", "9"])
+            .expect(0);
+    }
+    let (a, b) = (d.join("a.csv"), d.join("b.csv"));
+    assert_eq!(knn(&jsonl, "4", &a, &[]).code, Some(0));
+    assert_eq!(knn(&wddx, "4", &b, &[]).code, Some(0));
+    assert_eq!(text(&a), text(&b));
+    let lines = text(&jsonl);
+    assert_eq!(lines.lines().count(), 500);
+    let first: Value = serde_json::from_str(lines.lines().next().unwrap()).unwrap();
+    assert!(first["path"].as_str().unwrap().starts_with("synthetic/"));
+    assert_eq!(first["status"], "ok");
+}

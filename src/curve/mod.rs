@@ -261,6 +261,155 @@ pub fn distances_within(
     }
 }
 
+/// A test of whether some point of a curve `a` is farther than a limit from every point of
+/// another, so that the Fréchet and Hausdorff distances both exceed the limit (every point of
+/// `a` is coupled with, or near, some point of the other): `O(m)`, for curves whose x values
+/// rise and whose F values never fall (never true for others, nor for an infinite limit).
+///
+/// The points of `b` within `limit / wx` of `a_i` in x have consecutive indices, and their F
+/// values lie between the first's and the last's; `a_i` is beyond `limit` of them all when
+/// its F is more than `limit / wf` outside that interval (or the window is empty). The
+/// differences are the ones the dynamic programme computes, and the thresholds carry a
+/// relative margin of 1e-9, so a curve within the limit by the programme's arithmetic is
+/// never declared beyond it.
+///
+/// Curves on `a`'s own x values (the unit axis gives every curve the same ones) take a faster
+/// path: the windows depend only on the limit, and are kept until it changes.
+#[derive(Clone)]
+pub struct Envelope<'a> {
+    a: Columns<'a>,
+    g: GroundMetric,
+    usable: bool,
+    /// The limit `windows` are for.
+    limit: f64,
+    /// `[lo, hi)` of each point of `a` against `a`'s own x values.
+    windows: Vec<(u32, u32)>,
+    /// `w` when every window is `[i - w, i + w]` (clamped): a uniform grid.
+    shift: Option<usize>,
+}
+
+/// Whether x rises and F never falls (and so, with finite ends, every value is finite): what
+/// [`Envelope`] needs.
+pub fn rising((x, f): Columns<'_>) -> bool {
+    let m = x.len();
+    if m == 0 || f.len() != m || !(x[0].is_finite() && x[m - 1].is_finite()) {
+        return false;
+    }
+    if !(f[0].is_finite() && f[m - 1].is_finite()) {
+        return false;
+    }
+    // Branch-free, so that it vectorises.
+    let mut ok = true;
+    for j in 1..m {
+        ok &= (x[j - 1] < x[j]) & (f[j - 1] <= f[j]);
+    }
+    ok
+}
+
+impl<'a> Envelope<'a> {
+    /// The test for points of `a`.
+    pub fn new(a: Columns<'a>, g: GroundMetric) -> Envelope<'a> {
+        let usable = g.wx > 0.0 && g.wf > 0.0 && g.wx.is_finite() && g.wf.is_finite();
+        Envelope {
+            a,
+            g,
+            usable: usable && rising(a),
+            limit: f64::NAN,
+            windows: Vec::new(),
+            shift: None,
+        }
+    }
+
+    /// For each point of `a`, the window `[lo, hi)` of the points of `bx` (rising) within
+    /// `wx_lim` of it in x; `None` if one is empty.
+    fn windows(
+        ax: &[f64],
+        bx: &[f64],
+        wx_lim: f64,
+        mut each: impl FnMut(usize, usize, usize) -> bool,
+    ) -> bool {
+        let (mut lo, mut hi) = (0, 0);
+        for (i, &x) in ax.iter().enumerate() {
+            while hi < bx.len() && !(bx[hi] - x > wx_lim) {
+                hi += 1;
+            }
+            while lo < hi && x - bx[lo] > wx_lim {
+                lo += 1;
+            }
+            if each(i, lo, hi) {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Whether some point of `a` is farther than `limit` from every point of `b`.
+    pub fn excludes(&mut self, b: Columns<'_>, limit: f64) -> bool {
+        if !(self.usable && limit.is_finite() && rising(b)) {
+            return false;
+        }
+        let ((ax, af), (bx, bf)) = (self.a, b);
+        let slack = 1.0 + 1e-9;
+        let (wx_lim, wf_lim) = (limit / self.g.wx * slack, limit * slack);
+        let wf = self.g.wf;
+        // a_i is beyond the window's F interval by more than the limit.
+        let gap = |i: usize, lo: usize, hi: usize| {
+            let f = af[i];
+            wf * (bf[lo] - f).max(f - bf[hi - 1]).max(0.0) > wf_lim
+        };
+        if bx == ax {
+            return self.excludes_on_grid(bf, limit);
+        }
+        Self::windows(ax, bx, wx_lim, |i, lo, hi| lo == hi || gap(i, lo, hi))
+    }
+
+    /// [`Envelope::excludes`] for a curve on `a`'s own x values whose F values `bf` never
+    /// fall (the caller has checked both).
+    pub(crate) fn excludes_on_grid(&mut self, bf: &[f64], limit: f64) -> bool {
+        if !(self.usable && limit.is_finite()) {
+            return false;
+        }
+        let (ax, af) = self.a;
+        let m = af.len();
+        let slack = 1.0 + 1e-9;
+        let (wx_lim, wf_lim) = (limit / self.g.wx * slack, limit * slack);
+        let wf = self.g.wf;
+        if self.limit.to_bits() != limit.to_bits() {
+            self.windows.clear();
+            // Never empty: a point is within any limit of itself.
+            Self::windows(ax, ax, wx_lim, |_, lo, hi| {
+                self.windows.push((lo as u32, hi as u32));
+                false
+            });
+            self.limit = limit;
+            // The first point's window is [0, w].
+            let w = self.windows[0].1 as usize - 1;
+            let uniform = self.windows.iter().enumerate().all(|(i, &(lo, hi))| {
+                lo as usize == i.saturating_sub(w) && hi as usize == (i + w + 1).min(m)
+            });
+            self.shift = uniform.then_some(w);
+        }
+        let beyond = |d: f64| wf * d > wf_lim;
+        if let Some(w) = self.shift {
+            // Branch-free over shifted slices (it vectorises). Points whose window is clamped
+            // at an end are decided by the first (last) one: F rises along `a`.
+            let below = bf[..m - w]
+                .iter()
+                .zip(&af[w..])
+                .fold(false, |h, (b, f)| h | beyond(b - f));
+            let above = af[..m - w]
+                .iter()
+                .zip(&bf[w..])
+                .fold(false, |h, (f, b)| h | beyond(f - b));
+            return below | above | beyond(bf[0] - af[0]) | beyond(af[m - 1] - bf[m - 1]);
+        }
+        self.windows.iter().enumerate().any(|(i, &(lo, hi))| {
+            let f = af[i];
+            beyond((bf[lo as usize] - f).max(f - bf[hi as usize - 1]))
+        })
+    }
+}
+
 fn aligned(a: &[f64], b: &[f64], f: impl Fn(&[f64], &[f64]) -> Option<f64>) -> Option<f64> {
     if a.len() != b.len() {
         return Some(f64::NAN);
@@ -401,6 +550,85 @@ mod tests {
         let c = pts(&[(0.0, 0.0), (2.0, 0.0)]);
         assert!((frechet(&a, &c, g) - 1.0).abs() < 1e-15);
         assert!((frechet(&c, &a, g) - 1.0).abs() < 1e-15);
+    }
+
+    /// The envelope test only excludes curves whose every point-to-set distance from some
+    /// point of `a` exceeds the limit (so Fréchet and Hausdorff do), on one grid (the shifted
+    /// and the general windows) and on others, and excludes something.
+    #[test]
+    fn envelope_excludes_only_what_is_beyond() {
+        let mut s = 3u64;
+        let mut rnd = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let m = 40;
+        let unit: Vec<f64> = (0..m).map(|i| i as f64 / (m - 1) as f64).collect();
+        let uneven: Vec<f64> = (0..m)
+            .map(|i| (i as f64 / (m - 1) as f64).powi(2))
+            .collect();
+        let mut curves = Vec::new();
+        for c in 0..60 {
+            let p = 0.3 + 3.0 * rnd();
+            let x = match c % 3 {
+                0 => unit.clone(),
+                1 => uneven.clone(),
+                _ => (0..m)
+                    .map(|i| i as f64 * (0.9 + 0.2 * rnd()) / m as f64 + i as f64 * 1e-3)
+                    .collect(),
+            };
+            let f: Vec<f64> = (0..m)
+                .map(|i| (i as f64 / (m - 1) as f64).powf(p))
+                .collect();
+            curves.push((x, f));
+        }
+        let mut excluded = 0;
+        for g in [GroundMetric::default(), GroundMetric { wx: 0.5, wf: 3.0 }] {
+            for a in &curves {
+                let mut e = Envelope::new((&a.0, &a.1), g);
+                for b in &curves {
+                    let fr = distance_within(
+                        (&a.0, &a.1),
+                        (&b.0, &b.1),
+                        DistanceKind::Frechet,
+                        g,
+                        f64::INFINITY,
+                    )
+                    .unwrap();
+                    // The directed distance from a's points to b's set.
+                    let directed =
+                        a.0.iter()
+                            .zip(&a.1)
+                            .map(|p| {
+                                b.0.iter()
+                                    .zip(&b.1)
+                                    .map(|q| g.dist((*p.0, *p.1), (*q.0, *q.1)))
+                                    .fold(f64::INFINITY, f64::min)
+                            })
+                            .fold(0.0, f64::max);
+                    for t in [0.0, 0.01, 0.05, 0.1, 0.2, 0.5, directed, fr] {
+                        if e.excludes((&b.0, &b.1), t) {
+                            excluded += 1;
+                            assert!(
+                                directed > t && fr > t,
+                                "limit {t}: directed {directed}, Fréchet {fr}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        assert!(excluded > 1000, "{excluded}");
+        // Curves it cannot judge: a falling F, a NaN, an infinite limit.
+        let mut e = Envelope::new((&unit, &curves[0].1), GroundMetric::default());
+        let falling: Vec<f64> = curves[0].1.iter().rev().copied().collect();
+        assert!(!e.excludes((&unit, &falling), 0.01));
+        assert!(!e.excludes((&unit, &curves[3].1), f64::INFINITY));
+        let mut nan = curves[3].1.clone();
+        nan[5] = f64::NAN;
+        assert!(!e.excludes((&unit, &nan), 0.0));
     }
 
     #[test]

@@ -10,9 +10,9 @@
 //! bit for bit: every distance is the one [`nearest`] computes (query first), and rows are
 //! ordered by the same rule.
 
-use super::{end_bound, is_metric, nearest, pivot_bound, visit, Best, CurveSet, Neighbour};
-use super::{Pivots, SearchStats};
-use crate::curve::{self, Columns, DistanceKind, GroundMetric};
+use super::{end_bound, is_metric, on_one_grid, pivot_bound, search, Best, CurveSet, Neighbour};
+use super::{Pivots, Probe, SearchStats};
+use crate::curve::{DistanceKind, GroundMetric};
 use rayon::prelude::*;
 use std::ops::Range;
 
@@ -20,6 +20,7 @@ fn add(a: &mut SearchStats, b: SearchStats) {
     a.candidates += b.candidates;
     a.evaluated += b.evaluated;
     a.abandoned += b.abandoned;
+    a.envelope += b.envelope;
     a.pivot_distances += b.pivot_distances;
 }
 
@@ -33,9 +34,10 @@ pub fn rows(
     kind: DistanceKind,
     ground: GroundMetric,
 ) -> (Vec<Vec<Neighbour>>, SearchStats) {
+    let grid = on_one_grid(set);
     let searches: Vec<_> = rows
         .into_par_iter()
-        .map(|i| nearest(set, pivots, set.curve(i), k, kind, ground, Some(i)))
+        .map(|i| search(set, pivots, set.curve(i), k, kind, ground, Some(i), grid))
         .collect();
     let mut stats = SearchStats::default();
     let rows = searches
@@ -74,12 +76,13 @@ pub fn update(
         }
         b
     };
+    let grid = on_one_grid(set);
     let rows: Vec<(Vec<Neighbour>, SearchStats)> = previous
         .into_par_iter()
         .enumerate()
         .map(|(i, row)| match row {
             None => {
-                let s = nearest(set, pivots, set.curve(i), k, kind, ground, Some(i));
+                let s = search(set, pivots, set.curve(i), k, kind, ground, Some(i), grid);
                 (s.neighbours, s.stats)
             }
             Some(list) => {
@@ -88,27 +91,19 @@ pub fn update(
                     ..Default::default()
                 };
                 let mut best = Best { k, list };
-                let query = set.curve(i);
+                let probe = Probe {
+                    set,
+                    query: set.curve(i),
+                    kind,
+                    ground,
+                    grid,
+                };
                 let candidates: Vec<(f64, u32)> = added
                     .iter()
                     .filter(|&&j| j != i)
                     .map(|&j| (bound(i, j), j as u32))
                     .collect();
-                visit(candidates, &mut best, |ids, best| {
-                    let curves: Vec<Columns<'_>> =
-                        ids.iter().map(|&j| set.curve(j as usize)).collect();
-                    let got = curve::distances_within(query, &curves, kind, ground, best.limit());
-                    stats.evaluated += ids.len();
-                    for (&j, d) in ids.iter().zip(got) {
-                        match d {
-                            Some(d) => best.offer(Neighbour {
-                                index: j as usize,
-                                distance: d,
-                            }),
-                            None => stats.abandoned += 1,
-                        }
-                    }
-                });
+                probe.visit(candidates, &mut best, &mut stats, &mut Vec::new());
                 (best.list, stats)
             }
         })

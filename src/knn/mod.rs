@@ -52,6 +52,9 @@ pub struct SearchStats {
     pub evaluated: usize,
     /// Of those, distances abandoned once past the K-th.
     pub abandoned: usize,
+    /// Candidates within the bounds ruled out by the envelope test ([`curve::Envelope`]),
+    /// without a distance.
+    pub envelope: usize,
     /// Distances to pivots (for the bounds).
     pub pivot_distances: usize,
 }
@@ -229,6 +232,31 @@ pub fn nearest(
     ground: GroundMetric,
     exclude: Option<usize>,
 ) -> Search {
+    search(set, pivots, query, k, kind, ground, exclude, false)
+}
+
+/// Whether every curve of `set` has the x values of the first and is [`curve::rising`] (the
+/// unit axis gives all curves one grid): then a set member's envelope tests skip both checks.
+pub fn on_one_grid(set: CurveSet<'_>) -> bool {
+    set.n > 0
+        && (0..set.n).into_par_iter().with_min_len(1024).all(|i| {
+            let c = set.curve(i);
+            curve::rising(c) && c.0 == set.curve(0).0
+        })
+}
+
+/// [`nearest`]; `grid`: the query and every curve are on one grid ([`on_one_grid`]).
+#[allow(clippy::too_many_arguments)]
+fn search(
+    set: CurveSet<'_>,
+    pivots: Option<Pivots<'_>>,
+    query: Columns<'_>,
+    k: usize,
+    kind: DistanceKind,
+    ground: GroundMetric,
+    exclude: Option<usize>,
+    grid: bool,
+) -> Search {
     let mut stats = SearchStats {
         candidates: set.n - usize::from(exclude.is_some_and(|e| e < set.n)),
         ..Default::default()
@@ -276,11 +304,45 @@ pub fn nearest(
         list: Vec::with_capacity(k + 1),
     };
     // Distances a batch at a time (SIMD lanes for Fréchet), abandoned past the K-th so far.
-    let mut evaluate = |ids: &[u32], best: &mut Best, stats: &mut SearchStats| {
-        let curves: Vec<Columns<'_>> = ids.iter().map(|&i| set.curve(i as usize)).collect();
-        let got = curve::distances_within(query, &curves, kind, ground, best.limit());
+    let probe = Probe {
+        set,
+        query,
+        kind,
+        ground,
+        grid,
+    };
+    let ids: Vec<u32> = order[..first].iter().map(|&(_, i)| i).collect();
+    read.extend_from_slice(&ids);
+    probe.evaluate(&ids, &mut best, &mut stats);
+    // 3. The survivors.
+    let rest = order.split_off(first);
+    probe.visit(rest, &mut best, &mut stats, &mut read);
+    Search {
+        neighbours: best.list,
+        stats,
+        read,
+    }
+}
+
+/// A query against a set, and how distances are taken.
+#[derive(Clone, Copy)]
+struct Probe<'a> {
+    set: CurveSet<'a>,
+    query: Columns<'a>,
+    kind: DistanceKind,
+    ground: GroundMetric,
+    /// The query and every curve are on one grid ([`on_one_grid`]).
+    grid: bool,
+}
+
+impl Probe<'_> {
+    /// The distances to curves `ids` (a batch: SIMD lanes for Fréchet), each abandoned past
+    /// the K-th so far, offered to `best`.
+    fn evaluate(&self, ids: &[u32], best: &mut Best, stats: &mut SearchStats) {
+        let curves: Vec<Columns<'_>> = ids.iter().map(|&i| self.set.curve(i as usize)).collect();
+        let got =
+            curve::distances_within(self.query, &curves, self.kind, self.ground, best.limit());
         stats.evaluated += ids.len();
-        read.extend_from_slice(ids);
         for (&i, d) in ids.iter().zip(got) {
             match d {
                 Some(d) => best.offer(Neighbour {
@@ -290,45 +352,51 @@ pub fn nearest(
                 None => stats.abandoned += 1,
             }
         }
-    };
-    let ids: Vec<u32> = order[..first].iter().map(|&(_, i)| i).collect();
-    evaluate(&ids, &mut best, &mut stats);
-    // 3. The survivors.
-    visit(order.split_off(first), &mut best, |ids, best| {
-        evaluate(ids, best, &mut stats)
-    });
-    Search {
-        neighbours: best.list,
-        stats,
-        read,
     }
-}
 
-/// Visits candidates `(bound, index)` in bound order, a batch of [`curve::lanes::LANES`] at a
-/// time, until a bound passes the K-th distance so far (`evaluate` computes a batch and offers
-/// it to `best`).
-fn visit(
-    mut candidates: Vec<(f64, u32)>,
-    best: &mut Best,
-    mut evaluate: impl FnMut(&[u32], &mut Best),
-) {
-    let limit = best.limit();
-    candidates.retain(|&(b, _)| !(b > limit));
-    candidates.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    let mut next = candidates.iter().peekable();
-    let mut batch = Vec::with_capacity(curve::lanes::LANES);
-    loop {
-        batch.clear();
-        while batch.len() < curve::lanes::LANES {
-            match next.next_if(|&&(b, _)| !(b > best.limit())) {
-                Some(&(_, i)) => batch.push(i),
-                None => break,
+    /// Visits candidates `(bound, index)` in bound order, a batch of
+    /// [`curve::lanes::LANES`] at a time, until a bound passes the K-th distance so far; for
+    /// Fréchet and Hausdorff, candidates [`curve::Envelope`] the K-th are passed over first
+    /// (counted in `stats.envelope`). Every candidate whose points were read is added to
+    /// `read`.
+    fn visit(
+        &self,
+        mut candidates: Vec<(f64, u32)>,
+        best: &mut Best,
+        stats: &mut SearchStats,
+        read: &mut Vec<u32>,
+    ) {
+        let mut envelope = matches!(self.kind, DistanceKind::Frechet | DistanceKind::Hausdorff)
+            .then(|| curve::Envelope::new(self.query, self.ground));
+        let limit = best.limit();
+        candidates.retain(|&(b, _)| !(b > limit));
+        candidates.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut next = candidates.iter().peekable();
+        let mut batch = Vec::with_capacity(curve::lanes::LANES);
+        loop {
+            batch.clear();
+            let limit = best.limit();
+            while batch.len() < curve::lanes::LANES {
+                let Some(&(_, i)) = next.next_if(|&&(b, _)| !(b > limit)) else {
+                    break;
+                };
+                read.push(i);
+                let c = self.set.curve(i as usize);
+                let beyond = |e: &mut curve::Envelope<'_>| match self.grid {
+                    true => e.excludes_on_grid(c.1, limit),
+                    false => e.excludes(c, limit),
+                };
+                if envelope.as_mut().is_some_and(beyond) {
+                    stats.envelope += 1;
+                } else {
+                    batch.push(i);
+                }
             }
+            if batch.is_empty() {
+                return;
+            }
+            self.evaluate(&batch, best, stats);
         }
-        if batch.is_empty() {
-            return;
-        }
-        evaluate(&batch, best);
     }
 }
 
