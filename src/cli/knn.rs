@@ -384,8 +384,14 @@ pub fn query(a: QueryArgs) -> Result<ExitCode> {
         }
     }
     eprintln!(
-        "{} of {} candidates evaluated ({} abandoned, {} pivot distances) in {seconds:.3}s",
-        stats.evaluated, stats.candidates, stats.abandoned, stats.pivot_distances
+        "{} of {} candidates evaluated ({} abandoned, {} pivot distances; {} ruled out by their \
+         sketch, {} by their envelope) in {seconds:.3}s",
+        stats.evaluated,
+        stats.candidates,
+        stats.abandoned,
+        stats.pivot_distances,
+        stats.sketched,
+        stats.envelope
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -286,6 +286,10 @@ pub struct Envelope<'a> {
     windows: Vec<(u32, u32)>,
     /// `w` when every window is `[i - w, i + w]` (clamped): a uniform grid.
     shift: Option<usize>,
+    /// The points of the sketches [`Envelope::excludes_sketch`] reads.
+    sketch_at: Vec<usize>,
+    /// Per sketch point, the points of `a` it is compared with (below, above).
+    sketch_pairs: Vec<(Option<usize>, Option<usize>)>,
 }
 
 /// Whether x rises and F never falls (and so, with finite ends, every value is finite): what
@@ -317,6 +321,8 @@ impl<'a> Envelope<'a> {
             limit: f64::NAN,
             windows: Vec::new(),
             shift: None,
+            sketch_at: Vec::new(),
+            sketch_pairs: Vec::new(),
         }
     }
 
@@ -363,32 +369,81 @@ impl<'a> Envelope<'a> {
         Self::windows(ax, bx, wx_lim, |i, lo, hi| lo == hi || gap(i, lo, hi))
     }
 
+    /// The windows of `a`'s points against its own x values for `limit` (kept until the
+    /// limit changes), whether they are a uniform shift, and the points of `a` that the
+    /// sketch test compares each sketch point with.
+    fn prepare(&mut self, limit: f64) {
+        if self.limit.to_bits() == limit.to_bits() {
+            return;
+        }
+        let (ax, _) = self.a;
+        let m = ax.len();
+        let wx_lim = limit / self.g.wx * (1.0 + 1e-9);
+        self.windows.clear();
+        // Never empty: a point is within any limit of itself.
+        Self::windows(ax, ax, wx_lim, |_, lo, hi| {
+            self.windows.push((lo as u32, hi as u32));
+            false
+        });
+        self.limit = limit;
+        // The first point's window is [0, w].
+        let w = self.windows[0].1 as usize - 1;
+        let uniform = self.windows.iter().enumerate().all(|(i, &(lo, hi))| {
+            lo as usize == i.saturating_sub(w) && hi as usize == (i + w + 1).min(m)
+        });
+        self.shift = uniform.then_some(w);
+        // For sketch point p: the first point of `a` whose window starts at p or later, and
+        // the last whose window ends at p or before (windows move right along `a`).
+        self.sketch_pairs.clear();
+        for &p in &self.sketch_at {
+            let below = self.windows.iter().position(|&(lo, _)| lo as usize >= p);
+            let above = self
+                .windows
+                .iter()
+                .rposition(|&(_, hi)| hi as usize - 1 <= p);
+            self.sketch_pairs.push((below, above));
+        }
+    }
+
+    /// Sets the points of the other curves' sketches (their indices, rising), for
+    /// [`Envelope::excludes_sketch`].
+    pub(crate) fn with_sketch(mut self, at: &[usize]) -> Self {
+        self.sketch_at = at.to_vec();
+        self.limit = f64::NAN;
+        self
+    }
+
+    /// [`Envelope::excludes`] from a curve's F values at the sketch points alone, for a curve
+    /// on `a`'s own x values whose F values never fall (the caller has checked both): a
+    /// weaker test than the whole curve's (a sketch point at or before a window's start has
+    /// an F no larger than the start's; at or after its end, no smaller), read from 16
+    /// values instead of the curve.
+    pub(crate) fn excludes_sketch(&mut self, values: &[f64], limit: f64) -> bool {
+        if !(self.usable && limit.is_finite()) {
+            return false;
+        }
+        self.prepare(limit);
+        let (_, af) = self.a;
+        let (wf, wf_lim) = (self.g.wf, limit * (1.0 + 1e-9));
+        let beyond = |d: f64| wf * d > wf_lim;
+        values
+            .iter()
+            .zip(&self.sketch_pairs)
+            .any(|(&v, &(below, above))| {
+                below.is_some_and(|i| beyond(v - af[i])) | above.is_some_and(|i| beyond(af[i] - v))
+            })
+    }
+
     /// [`Envelope::excludes`] for a curve on `a`'s own x values whose F values `bf` never
     /// fall (the caller has checked both).
     pub(crate) fn excludes_on_grid(&mut self, bf: &[f64], limit: f64) -> bool {
         if !(self.usable && limit.is_finite()) {
             return false;
         }
-        let (ax, af) = self.a;
+        self.prepare(limit);
+        let (_, af) = self.a;
         let m = af.len();
-        let slack = 1.0 + 1e-9;
-        let (wx_lim, wf_lim) = (limit / self.g.wx * slack, limit * slack);
-        let wf = self.g.wf;
-        if self.limit.to_bits() != limit.to_bits() {
-            self.windows.clear();
-            // Never empty: a point is within any limit of itself.
-            Self::windows(ax, ax, wx_lim, |_, lo, hi| {
-                self.windows.push((lo as u32, hi as u32));
-                false
-            });
-            self.limit = limit;
-            // The first point's window is [0, w].
-            let w = self.windows[0].1 as usize - 1;
-            let uniform = self.windows.iter().enumerate().all(|(i, &(lo, hi))| {
-                lo as usize == i.saturating_sub(w) && hi as usize == (i + w + 1).min(m)
-            });
-            self.shift = uniform.then_some(w);
-        }
+        let (wf, wf_lim) = (self.g.wf, limit * (1.0 + 1e-9));
         let beyond = |d: f64| wf * d > wf_lim;
         if let Some(w) = self.shift {
             // Branch-free over shifted slices (it vectorises). Points whose window is clamped
@@ -584,7 +639,7 @@ mod tests {
                 .collect();
             curves.push((x, f));
         }
-        let mut excluded = 0;
+        let (mut excluded, mut sketched) = (0, 0);
         for g in [GroundMetric::default(), GroundMetric { wx: 0.5, wf: 3.0 }] {
             for a in &curves {
                 let mut e = Envelope::new((&a.0, &a.1), g);
@@ -608,19 +663,29 @@ mod tests {
                                     .fold(f64::INFINITY, f64::min)
                             })
                             .fold(0.0, f64::max);
+                    // The sketch test, for curves on one grid: never more than the whole test.
+                    let points = [0, 3, 9, 10, 20, 33, m - 1];
+                    let mut sk = Envelope::new((&a.0, &a.1), g).with_sketch(&points);
+                    let values: Vec<f64> = points.iter().map(|&p| b.1[p]).collect();
                     for t in [0.0, 0.01, 0.05, 0.1, 0.2, 0.5, directed, fr] {
-                        if e.excludes((&b.0, &b.1), t) {
+                        let whole = e.excludes((&b.0, &b.1), t);
+                        if whole {
                             excluded += 1;
                             assert!(
                                 directed > t && fr > t,
                                 "limit {t}: directed {directed}, Fréchet {fr}"
                             );
                         }
+                        if a.0 == b.0 && sk.excludes_sketch(&values, t) {
+                            sketched += 1;
+                            assert!(whole, "the sketch excluded what the curve does not");
+                        }
                     }
                 }
             }
         }
         assert!(excluded > 1000, "{excluded}");
+        assert!(sketched > 100, "{sketched}");
         // Curves it cannot judge: a falling F, a NaN, an infinite limit.
         let mut e = Envelope::new((&unit, &curves[0].1), GroundMetric::default());
         let falling: Vec<f64> = curves[0].1.iter().rev().copied().collect();

@@ -10,7 +10,8 @@
 //! bit for bit: every distance is the one [`nearest`] computes (query first), and rows are
 //! ordered by the same rule.
 
-use super::{end_bound, is_metric, on_one_grid, pivot_bound, search, Best, CurveSet, Neighbour};
+use super::Neighbour;
+use super::{end_bound, is_metric, on_one_grid, pivot_bound, search, sketches, Best, CurveSet};
 use super::{Pivots, Probe, SearchStats};
 use crate::curve::{DistanceKind, GroundMetric};
 use rayon::prelude::*;
@@ -21,6 +22,7 @@ fn add(a: &mut SearchStats, b: SearchStats) {
     a.evaluated += b.evaluated;
     a.abandoned += b.abandoned;
     a.envelope += b.envelope;
+    a.sketched += b.sketched;
     a.pivot_distances += b.pivot_distances;
 }
 
@@ -35,9 +37,23 @@ pub fn rows(
     ground: GroundMetric,
 ) -> (Vec<Vec<Neighbour>>, SearchStats) {
     let grid = on_one_grid(set);
+    let sketch = grid.then(|| sketches(set));
+    let sketch = sketch.as_deref();
     let searches: Vec<_> = rows
         .into_par_iter()
-        .map(|i| search(set, pivots, set.curve(i), k, kind, ground, Some(i), grid))
+        .map(|i| {
+            search(
+                set,
+                pivots,
+                set.curve(i),
+                k,
+                kind,
+                ground,
+                Some(i),
+                grid,
+                sketch,
+            )
+        })
         .collect();
     let mut stats = SearchStats::default();
     let rows = searches
@@ -77,12 +93,24 @@ pub fn update(
         b
     };
     let grid = on_one_grid(set);
+    let sketch = grid.then(|| sketches(set));
+    let sketch = sketch.as_deref();
     let rows: Vec<(Vec<Neighbour>, SearchStats)> = previous
         .into_par_iter()
         .enumerate()
         .map(|(i, row)| match row {
             None => {
-                let s = search(set, pivots, set.curve(i), k, kind, ground, Some(i), grid);
+                let s = search(
+                    set,
+                    pivots,
+                    set.curve(i),
+                    k,
+                    kind,
+                    ground,
+                    Some(i),
+                    grid,
+                    sketch,
+                );
                 (s.neighbours, s.stats)
             }
             Some(list) => {
@@ -97,6 +125,7 @@ pub fn update(
                     kind,
                     ground,
                     grid,
+                    sketch,
                 };
                 let candidates: Vec<(f64, u32)> = added
                     .iter()

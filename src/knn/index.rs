@@ -8,7 +8,8 @@
 //! 40   meta length, labels length      2 x u64 LE
 //! 56   curves per hashed chunk C       u64 LE
 //! 64   blake3(header with this field zeroed || every section but x and F)   32 bytes
-//! 96   reserved (zero)                 32 bytes
+//! 96   points per sketch S             u64 LE (0: no sketches; layout 1 has none)
+//! 104  reserved (zero)                 24 bytes
 //! 128  sections, each starting 64-aligned:
 //!      meta        JSON: distance, ground metric, axis, params_hash, parameters, version
 //!      labels      "path\tclass\n" per curve (class empty when unknown)
@@ -17,13 +18,15 @@
 //!      pivot ids   P x u64
 //!      pivots      n x P f64: each curve's distances to the pivots (the index's distance)
 //!      ends        n x 4 f64: (x_0, F_0, x_last, F_last)
+//!      sketches    n x S f64: F at `knn::sketch_points` (only when every curve has the first's
+//!                  x values and rises: what the envelope test reads before a curve)
 //!      x, F        n x m f64 each, curve after curve
 //! ```
 //!
-//! Opening an index verifies the header and every section but the curves themselves (a few
-//! tens of MB for a million curves); the curves' chunks are verified when a search has read
-//! from them ([`Index::search`]), so a query costs the chunks it touches, not 1.6 GB of
-//! hashing. Any damaged byte is an error naming the file; a file is written whole to a
+//! Opening an index verifies the header and every section but the curves themselves (about
+//! 80 MB for a million curves); the curves are verified when a search has read them
+//! ([`Index::search`]; one hash a curve), so a query costs the curves it touches, not 1.6 GB
+//! of hashing. Any damaged byte is an error naming the file; a file is written whole to a
 //! temporary name and renamed into place.
 
 use super::{CurveSet, Neighbour, Pivots, Search};
@@ -35,11 +38,14 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU8, Ordering};
 
 const MAGIC: &[u8; 8] = b"WDDINDEX";
-const LAYOUT: u32 = 1;
+/// Layout 2 added the sketches (layout 1 files, which have none, are still read).
+const LAYOUT: u32 = 2;
 const HEADER: usize = 128;
 const HASH_AT: usize = 64;
-/// Curves per hashed chunk.
-const CHUNK: usize = 1024;
+/// Curves per hashed chunk in the indexes written here: one, so that a query hashes only the
+/// curves it read (a search reads thousands of curves spread over the whole collection, which
+/// would touch every chunk of a thousand). Any chunk size stored in a header is read.
+const CHUNK: usize = 1;
 
 /// What an index was built from and for.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -110,6 +116,17 @@ pub fn write(
     meta: &Meta,
     pivots: usize,
 ) -> Result<String, IndexError> {
+    write_chunked(out, entries, meta, pivots, CHUNK)
+}
+
+/// [`write`] with `chunk` curves per hashed chunk (earlier versions wrote 1024).
+fn write_chunked(
+    out: &Path,
+    entries: &[Entry<'_>],
+    meta: &Meta,
+    pivots: usize,
+    chunk: usize,
+) -> Result<String, IndexError> {
     let n = entries.len();
     let m = entries.first().map_or(0, |e| e.x.len());
     if n == 0 || m < 2 {
@@ -138,6 +155,11 @@ pub fn write(
         f: &f,
         ends: &ends,
     };
+    let sketch = if super::on_one_grid(set) {
+        super::sketches(set)
+    } else {
+        Vec::new()
+    };
     let (ids, table) = if super::is_metric(meta.distance) {
         super::choose_pivots(set, pivots, meta.distance, meta.ground)
     } else {
@@ -153,8 +175,8 @@ pub fn write(
         labels.push(b'\n');
     }
     offsets.push(labels.len() as u64);
-    let chunks: Vec<u8> = (0..n.div_ceil(CHUNK))
-        .flat_map(|c| *chunk_hash(&x, &f, m, n, c).as_bytes())
+    let chunks: Vec<u8> = (0..n.div_ceil(chunk))
+        .flat_map(|c| *chunk_hash(&x, &f, m, n, chunk, c).as_bytes())
         .collect();
     let meta_json = serde_json::to_vec(meta).expect("meta");
     let mut head = vec![0u8; HEADER];
@@ -166,7 +188,15 @@ pub fn write(
         (32, ids.len()),
         (40, meta_json.len()),
         (48, labels.len()),
-        (56, CHUNK),
+        (56, chunk),
+        (
+            96,
+            if sketch.is_empty() {
+                0
+            } else {
+                super::sketch_points(m).len()
+            },
+        ),
     ] {
         head[at..at + 8].copy_from_slice(&(v as u64).to_le_bytes());
     }
@@ -181,6 +211,7 @@ pub fn write(
         &ids_bytes,
         f64_bytes(&table),
         f64_bytes(&ends),
+        f64_bytes(&sketch),
     ] {
         verified.extend_from_slice(s);
         pad64(&mut verified);
@@ -212,8 +243,8 @@ pub fn write(
     Ok(hash.to_hex().to_string())
 }
 
-fn chunk_hash(x: &[f64], f: &[f64], m: usize, n: usize, c: usize) -> blake3::Hash {
-    let r = c * CHUNK * m..((c + 1) * CHUNK).min(n) * m;
+fn chunk_hash(x: &[f64], f: &[f64], m: usize, n: usize, chunk: usize, c: usize) -> blake3::Hash {
+    let r = c * chunk * m..((c + 1) * chunk).min(n) * m;
     let mut h = blake3::Hasher::new();
     h.update(f64_bytes(&x[r.clone()]));
     h.update(f64_bytes(&f[r]));
@@ -234,6 +265,10 @@ pub struct Index {
     pub hash: String,
     p: usize,
     at: Sections,
+    /// Curves per hashed chunk.
+    chunk: usize,
+    /// Points per sketch (0: none).
+    sketch: usize,
     /// Per chunk: 0 unchecked, 1 good, 2 damaged.
     checked: Vec<AtomicU8>,
 }
@@ -246,6 +281,7 @@ struct Sections {
     ids: usize,
     table: usize,
     ends: usize,
+    sketch: usize,
     x: usize,
     f: usize,
 }
@@ -267,14 +303,18 @@ impl Index {
             path: path.to_path_buf(),
             source,
         })?;
+        // Searches read scattered curves: no read-ahead around them (it would map, and count
+        // in the process's resident set, most of a large index for a few thousand curves).
+        #[cfg(unix)]
+        let _ = map.advise(memmap2::Advice::Random);
         if map.len() < HEADER || &map[0..8] != MAGIC {
             return Err(bad("not a wdd index (wdd index writes them)".into()));
         }
         let u64_at = |o: usize| u64::from_le_bytes(map[o..o + 8].try_into().unwrap()) as usize;
         let layout = u32::from_le_bytes(map[8..12].try_into().unwrap());
-        if layout != LAYOUT {
+        if !(1..=LAYOUT).contains(&layout) {
             return Err(bad(format!(
-                "index layout {layout}, this wdd reads {LAYOUT}: rebuild it with wdd index"
+                "index layout {layout}, this wdd reads layouts 1 to {LAYOUT}: rebuild it with wdd index"
             )));
         }
         let (n, m, p, meta_len, labels_len, chunk) = (
@@ -285,7 +325,9 @@ impl Index {
             u64_at(48),
             u64_at(56),
         );
-        if chunk != CHUNK || n == 0 || m < 2 {
+        let sketch = u64_at(96);
+        let sketch_ok = sketch == 0 || (layout > 1 && sketch == super::sketch_points(m).len());
+        if chunk == 0 || n == 0 || m < 2 || !sketch_ok {
             return Err(bad("inconsistent header".into()));
         }
         let up = |v: usize| v.div_ceil(64) * 64;
@@ -293,13 +335,14 @@ impl Index {
             Some(meta_len),
             Some(labels_len),
             n.checked_add(1).and_then(|v| v.checked_mul(8)),
-            n.div_ceil(CHUNK).checked_mul(32),
+            n.div_ceil(chunk).checked_mul(32),
             p.checked_mul(8),
             n.checked_mul(p).and_then(|v| v.checked_mul(8)),
             n.checked_mul(32),
+            n.checked_mul(sketch).and_then(|v| v.checked_mul(8)),
         ];
         let mut at = HEADER;
-        let mut starts = [0usize; 7];
+        let mut starts = [0usize; 8];
         for (i, s) in sizes.iter().enumerate() {
             let s = s.ok_or_else(|| bad("inconsistent header".into()))?;
             starts[i] = at;
@@ -340,6 +383,7 @@ impl Index {
             ids: starts[4],
             table: starts[5],
             ends: starts[6],
+            sketch: starts[7],
             x: verified_end,
             f: verified_end + curves,
         };
@@ -352,7 +396,9 @@ impl Index {
             hash: hash.to_hex().to_string(),
             p,
             at,
-            checked: (0..n.div_ceil(CHUNK)).map(|_| AtomicU8::new(0)).collect(),
+            chunk,
+            sketch,
+            checked: (0..n.div_ceil(chunk)).map(|_| AtomicU8::new(0)).collect(),
         };
         // Every label offset in range and increasing (they are read without checks later).
         let offs = index.offsets();
@@ -395,6 +441,11 @@ impl Index {
         }
     }
 
+    /// The curves' sketches (`knn::sketches`), if it has them.
+    pub fn sketches(&self) -> Option<&[f64]> {
+        (self.sketch > 0).then(|| self.f64s(self.at.sketch, self.n * self.sketch))
+    }
+
     /// The pivots, if the index has any.
     pub fn pivots(&self) -> Option<Pivots<'_>> {
         (self.p > 0).then(|| Pivots {
@@ -415,14 +466,14 @@ impl Index {
 
     /// Verifies the chunk holding curve `i` (once); false if it is damaged.
     fn chunk_ok(&self, i: usize) -> bool {
-        let c = i / CHUNK;
+        let c = i / self.chunk;
         match self.checked[c].load(Ordering::Relaxed) {
             1 => true,
             2 => false,
             _ => {
                 let set = self.curves();
                 let want = &self.map[self.at.chunks + 32 * c..self.at.chunks + 32 * (c + 1)];
-                let ok = chunk_hash(set.x, set.f, self.m, self.n, c).as_bytes() == want;
+                let ok = chunk_hash(set.x, set.f, self.m, self.n, self.chunk, c).as_bytes() == want;
                 self.checked[c].store(if ok { 1 } else { 2 }, Ordering::Relaxed);
                 ok
             }
@@ -450,14 +501,24 @@ impl Index {
         let pivots = self
             .pivots()
             .filter(|_| kind == self.meta.distance && ground == self.meta.ground);
-        let s = super::nearest(self.curves(), pivots, query, k, kind, ground, exclude);
+        let s = super::search(
+            self.curves(),
+            pivots,
+            query,
+            k,
+            kind,
+            ground,
+            exclude,
+            false,
+            self.sketches(),
+        );
         if let Some(&i) = s.read.iter().find(|&&i| !self.chunk_ok(i as usize)) {
             return Err(IndexError::Format {
                 path: self.path.clone(),
                 reason: format!(
                     "checksum mismatch in the curves of chunk {} (curves {}..): the index is damaged; rebuild it",
-                    i as usize / CHUNK,
-                    i as usize / CHUNK * CHUNK
+                    i as usize / self.chunk,
+                    i as usize / self.chunk * self.chunk
                 ),
             });
         }
@@ -469,7 +530,7 @@ impl Index {
         use rayon::prelude::*;
         let bad = (0..self.checked.len())
             .into_par_iter()
-            .find_first(|&c| !self.chunk_ok(c * CHUNK));
+            .find_first(|&c| !self.chunk_ok(c * self.chunk));
         match bad {
             None => Ok(()),
             Some(c) => Err(IndexError::Format {
@@ -597,7 +658,7 @@ mod tests {
                 Err(_) => true,
                 Ok(i) => {
                     i.verify_all().is_err()
-                        && (0..n).step_by(CHUNK).any(|q| {
+                        && [0, n - 1].into_iter().any(|q| {
                             i.search((&xs[q], &fs[q]), 3, DistanceKind::L1, g, None)
                                 .is_err()
                         })
@@ -617,5 +678,114 @@ mod tests {
             f: &short,
         });
         assert!(write(&path, &mixed, &meta(DistanceKind::Frechet), 2).is_err());
+    }
+
+    /// Curves on one grid get sketches, others none; a layout-1 file (no sketches) is read.
+    #[test]
+    fn sketches_where_curves_share_a_grid_and_layout_1_is_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let (n, m) = (300, 20);
+        let (mut xs, fs, names) = data(n, m);
+        let g = GroundMetric::default();
+        for shared in [true, false] {
+            if !shared {
+                xs[7] = xs[7].iter().map(|x| x * 1.01).collect();
+            }
+            let entries: Vec<Entry> = (0..n)
+                .map(|i| Entry {
+                    path: &names[i],
+                    class: None,
+                    x: &xs[i],
+                    f: &fs[i],
+                })
+                .collect();
+            let path = dir.path().join("s.wddx");
+            write(&path, &entries, &meta(DistanceKind::Frechet), 4).unwrap();
+            let index = Index::open(&path).unwrap();
+            let want_sketch = shared.then(|| super::super::sketches(index.curves()));
+            assert_eq!(index.sketches().map(<[f64]>::to_vec), want_sketch);
+            for q in [0, 7, 150] {
+                let s = index
+                    .search((&xs[q], &fs[q]), 4, DistanceKind::Frechet, g, None)
+                    .unwrap();
+                let want = super::super::nearest_brute(
+                    index.curves(),
+                    (&xs[q], &fs[q]),
+                    4,
+                    DistanceKind::Frechet,
+                    g,
+                    None,
+                );
+                assert_eq!(s.neighbours, want, "shared {shared} query {q}");
+            }
+            if !shared {
+                // The same file as layout 1 wrote it (no sketches): read alike.
+                let mut b = std::fs::read(&path).unwrap();
+                b[8..12].copy_from_slice(&1u32.to_le_bytes());
+                b[HASH_AT..HASH_AT + 32].fill(0);
+                let end = b.len() - 2 * n * m * 8;
+                let mut h = blake3::Hasher::new();
+                h.update(&b[..HEADER]);
+                h.update(&b[HEADER..end]);
+                b[HASH_AT..HASH_AT + 32].copy_from_slice(h.finalize().as_bytes());
+                std::fs::write(&path, &b).unwrap();
+                let old = Index::open(&path).unwrap();
+                assert!(old.sketches().is_none());
+                let s = old
+                    .search((&xs[3], &fs[3]), 4, DistanceKind::Frechet, g, None)
+                    .unwrap();
+                assert_eq!(s.neighbours.len(), 4);
+                // A layout-1 header that claims sketches is inconsistent.
+                b[96..104].copy_from_slice(&16u64.to_le_bytes());
+                std::fs::write(&path, &b).unwrap();
+                assert!(Index::open(&path).is_err());
+            }
+        }
+    }
+
+    /// Indexes hashed in chunks of other sizes (1024 curves before, a few, one) are read,
+    /// searched and checked alike.
+    #[test]
+    fn any_chunk_size_is_read_and_verified() {
+        let dir = tempfile::tempdir().unwrap();
+        let (n, m) = (2100, 8);
+        let (xs, fs, names) = data(n, m);
+        let entries: Vec<Entry> = (0..n)
+            .map(|i| Entry {
+                path: &names[i],
+                class: None,
+                x: &xs[i],
+                f: &fs[i],
+            })
+            .collect();
+        let g = GroundMetric::default();
+        for chunk in [1024, 7, 1] {
+            let path = dir.path().join(format!("c{chunk}.wddx"));
+            write_chunked(&path, &entries, &meta(DistanceKind::Frechet), 4, chunk).unwrap();
+            let index = Index::open(&path).unwrap();
+            assert_eq!(index.checked.len(), n.div_ceil(chunk));
+            index.verify_all().unwrap();
+            let s = index
+                .search((&xs[5], &fs[5]), 3, DistanceKind::Frechet, g, None)
+                .unwrap();
+            let want = super::super::nearest_brute(
+                index.curves(),
+                (&xs[5], &fs[5]),
+                3,
+                DistanceKind::Frechet,
+                g,
+                None,
+            );
+            assert_eq!(s.neighbours, want);
+            // Curve 5's last F value damaged: the search that reads it says so.
+            let mut b = std::fs::read(&path).unwrap();
+            let at = b.len() - (n - 6) * m * 8 - 8;
+            b[at] ^= 0x10;
+            std::fs::write(&path, &b).unwrap();
+            let index = Index::open(&path).unwrap();
+            let e = index.search((&xs[5], &fs[5]), 3, DistanceKind::Frechet, g, None);
+            assert!(e.is_err(), "chunk {chunk}");
+            assert!(index.verify_all().is_err());
+        }
     }
 }

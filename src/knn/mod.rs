@@ -52,9 +52,12 @@ pub struct SearchStats {
     pub evaluated: usize,
     /// Of those, distances abandoned once past the K-th.
     pub abandoned: usize,
-    /// Candidates within the bounds ruled out by the envelope test ([`curve::Envelope`]),
-    /// without a distance.
+    /// Candidates within the bounds ruled out by the envelope test on the whole curve
+    /// ([`curve::Envelope`]), without a distance.
     pub envelope: usize,
+    /// Candidates ruled out by the envelope test on their sketch alone ([`sketches`]): their
+    /// curves not read.
+    pub sketched: usize,
     /// Distances to pivots (for the bounds).
     pub pivot_distances: usize,
 }
@@ -232,7 +235,7 @@ pub fn nearest(
     ground: GroundMetric,
     exclude: Option<usize>,
 ) -> Search {
-    search(set, pivots, query, k, kind, ground, exclude, false)
+    search(set, pivots, query, k, kind, ground, exclude, false, None)
 }
 
 /// Whether every curve of `set` has the x values of the first and is [`curve::rising`] (the
@@ -245,9 +248,41 @@ pub fn on_one_grid(set: CurveSet<'_>) -> bool {
         })
 }
 
-/// [`nearest`]; `grid`: the query and every curve are on one grid ([`on_one_grid`]).
+/// Points of an `m`-point curve whose F values a sketch keeps: [`SKETCH`] spread evenly,
+/// the first and the last among them.
+pub fn sketch_points(m: usize) -> Vec<usize> {
+    let s = SKETCH.min(m);
+    let mut v: Vec<usize> = (0..s)
+        .map(|k| match s {
+            1 => 0,
+            _ => (k * (m - 1) + (s - 1) / 2) / (s - 1),
+        })
+        .collect();
+    v.dedup();
+    v
+}
+
+/// Points per sketch.
+pub const SKETCH: usize = 16;
+
+/// Every curve's F values at [`sketch_points`], curve after curve: what the envelope test
+/// reads first when all curves share one grid ([`on_one_grid`]), 128 bytes a curve instead
+/// of its 1.6 KB.
+pub fn sketches(set: CurveSet<'_>) -> Vec<f64> {
+    let points = sketch_points(set.m);
+    (0..set.n)
+        .flat_map(|i| {
+            let f = set.curve(i).1;
+            points.iter().map(move |&p| f[p])
+        })
+        .collect()
+}
+
+/// [`nearest`]; `grid`: the query and every curve are on one grid ([`on_one_grid`]);
+/// `sketch`: every curve is on one grid and these are their [`sketches`] (used when the
+/// query is on that grid too).
 #[allow(clippy::too_many_arguments)]
-fn search(
+pub(crate) fn search(
     set: CurveSet<'_>,
     pivots: Option<Pivots<'_>>,
     query: Columns<'_>,
@@ -256,6 +291,7 @@ fn search(
     ground: GroundMetric,
     exclude: Option<usize>,
     grid: bool,
+    sketch: Option<&[f64]>,
 ) -> Search {
     let mut stats = SearchStats {
         candidates: set.n - usize::from(exclude.is_some_and(|e| e < set.n)),
@@ -304,12 +340,20 @@ fn search(
         list: Vec::with_capacity(k + 1),
     };
     // Distances a batch at a time (SIMD lanes for Fréchet), abandoned past the K-th so far.
+    // Sketches are of curves on one grid: usable if the query is on it too (which reads the
+    // first curve's x values).
+    let on_sketch_grid =
+        sketch.is_some() && set.n > 0 && curve::rising(query) && query.0 == set.curve(0).0;
+    if on_sketch_grid {
+        read.push(0);
+    }
     let probe = Probe {
         set,
         query,
         kind,
         ground,
-        grid,
+        grid: grid || on_sketch_grid,
+        sketch: sketch.filter(|_| grid || on_sketch_grid),
     };
     let ids: Vec<u32> = order[..first].iter().map(|&(_, i)| i).collect();
     read.extend_from_slice(&ids);
@@ -333,6 +377,8 @@ struct Probe<'a> {
     ground: GroundMetric,
     /// The query and every curve are on one grid ([`on_one_grid`]).
     grid: bool,
+    /// Every curve's [`sketches`], when `grid`.
+    sketch: Option<&'a [f64]>,
 }
 
 impl Probe<'_> {
@@ -366,13 +412,15 @@ impl Probe<'_> {
         stats: &mut SearchStats,
         read: &mut Vec<u32>,
     ) {
+        let points = sketch_points(self.set.m);
         let mut envelope = matches!(self.kind, DistanceKind::Frechet | DistanceKind::Hausdorff)
-            .then(|| curve::Envelope::new(self.query, self.ground));
+            .then(|| curve::Envelope::new(self.query, self.ground).with_sketch(&points));
         let limit = best.limit();
         candidates.retain(|&(b, _)| !(b > limit));
         candidates.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let mut next = candidates.iter().peekable();
         let mut batch = Vec::with_capacity(curve::lanes::LANES);
+        let s = points.len();
         loop {
             batch.clear();
             let limit = best.limit();
@@ -380,17 +428,30 @@ impl Probe<'_> {
                 let Some(&(_, i)) = next.next_if(|&&(b, _)| !(b > limit)) else {
                     break;
                 };
-                read.push(i);
-                let c = self.set.curve(i as usize);
-                let beyond = |e: &mut curve::Envelope<'_>| match self.grid {
-                    true => e.excludes_on_grid(c.1, limit),
-                    false => e.excludes(c, limit),
-                };
-                if envelope.as_mut().is_some_and(beyond) {
-                    stats.envelope += 1;
+                let at = i as usize;
+                if let Some(e) = envelope.as_mut() {
+                    // The sketch first (a verified section: the curve is not read), then the
+                    // whole curve.
+                    if let Some(sk) = self.sketch {
+                        if e.excludes_sketch(&sk[at * s..(at + 1) * s], limit) {
+                            stats.sketched += 1;
+                            continue;
+                        }
+                    }
+                    read.push(i);
+                    let c = self.set.curve(at);
+                    let beyond = match self.grid {
+                        true => e.excludes_on_grid(c.1, limit),
+                        false => e.excludes(c, limit),
+                    };
+                    if beyond {
+                        stats.envelope += 1;
+                        continue;
+                    }
                 } else {
-                    batch.push(i);
+                    read.push(i);
                 }
+                batch.push(i);
             }
             if batch.is_empty() {
                 return;
