@@ -170,8 +170,8 @@ fn main() {
         label,
         base.len()
     );
-    println!("| curves | index build s | index MB | query median ms | query max ms | envelope tests that ruled out (median) | distances started (median) | abandoned (median) | brute force s (1 thread, SIMD lanes) | speed-up |");
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("| curves | index build s | index MB | query median ms | query max ms | ruled out by sketches (median) | by the envelope on the curve (median) | distances started (median) | abandoned (median) | brute force s (1 thread, SIMD lanes) | speed-up |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     let g = GroundMetric::default();
     for n in sizes {
         let curves = generate(&base, n, n as u64);
@@ -211,8 +211,8 @@ fn main() {
             g,
             None,
         );
-        let (mut times, mut evals, mut aband, mut env) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut times, mut evals, mut aband, mut env, mut sk) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut brute_s = Vec::new();
         for (qi, q) in queries.iter().enumerate() {
             let t = Instant::now();
@@ -223,6 +223,7 @@ fn main() {
             evals.push(s.stats.evaluated);
             aband.push(s.stats.abandoned);
             env.push(s.stats.envelope);
+            sk.push(s.stats.sketched);
             if qi < 3 {
                 let t = Instant::now();
                 let all = wdd::knn::nearest_brute(
@@ -252,7 +253,8 @@ fn main() {
         let qmed = med(times);
         let bmed = med(brute_s);
         println!(
-            "| {n} | {build:.1} | {mb:.0} | {qmed:.2} | {qmax:.2} | {} | {} | {} | {bmed:.2} | {:.0}x |",
+            "| {n} | {build:.1} | {mb:.0} | {qmed:.2} | {qmax:.2} | {} | {} | {} | {} | {bmed:.2} | {:.0}x |",
+            medu(sk),
             medu(env),
             medu(evals),
             medu(aband),

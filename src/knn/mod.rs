@@ -20,6 +20,9 @@
 //!    of [`curve::lanes::LANES`] at a time (Fréchet distances in SIMD lanes,
 //!    [`curve::distances_within`]), each distance abandoned as soon as it must exceed τ; τ
 //!    shrinks as better ones are found, and the visit stops at the first bound above τ.
+//!    For Fréchet and Hausdorff an O(m) envelope test ([`curve::Envelope`]) comes first: on
+//!    the candidate's [`sketches`] when the index has them (the curve is not read), then on
+//!    the curve.
 //!
 //! Bounds from pivots are computed distances, each within a few ulps of the exact one, so
 //! each is lowered by `1e-10 (d(q,p) + d(c,p))` before use: a candidate is never pruned by
@@ -339,7 +342,6 @@ pub(crate) fn search(
         k,
         list: Vec::with_capacity(k + 1),
     };
-    // Distances a batch at a time (SIMD lanes for Fréchet), abandoned past the K-th so far.
     // Sketches are of curves on one grid: usable if the query is on it too (which reads the
     // first curve's x values).
     let on_sketch_grid =
