@@ -26,6 +26,69 @@ fn add(a: &mut SearchStats, b: SearchStats) {
     a.pivot_distances += b.pivot_distances;
 }
 
+/// What every row of one graph shares: the collection, its pivots, and (when its curves
+/// share one grid) the grid flag and sketches, computed once.
+struct Graph<'a> {
+    set: CurveSet<'a>,
+    pivots: Option<Pivots<'a>>,
+    k: usize,
+    kind: DistanceKind,
+    ground: GroundMetric,
+    grid: bool,
+    sketch: Option<Vec<f64>>,
+}
+
+impl<'a> Graph<'a> {
+    fn new(
+        set: CurveSet<'a>,
+        pivots: Option<Pivots<'a>>,
+        k: usize,
+        kind: DistanceKind,
+        ground: GroundMetric,
+    ) -> Graph<'a> {
+        let grid = on_one_grid(set);
+        Graph {
+            set,
+            pivots,
+            k,
+            kind,
+            ground,
+            grid,
+            sketch: grid.then(|| sketches(set)),
+        }
+    }
+
+    /// Curve `i`'s row searched in the whole collection.
+    fn row(&self, i: usize) -> (Vec<Neighbour>, SearchStats) {
+        let (set, g) = (self.set, self.ground);
+        let s = search(
+            set,
+            self.pivots,
+            set.curve(i),
+            self.k,
+            self.kind,
+            g,
+            Some(i),
+            self.grid,
+            self.sketch.as_deref(),
+        );
+        (s.neighbours, s.stats)
+    }
+}
+
+/// Rows with their counts summed.
+fn gather(rows: Vec<(Vec<Neighbour>, SearchStats)>) -> (Vec<Vec<Neighbour>>, SearchStats) {
+    let mut stats = SearchStats::default();
+    let rows = rows
+        .into_iter()
+        .map(|(r, s)| {
+            add(&mut stats, s);
+            r
+        })
+        .collect();
+    (rows, stats)
+}
+
 /// Rows `rows` of the k-NN graph of `set` (curve `i`'s `k` nearest, best first, ties by
 /// index, itself left out), in parallel, with the searches' summed counts.
 pub fn rows(
@@ -36,34 +99,8 @@ pub fn rows(
     kind: DistanceKind,
     ground: GroundMetric,
 ) -> (Vec<Vec<Neighbour>>, SearchStats) {
-    let grid = on_one_grid(set);
-    let sketch = grid.then(|| sketches(set));
-    let sketch = sketch.as_deref();
-    let searches: Vec<_> = rows
-        .into_par_iter()
-        .map(|i| {
-            search(
-                set,
-                pivots,
-                set.curve(i),
-                k,
-                kind,
-                ground,
-                Some(i),
-                grid,
-                sketch,
-            )
-        })
-        .collect();
-    let mut stats = SearchStats::default();
-    let rows = searches
-        .into_iter()
-        .map(|s| {
-            add(&mut stats, s.stats);
-            s.neighbours
-        })
-        .collect();
-    (rows, stats)
+    let graph = Graph::new(set, pivots, k, kind, ground);
+    gather(rows.into_par_iter().map(|i| graph.row(i)).collect())
 }
 
 /// The k-NN graph of `set` from a previous one. `previous[i]` is curve `i`'s row as computed
@@ -92,27 +129,12 @@ pub fn update(
         }
         b
     };
-    let grid = on_one_grid(set);
-    let sketch = grid.then(|| sketches(set));
-    let sketch = sketch.as_deref();
+    let graph = Graph::new(set, pivots, k, kind, ground);
     let rows: Vec<(Vec<Neighbour>, SearchStats)> = previous
         .into_par_iter()
         .enumerate()
         .map(|(i, row)| match row {
-            None => {
-                let s = search(
-                    set,
-                    pivots,
-                    set.curve(i),
-                    k,
-                    kind,
-                    ground,
-                    Some(i),
-                    grid,
-                    sketch,
-                );
-                (s.neighbours, s.stats)
-            }
+            None => graph.row(i),
             Some(list) => {
                 let mut stats = SearchStats {
                     candidates: added.len(),
@@ -124,8 +146,8 @@ pub fn update(
                     query: set.curve(i),
                     kind,
                     ground,
-                    grid,
-                    sketch,
+                    grid: graph.grid,
+                    sketch: graph.sketch.as_deref(),
                 };
                 let candidates: Vec<(f64, u32)> = added
                     .iter()
@@ -137,15 +159,7 @@ pub fn update(
             }
         })
         .collect();
-    let mut stats = SearchStats::default();
-    let rows = rows
-        .into_iter()
-        .map(|(r, s)| {
-            add(&mut stats, s);
-            r
-        })
-        .collect();
-    (rows, stats)
+    gather(rows)
 }
 
 #[cfg(test)]
