@@ -239,6 +239,11 @@ fn write_chunked(
         w.flush().map_err(io)?;
     }
     tmp.as_file().sync_all().map_err(io)?;
+    // The written pages leave the page cache: queries then read the curves they need back
+    // as single pages, rather than map the large folios the writer left (which count in a
+    // query's resident set: up to the whole index for a few thousand scattered curves).
+    #[cfg(unix)]
+    let _ = rustix::fs::fadvise(tmp.as_file(), 0, None, rustix::fs::Advice::DontNeed);
     tmp.persist(out).map_err(|e| io(e.error))?;
     Ok(hash.to_hex().to_string())
 }
