@@ -127,13 +127,7 @@ struct Collection {
 
 impl Collection {
     fn set(&self) -> CurveSet<'_> {
-        CurveSet {
-            n: self.labels.len(),
-            m: self.m,
-            x: &self.set_x,
-            f: &self.set_f,
-            ends: &self.ends,
-        }
+        CurveSet::new(self.m, &self.set_x, &self.set_f, &self.ends)
     }
 }
 

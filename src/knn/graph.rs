@@ -173,13 +173,7 @@ mod tests {
         let (n, m) = (160, 20);
         let (x, f) = curves(n, m, 11, false);
         let e = ends(m, &x, &f);
-        let set = CurveSet {
-            n,
-            m,
-            x: &x,
-            f: &f,
-            ends: &e,
-        };
+        let set = CurveSet::new(m, &x, &f, &e);
         for kind in DistanceKind::ALL {
             let (ids, table) = choose_pivots(set, 5, kind, g);
             let pivots = Pivots {
@@ -196,13 +190,7 @@ mod tests {
                 let old_x: Vec<f64> = old.iter().flat_map(|&i| set.curve(i).0.to_vec()).collect();
                 let old_f: Vec<f64> = old.iter().flat_map(|&i| set.curve(i).1.to_vec()).collect();
                 let old_e = ends(m, &old_x, &old_f);
-                let old_set = CurveSet {
-                    n: old.len(),
-                    m,
-                    x: &old_x,
-                    f: &old_f,
-                    ends: &old_e,
-                };
+                let old_set = CurveSet::new(m, &old_x, &old_f, &old_e);
                 let (before, _) = rows(old_set, None, 0..old.len(), k, kind, g);
                 let mut previous: Vec<Option<Vec<Neighbour>>> = vec![None; n];
                 for (r, list) in before.into_iter().enumerate() {

@@ -148,13 +148,7 @@ fn write_chunked(
         )));
     }
     let (x, f, ends) = super::stack(m, entries.iter().map(|e| (e.x, e.f)));
-    let set = CurveSet {
-        n,
-        m,
-        x: &x,
-        f: &f,
-        ends: &ends,
-    };
+    let set = CurveSet::new(m, &x, &f, &ends);
     let sketch = if super::on_one_grid(set) {
         super::sketches(set)
     } else {

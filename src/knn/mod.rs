@@ -83,6 +83,18 @@ pub struct CurveSet<'a> {
 }
 
 impl<'a> CurveSet<'a> {
+    /// Curves of `m` points stacked in `x` and `f` (as [`stack`] gives them), with their
+    /// [`ends`].
+    pub fn new(m: usize, x: &'a [f64], f: &'a [f64], ends: &'a [f64]) -> CurveSet<'a> {
+        CurveSet {
+            n: x.len() / m.max(1),
+            m,
+            x,
+            f,
+            ends,
+        }
+    }
+
     /// Curve `i`'s columns.
     pub fn curve(&self, i: usize) -> Columns<'a> {
         let r = i * self.m..(i + 1) * self.m;
@@ -583,13 +595,7 @@ pub(super) mod tests {
             let (n, m) = (300, 24);
             let (x, f) = curves(n, m, 7, shared_x);
             let e = ends(m, &x, &f);
-            let set = CurveSet {
-                n,
-                m,
-                x: &x,
-                f: &f,
-                ends: &e,
-            };
+            let set = CurveSet::new(m, &x, &f, &e);
             for kind in DistanceKind::ALL {
                 let (ids, table) = choose_pivots(set, 6, kind, g);
                 let pivots = Pivots {
@@ -598,13 +604,7 @@ pub(super) mod tests {
                 };
                 let (qx, qf) = curves(20, m, 99, shared_x);
                 let qe = ends(m, &qx, &qf);
-                let queries = CurveSet {
-                    n: 20,
-                    m,
-                    x: &qx,
-                    f: &qf,
-                    ends: &qe,
-                };
+                let queries = CurveSet::new(m, &qx, &qf, &qe);
                 for k in [1, 5, 17] {
                     for q in 0..20 {
                         let want = nearest_brute(set, queries.curve(q), k, kind, g, None);
@@ -635,13 +635,7 @@ pub(super) mod tests {
         let m = 10;
         let (x, f) = curves(8, m, 3, true);
         let e = ends(m, &x, &f);
-        let set = CurveSet {
-            n: 8,
-            m,
-            x: &x,
-            f: &f,
-            ends: &e,
-        };
+        let set = CurveSet::new(m, &x, &f, &e);
         let g = GroundMetric::default();
         // Curve 3 is a copy of curve 2: the query equal to them has both at distance 0.
         let got = nearest(set, None, set.curve(2), 2, DistanceKind::Frechet, g, None).neighbours;
@@ -656,13 +650,7 @@ pub(super) mod tests {
         let m = 30;
         let (x, f) = curves(40, m, 5, false);
         let e = ends(m, &x, &f);
-        let set = CurveSet {
-            n: 40,
-            m,
-            x: &x,
-            f: &f,
-            ends: &e,
-        };
+        let set = CurveSet::new(m, &x, &f, &e);
         let g = GroundMetric::default();
         for kind in DistanceKind::ALL {
             for i in 1..40 {
