@@ -218,6 +218,11 @@ impl Config {
             o.degenerate_rel_area >= 0.0 && o.degenerate_rel_area < 1.0,
             "must be in [0, 1)",
         )?;
+        range(
+            "operators.mollify_factor",
+            o.mollify_factor > 0.0 && o.mollify_factor <= 0.1,
+            "must be in (0, 0.1]",
+        )?;
         let e = &self.eigen;
         range("eigen.k", e.k >= 2, "must be at least 2")?;
         range(
@@ -371,6 +376,8 @@ impl Config {
         c.histogram.precision = crate::histogram::Precision::F32;
         c.histogram.kernel = crate::histogram::KernelChoice::Portable;
         c.cache.secret_file = "-".into();
+        c.operators.laplacian = crate::operators::LaplacianKind::Robust;
+        c.operators.mollify_factor = 1e-6;
         fn walk(v: &serde_json::Value, prefix: &str, out: &mut Vec<String>) {
             for (k, v) in v.as_object().expect("a table") {
                 let path = if prefix.is_empty() {

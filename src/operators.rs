@@ -6,9 +6,40 @@
 //! (Meyer et al. 2003). Triangles whose area is below `degenerate_rel_area` times the mean
 //! triangle area contribute nothing and are counted, so no cotangent is ever infinite or NaN.
 
+pub mod robust;
+
 use crate::mesh::{component_labels, cross, dot, norm, sub, Mesh};
 use serde::{Deserialize, Serialize};
 use sprs::{CsMat, TriMat};
+
+/// Which discrete Laplacian.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LaplacianKind {
+    /// The cotangent Laplacian of the mesh as given (libigl's, pyFM's).
+    #[default]
+    Cotan,
+    /// The robust Laplacian of Sharp & Crane ([`robust`]): intrinsic Delaunay on the tufted
+    /// cover, for non-manifold and badly triangulated meshes.
+    Robust,
+    /// Robust when the mesh needs it ([`needs_robust`]), cotan otherwise.
+    Auto,
+}
+
+crate::config::named_enum!(LaplacianKind, "laplacian", { Cotan => "cotan", Robust => "robust", Auto => "auto" });
+
+impl LaplacianKind {
+    fn is_cotan(&self) -> bool {
+        *self == LaplacianKind::Cotan
+    }
+}
+
+/// The mollification factor robust-laplacian uses by default.
+pub const DEFAULT_MOLLIFY: f64 = 1e-5;
+
+fn is_default_mollify(f: &f64) -> bool {
+    *f == DEFAULT_MOLLIFY
+}
 
 /// How the diagonal mass matrix is lumped.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -29,8 +60,17 @@ crate::config::named_enum!(MassKind, "mass", { Barycentric => "barycentric", Vor
 pub struct OperatorParams {
     /// Mass lumping.
     pub mass: MassKind,
-    /// Triangles with area below this fraction of the mean triangle area are degenerate.
+    /// Triangles with area below this fraction of the mean triangle area are degenerate
+    /// (cotan only: the robust Laplacian mollifies instead).
     pub degenerate_rel_area: f64,
+    /// Which Laplacian. (Left out of serialisations at `cotan`, and the next one at its
+    /// default, so parameter hashes of earlier versions hold.)
+    #[serde(skip_serializing_if = "LaplacianKind::is_cotan")]
+    pub laplacian: LaplacianKind,
+    /// The robust Laplacian's `δ` as a fraction of the mean edge length: every triangle is
+    /// made to satisfy the triangle inequality by `δ`.
+    #[serde(skip_serializing_if = "is_default_mollify")]
+    pub mollify_factor: f64,
 }
 
 impl Default for OperatorParams {
@@ -38,6 +78,8 @@ impl Default for OperatorParams {
         OperatorParams {
             mass: MassKind::Barycentric,
             degenerate_rel_area: 1e-10,
+            laplacian: LaplacianKind::Cotan,
+            mollify_factor: DEFAULT_MOLLIFY,
         }
     }
 }
@@ -73,8 +115,72 @@ pub enum OperatorError {
     },
 }
 
-/// Builds `L` and `B` for `mesh`.
+/// Builds `L` and `B` for `mesh` with the Laplacian `params.laplacian` names.
 pub fn build(mesh: &Mesh, params: &OperatorParams) -> Result<Operators, OperatorError> {
+    match params.laplacian {
+        LaplacianKind::Cotan => cotan(mesh, params),
+        LaplacianKind::Robust => Ok(robust_operators(mesh, params.mollify_factor)),
+        LaplacianKind::Auto if needs_robust(mesh) => {
+            Ok(robust_operators(mesh, params.mollify_factor))
+        }
+        LaplacianKind::Auto => cotan(mesh, params),
+    }
+}
+
+/// The robust pair ([`robust::operators`]) as [`Operators`]: no triangle is degenerate after
+/// mollification, and components are those of all faces.
+pub fn robust_operators(mesh: &Mesh, mollify_factor: f64) -> Operators {
+    let (stiffness, mass, report) = robust::operators(&mesh.vertices, &mesh.faces, mollify_factor);
+    tracing::debug!(
+        mollify_epsilon = report.mollify_epsilon,
+        flips = report.flips,
+        refused = report.refused_flips,
+        min_weight = report.min_weight,
+        "robust laplacian"
+    );
+    let (components, n_components) = mesh.components();
+    Operators {
+        area: mass.iter().sum(),
+        stiffness,
+        mass,
+        degenerate_triangles: 0,
+        components,
+        n_components,
+    }
+}
+
+/// Whether `auto` takes the robust Laplacian: the mesh has an edge with more than two faces, or
+/// more than [`AUTO_NEGATIVE_SHARE`] of its edges have a negative cotangent weight.
+pub fn needs_robust(mesh: &Mesh) -> bool {
+    let (_, non_manifold) = mesh.edge_counts();
+    non_manifold > 0 || negative_weight_share(mesh) > AUTO_NEGATIVE_SHARE
+}
+
+/// `auto` goes robust above this share of edges with a negative cotangent weight.
+pub const AUTO_NEGATIVE_SHARE: f64 = 0.05;
+
+/// The share of distinct edges whose cotangent weight `(cot α + cot β) / 2` is negative.
+pub fn negative_weight_share(mesh: &Mesh) -> f64 {
+    let (edge_of, ends) = robust::edge_table(&mesh.faces);
+    let mut w = vec![0.0; ends.len()];
+    for (f, t) in mesh.faces.iter().enumerate() {
+        let p = t.map(|i| mesh.vertices[i as usize]);
+        for k in 0..3 {
+            // The corner opposite edge (k, k+1) is k+2.
+            let o = (k + 2) % 3;
+            let a = sub(p[k], p[o]);
+            let b = sub(p[(k + 1) % 3], p[o]);
+            let c = norm(cross(a, b));
+            if c > 0.0 {
+                w[edge_of[3 * f + k] as usize] += 0.5 * dot(a, b) / c;
+            }
+        }
+    }
+    w.iter().filter(|&&x| x < 0.0).count() as f64 / w.len().max(1) as f64
+}
+
+/// The cotangent pair of the mesh as given.
+fn cotan(mesh: &Mesh, params: &OperatorParams) -> Result<Operators, OperatorError> {
     let n = mesh.n_vertices();
     let areas: Vec<f64> = (0..mesh.faces.len())
         .map(|f| mesh.triangle_area(f))

@@ -39,8 +39,9 @@ fn scale_extremes_give_the_same_curve() {
     }
 }
 
-#[test]
-fn degenerate_but_usable_meshes_give_finite_curves() {
+/// The messy-geometry table: meshes that are bad in one way each but still usable.
+fn usable_cases() -> Vec<(&'static str, Mesh)> {
+    let mut cases = Vec::new();
     let base = synth::torus(2.0, 0.7, 40, 16);
     // Duplicate faces, a reversed duplicate and isolated vertices.
     let mut dup = base.clone();
@@ -48,7 +49,7 @@ fn degenerate_but_usable_meshes_give_finite_curves() {
     dup.faces
         .push([base.faces[0][2], base.faces[0][1], base.faces[0][0]]);
     dup.vertices.push([9.0, 9.0, 9.0]);
-    assert!(finite(&run(&dup).unwrap()));
+    cases.push(("duplicate faces, isolated vertex", dup));
     // A needle: a sliver triangle on an edge, 1e-3 of the edge length high. (Much thinner
     // slivers make L + sB too ill-conditioned for a residual of 1e-8: the solve then fails
     // loudly; see the issue notes.)
@@ -61,19 +62,19 @@ fn degenerate_but_usable_meshes_give_finite_curves() {
         (p[2] + q[2]) / 2.0 + 1e-3 * edge_len(p, q),
     ]);
     needle.faces.push([0, 1, n]);
-    assert!(finite(&run(&needle).unwrap_or_else(|e| panic!("{e}"))));
+    cases.push(("needle", needle));
     // A zero-area triangle between existing vertices contributes nothing.
     let mut flat = base.clone();
     flat.faces.push([0, 1, 0]);
     let (a0, b0) = (flat.faces[0][0], flat.faces[0][1]);
     flat.faces.push([a0, b0, a0]);
-    assert!(finite(&run(&flat).unwrap()));
+    cases.push(("zero-area triangles", flat));
     // Non-manifold: a fin glued to one edge.
     let mut fin = base.clone();
     let (a, b) = (fin.faces[0][0], fin.faces[0][1]);
     fin.vertices.push([0.0, 0.0, 5.0]);
     fin.faces.push([a, b, fin.vertices.len() as u32 - 1]);
-    assert!(finite(&run(&fin).unwrap()));
+    cases.push(("fin", fin));
     // Non-manifold vertex: two spheres that share one vertex (a bowtie), one component.
     let ball = synth::icosphere(2);
     let mut other = synth::transform(
@@ -102,11 +103,10 @@ fn degenerate_but_usable_meshes_give_finite_curves() {
             }
         }
     }
-    let c = run(&bowtie).unwrap_or_else(|e| panic!("bowtie: {e}"));
-    assert!(finite(&c));
+    cases.push(("two spheres sharing a vertex", bowtie));
     // Open boundary and several components.
     let strip = synth::strip(2.0, 1.0, 20, 10);
-    assert!(finite(&run(&strip).unwrap()));
+    cases.push(("open strip", strip.clone()));
     let two = synth::union(&[
         strip.clone(),
         synth::transform(
@@ -116,13 +116,89 @@ fn degenerate_but_usable_meshes_give_finite_curves() {
             [9.0, 0.0, 0.0],
         ),
     ]);
-    assert!(finite(&run(&two).unwrap()));
+    cases.push(("two components", two));
     // A single triangle.
     let tri = Mesh {
         vertices: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
         faces: vec![[0, 1, 2]],
     };
-    assert!(finite(&run(&tri).unwrap()));
+    cases.push(("single triangle", tri));
+    cases
+}
+
+#[test]
+fn degenerate_but_usable_meshes_give_finite_curves() {
+    for (name, m) in usable_cases() {
+        let c = run(&m).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(finite(&c), "{name}");
+    }
+}
+
+/// The robust Laplacian on every case of the table: no negative weight, row sums zero,
+/// positive mass, eigenvalues at least 0, a finite curve. Also on the case the cotan Laplacian
+/// must refuse, a vertex only a zero-area triangle touches (a duplicate of its neighbour):
+/// mollification gives it a mass, so the operators are valid, but a sliver of width
+/// `1e-5` of the mean edge makes the pencil too ill-conditioned for the eigen stage's 1e-8
+/// residual, which refuses it loudly (checked here too).
+#[test]
+fn the_robust_laplacian_takes_every_messy_mesh() {
+    let mut cases = usable_cases();
+    let base = synth::torus(2.0, 0.7, 30, 12);
+    let mut lone = base.clone();
+    let n = lone.vertices.len() as u32;
+    lone.vertices.push(lone.vertices[0]);
+    lone.faces.push([0, 1, n]);
+    const LONE: &str = "a vertex only a zero-area triangle touches";
+    cases.push((LONE, lone));
+    let mut cfg = Config::default();
+    cfg.operators.laplacian = wdd::operators::LaplacianKind::Robust;
+    for (name, m) in cases {
+        let m = mesh::clean(RawMesh {
+            vertices: m.vertices.clone(),
+            faces: m.faces.iter().map(|f| f.map(|i| i as u64)).collect(),
+            polygons: m.faces.len(),
+            file_vertices: m.vertices.len(),
+        })
+        .unwrap()
+        .0;
+        let (l, mass, report) =
+            wdd::operators::robust::operators(&m.vertices, &m.faces, cfg.operators.mollify_factor);
+        let scale = l.diag().data().iter().fold(0.0f64, |a, &b| a.max(b));
+        let worst = l
+            .iter()
+            .filter(|(_, (i, j))| i != j)
+            .fold(0.0f64, |a, (&v, _)| a.max(v));
+        // Off-diagonal entries are minus the weights.
+        assert!(worst <= 0.0, "{name}: weight {} left ({report:?})", -worst);
+        assert!(report.min_weight >= 0.0, "{name}: {report:?}");
+        assert!(mass.iter().all(|&x| x > 0.0), "{name}: zero mass");
+        let ones = vec![1.0; m.n_vertices()];
+        let mut y = vec![0.0; m.n_vertices()];
+        wdd::operators::csc_matvec(&l, &ones, &mut y);
+        assert!(
+            y.iter().all(|v| v.abs() < 1e-10 * scale),
+            "{name}: row sums"
+        );
+        let r = pipeline::compute(&m, &cfg, Timings::default());
+        if name == LONE {
+            assert!(
+                matches!(r, Err(WddError::Eigen(_))),
+                "{name}: {:?}",
+                r.err()
+            );
+            continue;
+        }
+        let r = r.unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(finite(&r.curve), "{name}");
+        assert!(
+            r.basis
+                .eigenvalues
+                .iter()
+                .all(|&v| v >= -1e-9 * r.basis.eigenvalues.last().unwrap()),
+            "{name}: {:?}",
+            &r.basis.eigenvalues[..3]
+        );
+    }
 }
 
 #[test]

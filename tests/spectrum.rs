@@ -67,3 +67,54 @@ fn two_disjoint_spheres_give_two_zero_modes() {
     assert!(curve.x.iter().chain(&curve.f).all(|v| v.is_finite()));
     assert_eq!(*curve.f.last().unwrap(), 1.0);
 }
+
+/// The robust Laplacian of a badly triangulated unit sphere (tangential jitter makes many
+/// cotangent weights negative) still has the sphere's spectrum, with multiplicities.
+#[test]
+fn robust_laplacian_of_a_jittered_sphere_is_l_l_plus_1() {
+    let mesh = synth::jitter(&synth::icosphere(4), 0.03, 7);
+    // Back onto the unit sphere: only the triangulation is bad, not the surface.
+    let mesh = wdd::mesh::Mesh {
+        vertices: mesh
+            .vertices
+            .iter()
+            .map(|v| {
+                let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                v.map(|c| c / n)
+            })
+            .collect(),
+        faces: mesh.faces,
+    };
+    let share = operators::negative_weight_share(&mesh);
+    assert!(share > 0.05, "{share}");
+    let params = OperatorParams {
+        laplacian: operators::LaplacianKind::Robust,
+        ..Default::default()
+    };
+    let ops = operators::build(&mesh, &params).unwrap();
+    let off = ops
+        .stiffness
+        .iter()
+        .filter(|(_, (i, j))| i != j)
+        .fold(f64::MIN, |a, (&v, _)| a.max(v));
+    assert!(off <= 0.0, "a negative weight {}", -off);
+    let basis = eigen::solve(
+        &ops,
+        &EigenParams {
+            k: 26,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let ev = &basis.eigenvalues;
+    assert!(ev[0].abs() < 1e-8);
+    let mut i = 1;
+    for l in 1..=4usize {
+        let exact = (l * (l + 1)) as f64;
+        for _ in 0..(2 * l + 1) {
+            let rel = (ev[i] - exact).abs() / exact;
+            assert!(rel < 2e-2, "lambda_{i} = {} vs {exact}", ev[i]);
+            i += 1;
+        }
+    }
+}

@@ -32,7 +32,7 @@ use wdd::config::Config;
 use wdd::curve::{Axis, DistanceKind};
 use wdd::embed::{EnergySelection, FilterKind};
 use wdd::histogram::PairMode;
-use wdd::operators::MassKind;
+use wdd::operators::{LaplacianKind, MassKind};
 
 /// Spectral distance distribution curves (wdd) and their Fréchet distances.
 #[derive(Parser, Debug)]
@@ -226,6 +226,10 @@ pub struct SpectralArgs {
     /// Mass matrix: barycentric or voronoi.
     #[arg(long)]
     pub mass: Option<MassKind>,
+    /// Laplacian: cotan, robust (Sharp & Crane's, for non-manifold or badly triangulated
+    /// meshes; point clouds always use it) or auto.
+    #[arg(long)]
+    pub laplacian: Option<LaplacianKind>,
     /// Refuse meshes whose estimated peak memory exceeds this: auto, unlimited, or a size
     /// such as 8GiB.
     #[arg(long, value_parser = wdd::budget::Budget::parse)]
@@ -244,6 +248,9 @@ impl SpectralArgs {
         }
         if let Some(m) = self.mass {
             cfg.operators.mass = m;
+        }
+        if let Some(l) = self.laplacian {
+            cfg.operators.laplacian = l;
         }
         if let Some(b) = self.memory_budget {
             cfg.pipeline.memory_budget = b;
