@@ -51,8 +51,15 @@ impl Default for D2Params {
     }
 }
 
-/// Points drawn uniformly on the surface (area-weighted triangles, uniform barycentrics).
+/// Points drawn uniformly on the surface (area-weighted triangles, uniform barycentrics); of a
+/// point cloud, points drawn from the cloud (uniformly, with replacement).
 pub fn surface_points(mesh: &Mesh, count: usize, rng: &mut ChaCha8Rng) -> Vec<[f64; 3]> {
+    if mesh.faces.is_empty() {
+        let n = mesh.vertices.len();
+        return (0..count)
+            .map(|_| mesh.vertices[rng.gen_range(0..n)])
+            .collect();
+    }
     let mut cum = Vec::with_capacity(mesh.faces.len());
     let mut acc = 0.0;
     for f in 0..mesh.faces.len() {

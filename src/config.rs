@@ -223,6 +223,11 @@ impl Config {
             o.mollify_factor > 0.0 && o.mollify_factor <= 0.1,
             "must be in (0, 0.1]",
         )?;
+        range(
+            "operators.neighbours",
+            (3..=256).contains(&o.neighbours),
+            "must be in 3..=256",
+        )?;
         let e = &self.eigen;
         range("eigen.k", e.k >= 2, "must be at least 2")?;
         range(
@@ -378,6 +383,7 @@ impl Config {
         c.cache.secret_file = "-".into();
         c.operators.laplacian = crate::operators::LaplacianKind::Robust;
         c.operators.mollify_factor = 1e-6;
+        c.operators.neighbours = 12;
         fn walk(v: &serde_json::Value, prefix: &str, out: &mut Vec<String>) {
             for (k, v) in v.as_object().expect("a table") {
                 let path = if prefix.is_empty() {

@@ -10,7 +10,8 @@
 //! ```
 //!
 //! 1. [`mesh`]: OBJ/OFF/PLY into a validated triangle mesh and a clean-up report.
-//! 2. [`operators`]: the PSD cotangent stiffness `L` and lumped mass `B`.
+//! 2. [`operators`]: the PSD cotangent stiffness `L` and lumped mass `B` (or the robust
+//!    Laplacian of Sharp & Crane, [`operators::robust`]; point clouds: [`operators::cloud`]).
 //! 3. [`eigen`]: the `k` smallest pairs of `L phi = lambda B phi` by certified shift-invert
 //!    block Lanczos over a sparse Cholesky factor.
 //! 4. [`embed`]: a spectral filter (wave, commute, biharmonic, heat) and the embedding whose

@@ -1,4 +1,5 @@
-//! Stage 2: the cotangent stiffness matrix `L` and the lumped mass `B` (docs/spec.md §2).
+//! Stage 2: the cotangent stiffness matrix `L` and the lumped mass `B` (docs/spec.md §2), or
+//! the robust Laplacian ([`robust`]) and, for point clouds, its point-cloud form ([`cloud`]).
 //!
 //! `L` is positive semi-definite (pyFM's and robust-laplacian's sign; libigl's `cotmatrix` is
 //! `-L`): `L_ij = -(cot a_ij + cot b_ij) / 2` on each edge, `L_ii = -sum_j L_ij`. `B` is diagonal,
@@ -6,6 +7,7 @@
 //! (Meyer et al. 2003). Triangles whose area is below `degenerate_rel_area` times the mean
 //! triangle area contribute nothing and are counted, so no cotangent is ever infinite or NaN.
 
+pub mod cloud;
 pub mod robust;
 
 use crate::mesh::{component_labels, cross, dot, norm, sub, Mesh};
@@ -71,6 +73,13 @@ pub struct OperatorParams {
     /// made to satisfy the triangle inequality by `δ`.
     #[serde(skip_serializing_if = "is_default_mollify")]
     pub mollify_factor: f64,
+    /// Point clouds: the nearest neighbours that give each point its tangent plane and fan.
+    #[serde(skip_serializing_if = "is_default_neighbours")]
+    pub neighbours: usize,
+}
+
+fn is_default_neighbours(k: &usize) -> bool {
+    *k == cloud::DEFAULT_NEIGHBOURS
 }
 
 impl Default for OperatorParams {
@@ -80,6 +89,7 @@ impl Default for OperatorParams {
             degenerate_rel_area: 1e-10,
             laplacian: LaplacianKind::Cotan,
             mollify_factor: DEFAULT_MOLLIFY,
+            neighbours: cloud::DEFAULT_NEIGHBOURS,
         }
     }
 }
@@ -113,10 +123,27 @@ pub enum OperatorError {
         /// The first one.
         first: usize,
     },
+    /// Some points of a point cloud are in no neighbourhood triangle (isolated, or all their
+    /// neighbourhoods collinear).
+    #[error(
+        "{count} points are in no neighbourhood triangle (isolated or on a line), e.g. point {first}"
+    )]
+    NoNeighbourhood {
+        /// How many.
+        count: usize,
+        /// The first one.
+        first: usize,
+    },
 }
 
 /// Builds `L` and `B` for `mesh` with the Laplacian `params.laplacian` names.
+///
+/// A mesh without faces is a point cloud: it always gets the point-cloud Laplacian
+/// ([`cloud`]), whatever `laplacian` says, since a cloud has no cotangents of its own.
 pub fn build(mesh: &Mesh, params: &OperatorParams) -> Result<Operators, OperatorError> {
+    if mesh.faces.is_empty() {
+        return cloud_pair(mesh, params);
+    }
     match params.laplacian {
         LaplacianKind::Cotan => cotan(mesh, params),
         LaplacianKind::Robust => Ok(robust_operators(mesh, params.mollify_factor)),
@@ -147,6 +174,34 @@ pub fn robust_operators(mesh: &Mesh, mollify_factor: f64) -> Operators {
         components,
         n_components,
     }
+}
+
+/// The point-cloud pair of `mesh.vertices`; components are those of the union of fans.
+fn cloud_pair(mesh: &Mesh, params: &OperatorParams) -> Result<Operators, OperatorError> {
+    let (stiffness, mass, faces, report) =
+        cloud::cloud_operators(&mesh.vertices, params.neighbours, params.mollify_factor);
+    tracing::debug!(
+        fan_triangles = report.fan_triangles,
+        empty_fans = report.empty_fans,
+        flips = report.robust.flips,
+        "point-cloud laplacian"
+    );
+    let zero: Vec<usize> = (0..mass.len()).filter(|&i| !(mass[i] > 0.0)).collect();
+    if let Some(&first) = zero.first() {
+        return Err(OperatorError::NoNeighbourhood {
+            count: zero.len(),
+            first,
+        });
+    }
+    let (components, n_components) = component_labels(mesh.n_vertices(), faces.into_iter());
+    Ok(Operators {
+        area: mass.iter().sum(),
+        stiffness,
+        mass,
+        degenerate_triangles: 0,
+        components,
+        n_components,
+    })
 }
 
 /// Whether `auto` takes the robust Laplacian: the mesh has an edge with more than two faces, or

@@ -14,6 +14,7 @@ fn run(m: &Mesh) -> Result<wdd::curve::Curve, WddError> {
         faces: m.faces.iter().map(|f| f.map(|i| i as u64)).collect(),
         polygons: m.faces.len(),
         file_vertices: m.vertices.len(),
+        points: false,
     };
     let (m, _) = mesh::clean(raw).map_err(|k| WddError::Mesh(mesh::MeshError::new("test", k)))?;
     Ok(pipeline::compute(&m, &Config::default(), Timings::default())?.curve)
@@ -158,6 +159,7 @@ fn the_robust_laplacian_takes_every_messy_mesh() {
             faces: m.faces.iter().map(|f| f.map(|i| i as u64)).collect(),
             polygons: m.faces.len(),
             file_vertices: m.vertices.len(),
+            points: false,
         })
         .unwrap()
         .0;
@@ -298,6 +300,7 @@ proptest! {
             faces: faces.iter().map(|&(a, b, c)| [a, b, c]).collect(),
             polygons: faces.len(),
             file_vertices: verts.len(),
+            points: false,
         };
         if let Ok((m, r)) = mesh::clean(raw) {
                 prop_assert!(!m.faces.is_empty());

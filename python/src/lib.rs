@@ -201,8 +201,13 @@ fn mesh_as_given(
     f: &PyReadonlyArray2<'_, i64>,
 ) -> PyResult<wdd::mesh::Mesh> {
     let (vertices, faces) = arrays(v, f)?;
-    wdd::mesh::Mesh::from_arrays(vertices, &faces)
-        .map_err(|e| mesh_error(py, None, "mesh", e.to_string()))
+    // No faces at all: a point cloud.
+    let mesh = if faces.is_empty() {
+        wdd::mesh::Mesh::from_points(vertices)
+    } else {
+        wdd::mesh::Mesh::from_arrays(vertices, &faces)
+    };
+    mesh.map_err(|e| mesh_error(py, None, "mesh", e.to_string()))
 }
 
 /// The cleaned mesh of arrays, as the loader cleans a file (so a curve of `wdd.load`'s arrays
@@ -213,9 +218,11 @@ fn mesh_cleaned(
     f: &PyReadonlyArray2<'_, i64>,
 ) -> PyResult<(wdd::mesh::Mesh, wdd::mesh::MeshReport)> {
     let (vertices, faces) = arrays(v, f)?;
+    // No faces at all: a point cloud.
     let raw = wdd::mesh::RawMesh {
         polygons: faces.len(),
         file_vertices: vertices.len(),
+        points: faces.is_empty(),
         vertices,
         faces,
     };

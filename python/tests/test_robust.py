@@ -137,3 +137,62 @@ def test_robust_eigenvalues_match_the_reference(meshes_dir):
         rel = np.abs(s.eigenvalues - ref) / np.maximum(np.abs(ref), lam1)
         assert rel.max() <= 1e-6, rel.max()
         assert s.eigenvalues.min() >= -1e-9 * s.eigenvalues.max()
+
+
+def _scipy_fans(P, k=30):
+    """Each point's fan, built independently of wdd: SciPy's k-d tree, NumPy's SVD for the
+    normal, SciPy's Delaunay of the projected neighbourhood, the triangles at the centre."""
+    from scipy.spatial import Delaunay, cKDTree
+
+    _, near = cKDTree(P).query(P, k=k + 1)
+    F = []
+    for i in range(len(P)):
+        idx = [i] + [j for j in near[i] if j != i][:k]
+        n = np.linalg.svd((P[idx[1:]] - P[i]).T, full_matrices=False)[0][:, 2]
+        u = np.cross([0.0, 1.0, 0.0] if abs(n[0]) > 0.9 else [1.0, 0.0, 0.0], n)
+        u /= np.linalg.norm(u)
+        v = np.cross(n, u)
+        Q = P[idx] - P[i]
+        C = np.c_[Q @ u, Q @ v]
+        for s in Delaunay(C).simplices:
+            if 0 in s:
+                r = list(s).index(0)
+                F.append([i, idx[s[(r + 1) % 3]], idx[s[(r + 2) % 3]]])
+    return np.array(F)
+
+
+def test_point_cloud_operators_are_the_robust_laplacian_of_the_fans():
+    """A cloud's pair is the robust Laplacian of the union of its points' Delaunay fans, over
+    3. Against the reference's mesh Laplacian of fans built by SciPy: eigenvalues within 2e-3
+    (the reference glues coincident copies of a triangle in the order faces are listed, which
+    moves its own eigenvalues by 1e-4 to 3e-4 when the same fans are shuffled; wdd's order is
+    fixed, and shuffling changes nothing)."""
+    sla = pytest.importorskip("scipy.sparse.linalg")
+    pytest.importorskip("scipy.spatial")
+    V, F = torus(60, 24, jitter=0.01, seed=2)
+    rng = np.random.default_rng(5)
+    a = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    f = rng.choice(len(F), size=3000, p=a / a.sum())
+    u, v = rng.random(3000), rng.random(3000)
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    P = V[F[f, 0]] + u[:, None] * (V[F[f, 1]] - V[F[f, 0]]) + v[:, None] * (V[F[f, 2]] - V[F[f, 0]])
+    fans = _scipy_fans(P)
+
+    def ev(L, M):
+        return np.sort(sla.eigsh(L, k=20, M=sp.csr_matrix(M), sigma=-1e-3, which="LM", tol=1e-12)[0])[1:]
+
+    L0, M0 = rl.mesh_laplacian(P, fans)
+    ref = ev(L0 / 3, M0 / 3)
+    L1, M1 = wdd.operators(P)
+    assert abs(M1.diagonal().sum() - M0.diagonal().sum() / 3) <= 1e-9 * M1.diagonal().sum()
+    got = ev(L1, M1)
+    assert np.max(np.abs(got - ref) / ref) <= 2e-3
+    # The same fans given as a mesh, in two orders: the same operators.
+    La, _ = wdd.operators(P, fans[rng.permutation(len(fans))], laplacian="robust")
+    Lb, _ = wdd.operators(P, fans[rng.permutation(len(fans))], laplacian="robust")
+    assert abs(La - Lb).max() <= 1e-12 * abs(La).max()
+    assert abs(La / 3 - L1).max() <= 1e-9 * abs(L1).max()
+    # A point cloud of a file: the same as the arrays.
+    s = wdd.spectrum(P, k=10)
+    assert s.n_zero == 1 and s.eigenvalues[1] > 0

@@ -86,7 +86,10 @@ def _params(params: Dict[str, Any]) -> str:
 
 def _vf(V: Any, F: Any) -> Tuple[np.ndarray, np.ndarray]:
     V = np.ascontiguousarray(V, dtype=np.float64)
-    F = np.asarray(F)
+    # No faces: a point cloud (its Laplacian is built from each point's neighbourhood).
+    F = np.zeros((0, 3), np.int64) if F is None else np.asarray(F)
+    if F.size == 0:
+        F = F.reshape(0, 3).astype(np.int64)
     if F.dtype.kind not in "iu":
         raise ValueError(f"F must hold integer vertex indices, got dtype {F.dtype}")
     F = np.ascontiguousarray(F, dtype=np.int64)
@@ -106,8 +109,11 @@ def _source(mesh_or_V: Any, F: Any) -> Tuple[Optional[str], Optional[np.ndarray]
             mesh_or_V, F = mesh_or_V
         elif hasattr(mesh_or_V, "vertices") and hasattr(mesh_or_V, "faces"):
             mesh_or_V, F = mesh_or_V.vertices, mesh_or_V.faces
-        else:
-            raise ValueError("give a mesh path, V and F, a (V, F) tuple or an object with .vertices and .faces")
+        elif hasattr(mesh_or_V, "vertices"):
+            mesh_or_V = mesh_or_V.vertices  # a point cloud object (trimesh.PointCloud)
+        elif np.ndim(mesh_or_V) != 2:
+            raise ValueError("give a mesh path, V and F, a (V, F) tuple, an object with .vertices and .faces, "
+                             "or an n x 3 array of points")
     V, F = _vf(mesh_or_V, F)
     return None, V, F
 
@@ -139,7 +145,7 @@ def load(path: PathLike, report: bool = False):
     return (V, F, json.loads(rep)) if report else (V, F)
 
 
-def operators(V: Any, F: Any, mass: str = "barycentric", **params: Any):
+def operators(V: Any, F: Any = None, mass: str = "barycentric", **params: Any):
     """The cotangent stiffness ``L`` and lumped mass ``M`` of ``(V, F)``, as given.
 
     ``L_ij = -(cot a_ij + cot b_ij) / 2`` for an edge ``ij`` with opposite angles ``a_ij``,
@@ -149,6 +155,12 @@ def operators(V: Any, F: Any, mass: str = "barycentric", **params: Any):
     al. Rows are the vertices of ``V`` in its order: every vertex must be in a triangle and
     every triangle must have three distinct corners (:func:`load` cleans a file that way).
     Returns ``scipy.sparse.csr_matrix`` objects (SciPy is needed here only).
+
+    ``laplacian="robust"`` gives Sharp & Crane's robust Laplacian instead (intrinsic Delaunay
+    on the tufted cover; equal to robust-laplacian's ``mesh_laplacian``, ``mollify_factor=``
+    as there), for non-manifold or badly triangulated meshes; ``"auto"`` picks it when the
+    mesh needs it. Without ``F`` (or with no faces), ``V`` is a point cloud and the result is
+    robust-laplacian's ``point_cloud_laplacian`` (``neighbours=30``).
     """
     try:
         import scipy.sparse as sp

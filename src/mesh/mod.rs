@@ -5,7 +5,9 @@
 //! file has them), and [`clean`] which turns a raw mesh into a validated [`Mesh`] plus a
 //! [`MeshReport`]: faces with a repeated vertex index and exact duplicate faces are dropped,
 //! unreferenced vertices are removed, and components, boundary and non-manifold edges are
-//! counted. It does not compute operators or touch the cache.
+//! counted. Point clouds (`.xyz`/`.pts`, PLY without faces) load as a [`Mesh`] without faces
+//! ([`Mesh::from_points`]): every point kept, in the file's order. It does not compute
+//! operators or touch the cache.
 //!
 //! Every rejection is a [`MeshError`] that names the file and carries a typed [`MeshErrorKind`].
 
@@ -14,6 +16,7 @@ mod off;
 mod ply;
 pub mod synth;
 pub mod write;
+mod xyz;
 
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -39,6 +42,8 @@ pub struct RawMesh {
     pub polygons: usize,
     /// Vertices the file declared (OBJ loaders may already have dropped unreferenced ones).
     pub file_vertices: usize,
+    /// The file is a point cloud (`.xyz`/`.pts`, or a PLY without faces): no faces expected.
+    pub points: bool,
 }
 
 /// What [`clean`] found and changed.
@@ -70,8 +75,8 @@ pub enum MeshErrorKind {
     /// The file could not be read.
     #[error("cannot read file: {0}")]
     Io(#[from] std::io::Error),
-    /// The file extension is not one of obj, off, ply.
-    #[error("unsupported format {0:?} (expected .obj, .off or .ply)")]
+    /// The file extension is not one of obj, off, ply, xyz, pts.
+    #[error("unsupported format {0:?} (expected .obj, .off, .ply, or .xyz/.pts for points)")]
     UnsupportedFormat(String),
     /// The file's text or header does not follow the format.
     #[error("{}", parse_message(*line, msg))]
@@ -149,6 +154,9 @@ pub enum MeshErrorKind {
     /// All triangles have zero area.
     #[error("total surface area is zero")]
     ZeroArea,
+    /// A point cloud too small to have neighbourhoods.
+    #[error("a point cloud of {0} points (at least 4 needed)")]
+    TooFewPoints(usize),
     /// More vertices than the 32-bit index type allows.
     #[error("{0} vertices exceed the supported 2^32-1")]
     TooManyVertices(usize),
@@ -189,8 +197,11 @@ pub enum Format {
     Obj,
     /// Object File Format.
     Off,
-    /// Stanford PLY (ASCII or binary).
+    /// Stanford PLY (ASCII or binary); without faces, a point cloud.
     Ply,
+    /// A point cloud as text, one point a line (`.xyz`, `.pts`): `x y z` and any further
+    /// columns (normals, colours), which are ignored.
+    Xyz,
 }
 
 impl Format {
@@ -201,6 +212,7 @@ impl Format {
             "obj" => Some(Format::Obj),
             "off" => Some(Format::Off),
             "ply" => Some(Format::Ply),
+            "xyz" | "pts" => Some(Format::Xyz),
             _ => None,
         }
     }
@@ -212,6 +224,7 @@ pub fn parse(bytes: &[u8], format: Format) -> Result<RawMesh, MeshErrorKind> {
         Format::Obj => obj::parse(bytes),
         Format::Off => off::parse(bytes),
         Format::Ply => ply::parse(bytes),
+        Format::Xyz => xyz::parse(bytes),
     }
 }
 
@@ -242,6 +255,9 @@ pub fn clean(raw: RawMesh) -> Result<(Mesh, MeshReport), MeshErrorKind> {
         input_triangles: raw.faces.len(),
         ..Default::default()
     };
+    if raw.points {
+        return clean_points(raw, report);
+    }
     let mut seen: HashMap<[u32; 3], ()> = HashMap::with_capacity(raw.faces.len());
     let mut faces: Vec<[u32; 3]> = Vec::with_capacity(raw.faces.len());
     for (fi, f) in raw.faces.iter().enumerate() {
@@ -387,6 +403,35 @@ impl Mesh {
         Ok(mesh)
     }
 
+    /// A point cloud (a mesh without faces), in the given order: every point finite, at least
+    /// four of them.
+    pub fn from_points(vertices: Vec<[f64; 3]>) -> Result<Mesh, MeshErrorKind> {
+        if vertices.len() > u32::MAX as usize {
+            return Err(MeshErrorKind::TooManyVertices(vertices.len()));
+        }
+        if let Some(vertex) = vertices
+            .iter()
+            .position(|v| !v.iter().all(|c| c.is_finite()))
+        {
+            return Err(MeshErrorKind::NonFinite {
+                vertex,
+                coords: vertices[vertex],
+            });
+        }
+        if vertices.len() < 4 {
+            return Err(MeshErrorKind::TooFewPoints(vertices.len()));
+        }
+        Ok(Mesh {
+            vertices,
+            faces: Vec::new(),
+        })
+    }
+
+    /// Whether this is a point cloud (no faces).
+    pub fn is_point_cloud(&self) -> bool {
+        self.faces.is_empty()
+    }
+
     /// Number of vertices.
     pub fn n_vertices(&self) -> usize {
         self.vertices.len()
@@ -453,6 +498,17 @@ impl Mesh {
         }
         h.finalize()
     }
+}
+
+/// A point cloud: every point kept, in the file's order (points have no face order to follow).
+/// Needs finite coordinates and at least four points not all on one line.
+fn clean_points(raw: RawMesh, mut report: MeshReport) -> Result<(Mesh, MeshReport), MeshErrorKind> {
+    let mesh = Mesh::from_points(raw.vertices)?;
+    // A cloud's report: its points; no polygons, hence 0 faces downstream, which is how
+    // records tell a cloud.
+    report.input_vertices = mesh.n_vertices();
+    report.components = 1;
+    Ok((mesh, report))
 }
 
 /// Connected components of `n` vertices joined by `faces` (union–find): a label per vertex,
@@ -544,6 +600,7 @@ mod tests {
             vertices,
             faces,
             polygons,
+            points: false,
         }
     }
 

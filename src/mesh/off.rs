@@ -152,5 +152,6 @@ pub(crate) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
         vertices,
         faces,
         polygons: nf as usize,
+        points: false,
     })
 }

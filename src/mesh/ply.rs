@@ -348,5 +348,7 @@ pub(crate) fn parse(bytes: &[u8]) -> Result<RawMesh, MeshErrorKind> {
         return Err(perr(0, "PLY file has no vertex element"));
     }
     raw.file_vertices = raw.vertices.len();
+    // No face element, or an empty one (MeshLab writes `element face 0` for clouds): points.
+    raw.points = raw.polygons == 0 && !elements.iter().any(|e| e.name == "face" && e.count > 0);
     Ok(raw)
 }

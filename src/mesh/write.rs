@@ -78,6 +78,15 @@ pub fn write_ply(mesh: &Mesh, enc: PlyEncoding, w: &mut impl Write) -> io::Resul
     Ok(())
 }
 
+/// Writes the vertices as a point cloud, one `x y z` line each (shortest round-trip decimals);
+/// faces are not written.
+pub fn write_xyz(mesh: &Mesh, w: &mut impl Write) -> io::Result<()> {
+    for v in &mesh.vertices {
+        writeln!(w, "{} {} {}", v[0], v[1], v[2])?;
+    }
+    Ok(())
+}
+
 /// Writes a mesh to `path` in the format its extension names (PLY as binary little-endian).
 pub fn save(mesh: &Mesh, path: &Path) -> io::Result<()> {
     let mut w = io::BufWriter::new(std::fs::File::create(path)?);
@@ -85,6 +94,7 @@ pub fn save(mesh: &Mesh, path: &Path) -> io::Result<()> {
         Some(Format::Off) => write_off(mesh, &mut w)?,
         Some(Format::Obj) => write_obj(mesh, &mut w)?,
         Some(Format::Ply) => write_ply(mesh, PlyEncoding::BinaryLittleEndian, &mut w)?,
+        Some(Format::Xyz) => write_xyz(mesh, &mut w)?,
         None => {
             return Err(io::Error::new(
                 io::ErrorKind::InvalidInput,

@@ -65,10 +65,21 @@ pub fn operators(
     faces: &[[u32; 3]],
     mollify_factor: f64,
 ) -> (CsMat<f64>, Vec<f64>, RobustReport) {
+    operators_scaled(vertices, faces, mollify_factor, 0.5)
+}
+
+/// [`operators`] with the cover's pair scaled by `scale` (`1/2` undoes the double cover; a
+/// point cloud's union of fans, which covers the surface about three times, takes `1/6`).
+pub fn operators_scaled(
+    vertices: &[[f64; 3]],
+    faces: &[[u32; 3]],
+    mollify_factor: f64,
+    scale: f64,
+) -> (CsMat<f64>, Vec<f64>, RobustReport) {
     let mut report = RobustReport::default();
     let mut cover = Cover::new(vertices, faces, mollify_factor, &mut report);
     cover.flip_to_delaunay(&mut report);
-    let (l, m, min_weight) = cover.assemble(vertices.len(), 0.5);
+    let (l, m, min_weight) = cover.assemble(vertices.len(), scale);
     report.min_weight = min_weight;
     report.cover_edges = cover.len.len();
     (l, m, report)
@@ -197,7 +208,7 @@ impl Cover {
         let mut extra_he = Vec::new();
         let front = |h: u32| 6 * (h / 3) + h % 3;
         let back = |h: u32| 6 * (h / 3) + 5 - h % 3;
-        let mut around: Vec<(f64, u32, u32, u32)> = Vec::new();
+        let mut around: Vec<(f64, i64, u32, u32)> = Vec::new();
         for e in 0..ne {
             let [p, q] = ends[e];
             // (angle, face, side running p→q, side running q→p) of each incident face.
@@ -220,10 +231,9 @@ impl Cover {
                     }
                     _ => 0.0,
                 };
-                around.push((angle, h / 3, a, b));
+                around.push((angle, stack_key(faces[(h / 3) as usize], h / 3, p, q), a, b));
             }
-            // Decreasing angle; ties (coincident faces, whose covers are the same up to
-            // renaming) by face.
+            // Decreasing angle; ties (coincident copies of one triangle) in stack order.
             around.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
             let k = around.len();
             for j in 0..k {
@@ -404,6 +414,26 @@ impl Cover {
             tri.add_triplet(i, i, d);
         }
         (tri.to_csc(), mass, min_weight)
+    }
+}
+
+/// The order of coincident copies of one triangle around its edge `p < q`, which their equal
+/// angles leave open: copies are layers stacked along the normal of the triangle's vertices
+/// taken in increasing order, in face order, and each edge sees them in that stacking. The
+/// cover is then the same, up to renaming, however faces or vertices are listed (an arbitrary
+/// order, as in the reference's unstable sort, glues the layers differently at different
+/// edges, so that L depends on the listing; nonmanifold-laplacian issue #4).
+fn stack_key(face: [u32; 3], index: u32, p: u32, q: u32) -> i64 {
+    let (lo, hi) = (
+        face.iter().copied().min().expect("three corners"),
+        face.iter().copied().max().expect("three corners"),
+    );
+    // The winding lo → mid → hi runs p → q unless the edge is (lo, hi); the stacking normal
+    // then faces increasing angle, where the upper layers lie, so they come first.
+    if (p, q) == (lo, hi) {
+        index as i64
+    } else {
+        -(index as i64)
     }
 }
 

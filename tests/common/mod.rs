@@ -18,6 +18,7 @@ pub fn compute(mesh: &Mesh, cfg: &Config) -> Computed {
         faces: mesh.faces.iter().map(|f| f.map(|i| i as u64)).collect(),
         polygons: mesh.faces.len(),
         file_vertices: mesh.vertices.len(),
+        points: false,
     };
     let (m, _) = mesh::clean(raw).expect("valid mesh");
     pipeline::compute(&m, cfg, Timings::default()).expect("pipeline")
