@@ -165,14 +165,18 @@ pub fn robust_operators(mesh: &Mesh, mollify_factor: f64) -> Operators {
         min_weight = report.min_weight,
         "robust laplacian"
     );
-    let (components, n_components) = mesh.components();
+    mollified(stiffness, mass, mesh.components())
+}
+
+/// Operators of a mollified pair: no triangle is left degenerate.
+fn mollified(stiffness: CsMat<f64>, mass: Vec<f64>, components: (Vec<u32>, usize)) -> Operators {
     Operators {
         area: mass.iter().sum(),
         stiffness,
         mass,
         degenerate_triangles: 0,
-        components,
-        n_components,
+        components: components.0,
+        n_components: components.1,
     }
 }
 
@@ -193,15 +197,8 @@ fn cloud_pair(mesh: &Mesh, params: &OperatorParams) -> Result<Operators, Operato
             first,
         });
     }
-    let (components, n_components) = component_labels(mesh.n_vertices(), faces.into_iter());
-    Ok(Operators {
-        area: mass.iter().sum(),
-        stiffness,
-        mass,
-        degenerate_triangles: 0,
-        components,
-        n_components,
-    })
+    let components = component_labels(mesh.n_vertices(), faces.into_iter());
+    Ok(mollified(stiffness, mass, components))
 }
 
 /// Whether `auto` takes the robust Laplacian: the mesh has an edge with more than two faces, or

@@ -384,15 +384,7 @@ impl Mesh {
         if let Some(vertex) = used.iter().position(|u| !u) {
             return Err(MeshErrorKind::Unreferenced { vertex });
         }
-        if let Some(vertex) = vertices
-            .iter()
-            .position(|v| !v.iter().all(|c| c.is_finite()))
-        {
-            return Err(MeshErrorKind::NonFinite {
-                vertex,
-                coords: vertices[vertex],
-            });
-        }
+        all_finite(&vertices)?;
         let mesh = Mesh {
             vertices,
             faces: out,
@@ -409,15 +401,7 @@ impl Mesh {
         if vertices.len() > u32::MAX as usize {
             return Err(MeshErrorKind::TooManyVertices(vertices.len()));
         }
-        if let Some(vertex) = vertices
-            .iter()
-            .position(|v| !v.iter().all(|c| c.is_finite()))
-        {
-            return Err(MeshErrorKind::NonFinite {
-                vertex,
-                coords: vertices[vertex],
-            });
-        }
+        all_finite(&vertices)?;
         if vertices.len() < 4 {
             return Err(MeshErrorKind::TooFewPoints(vertices.len()));
         }
@@ -497,6 +481,20 @@ impl Mesh {
             }
         }
         h.finalize()
+    }
+}
+
+/// The first vertex with a NaN or infinite coordinate, as an error.
+fn all_finite(vertices: &[[f64; 3]]) -> Result<(), MeshErrorKind> {
+    match vertices
+        .iter()
+        .position(|v| !v.iter().all(|c| c.is_finite()))
+    {
+        Some(vertex) => Err(MeshErrorKind::NonFinite {
+            vertex,
+            coords: vertices[vertex],
+        }),
+        None => Ok(()),
     }
 }
 
