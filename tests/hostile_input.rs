@@ -216,7 +216,12 @@ proptest! {
         prop_assert!(largest <= 64 * bytes.len() + (64 << 10), "{largest} bytes for a {}-byte file", bytes.len());
         if let Some(Ok((m, _))) = outcome {
             let n = m.n_vertices();
-            prop_assert!(n >= 3 && !m.faces.is_empty());
+            // A mesh with faces, or (a PLY without faces) a point cloud of at least four points.
+            if m.is_point_cloud() {
+                prop_assert!(n >= 4 && format == wdd::mesh::Format::Ply, "{format:?} cloud of {n}");
+            } else {
+                prop_assert!(n >= 3);
+            }
             prop_assert!(m.vertices.iter().flatten().all(|c| c.is_finite()));
             for f in &m.faces {
                 prop_assert!(f.iter().all(|&i| (i as usize) < n));

@@ -266,7 +266,8 @@ proptest! {
         // No panic, and whatever survives is a valid mesh.
         if let Ok(raw) = mesh::parse(&bytes, format) {
             if let Ok((m, _)) = mesh::clean(raw) {
-                prop_assert!(!m.faces.is_empty());
+                // Faces, or a PLY without them: a point cloud of at least four points.
+                prop_assert!(!m.faces.is_empty() || (format == mesh::Format::Ply && m.n_vertices() >= 4));
                 prop_assert!(m.faces.iter().flatten().all(|&i| (i as usize) < m.n_vertices()));
             }
         }

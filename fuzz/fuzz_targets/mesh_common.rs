@@ -9,7 +9,8 @@ fn check_mesh(data: &[u8], format: wdd::mesh::Format) {
         return;
     };
     let n = mesh.n_vertices();
-    assert!(n >= 3 && !mesh.faces.is_empty());
+    // Faces, or (a PLY without faces) a point cloud of at least four points.
+    assert!(n >= 3 && (!mesh.faces.is_empty() || (format == wdd::mesh::Format::Ply && n >= 4)));
     assert!(mesh.vertices.iter().flatten().all(|c| c.is_finite()));
     for f in &mesh.faces {
         assert!(f.iter().all(|&i| (i as usize) < n));
