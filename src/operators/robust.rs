@@ -211,7 +211,7 @@ impl Cover {
         let mut around: Vec<(f64, i64, u32, u32)> = Vec::new();
         for e in 0..ne {
             let [p, q] = ends[e];
-            // (angle, face, side running p→q, side running q→p) of each incident face.
+            // (angle, stacking key, side running p→q, side running q→p) of each incident face.
             around.clear();
             let (pp, pq) = (vertices[p as usize], vertices[q as usize]);
             let frame = tangent_frame(sub(pq, pp));
@@ -295,27 +295,47 @@ impl Cover {
     /// Step 3: flips edges until every weight is at least `-DELAUNAY_EPS` (the reference's
     /// pass, in its queue order), then, from the same state, until every weight is at least
     /// minus its rounding error (so none is left negative; rare, a near-cocircular quad).
+    ///
+    /// The second pass starts from the edges the first left negative or flipped: every other
+    /// edge was last seen non-negative, and an edge's weight changes only when a flip in one of
+    /// its two triangles queues it again.
     fn flip_to_delaunay(&mut self, report: &mut RobustReport) {
-        report.flips = self.flip_while(|w, _| w < -DELAUNAY_EPS, report);
-        report.strict_flips = self.flip_while(|w, err| w < -err, report);
+        let all = (0..self.len.len() as u32).collect();
+        let (flips, suspects) = self.flip_while(|w, _| w < -DELAUNAY_EPS, all, report);
+        report.flips = flips;
+        report.strict_flips = self.flip_while(|w, err| w < -err, suspects, report).0;
     }
 
-    /// Flips edges (all queued in order, then the quads of flipped ones) while `due(weight,
-    /// rounding)`; returns the flips done.
-    fn flip_while(&mut self, due: impl Fn(f64, f64) -> bool, report: &mut RobustReport) -> usize {
+    /// Flips edges (`start` queued in order, then the quads of flipped ones) while
+    /// `due(weight, rounding)`; returns the flips done and, in edge order, the edges whose
+    /// weight was negative when last seen or which were flipped.
+    fn flip_while(
+        &mut self,
+        due: impl Fn(f64, f64) -> bool,
+        start: Vec<u32>,
+        report: &mut RobustReport,
+    ) -> (usize, Vec<u32>) {
         let ne = self.len.len();
-        let mut queued = vec![true; ne];
-        let mut queue: VecDeque<u32> = (0..ne as u32).collect();
+        let mut queued = vec![false; ne];
+        let mut suspect = vec![false; ne];
+        for &e in &start {
+            queued[e as usize] = true;
+        }
+        let mut queue: VecDeque<u32> = start.into();
         let mut flips = 0;
         while let Some(e) = queue.pop_front() {
             queued[e as usize] = false;
             let (w, err) = self.weight(e as usize);
+            suspect[e as usize] = w < 0.0;
             if !due(w, err) {
                 continue;
             }
             match self.flip(e as usize) {
                 Some(quad) => {
                     flips += 1;
+                    // The new diagonal's weight is positive in exact arithmetic; rounding can
+                    // leave it a hair below zero, so the strict pass looks again.
+                    suspect[e as usize] = true;
                     for h in quad {
                         let f = self.edge[h as usize];
                         if !queued[f as usize] {
@@ -327,7 +347,8 @@ impl Cover {
                 None => report.refused_flips += 1,
             }
         }
-        flips
+        let suspects = (0..ne as u32).filter(|&e| suspect[e as usize]).collect();
+        (flips, suspects)
     }
 
     /// Flips edge `e` (halfedges `i→j` in face `(i, j, k)` and `j→i` in `(j, i, l)`) to `k–l`,
