@@ -196,3 +196,39 @@ def test_point_cloud_operators_are_the_robust_laplacian_of_the_fans():
     # A point cloud of a file: the same as the arrays.
     s = wdd.spectrum(P, k=10)
     assert s.n_zero == 1 and s.eigenvalues[1] > 0
+
+
+def test_the_reference_point_cloud_laplacian_moves_with_the_cloud_and_wdd_does_not():
+    """Why wdd's cloud pair is not robust-laplacian 1.1.0's ``point_cloud_laplacian``, bounded.
+
+    Its normals come from neighbour offsets to ``sum(neighbours) / (k + 1)`` in absolute
+    coordinates, a point that drifts off the neighbourhood as the cloud moves away from the
+    origin, so its operators change with a translation; its local triangulation is an angular
+    sweep with tolerances rather than Delaunay. Measured on 10,000 points of TOSCA's wolf0: 7 %
+    from wdd's eigenvalues as given, 12 % when shifted by 1000, 3 % centred at the origin.
+    Here (3000 points of a torus): translating by 60 changes the reference's spectrum by 18 %
+    (asserted: over 1 %) and wdd's by 1e-14 (under 1e-8), and centred at the origin the two are
+    0.3 % apart (under 1 %)."""
+    sla = pytest.importorskip("scipy.sparse.linalg")
+    V, F = torus(60, 24, jitter=0.01, seed=2)
+    rng = np.random.default_rng(6)
+    a = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    f = rng.choice(len(F), size=3000, p=a / a.sum())
+    u, v = rng.random(3000), rng.random(3000)
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    P = V[F[f, 0]] + u[:, None] * (V[F[f, 1]] - V[F[f, 0]]) + v[:, None] * (V[F[f, 2]] - V[F[f, 0]])
+    P -= P.mean(0)
+
+    def ev(L, M):
+        return np.sort(sla.eigsh(L, k=20, M=sp.csr_matrix(M), sigma=-1e-3, which="LM", tol=1e-12)[0])[1:]
+
+    def rel(x, y):
+        return np.max(np.abs(x - y) / y)
+
+    shift = np.array([0.0, 0.0, 60.0])
+    ours, ours_moved = ev(*wdd.operators(P)), ev(*wdd.operators(P + shift))
+    ref, ref_moved = ev(*rl.point_cloud_laplacian(P)), ev(*rl.point_cloud_laplacian(P + shift))
+    assert rel(ours_moved, ours) < 1e-8
+    assert rel(ref_moved, ref) > 1e-2
+    assert rel(ref, ours) < 1e-2

@@ -160,7 +160,9 @@ def operators(V: Any, F: Any = None, mass: str = "barycentric", **params: Any):
     on the tufted cover; equal to robust-laplacian's ``mesh_laplacian``, ``mollify_factor=``
     as there), for non-manifold or badly triangulated meshes; ``"auto"`` picks it when the
     mesh needs it. Without ``F`` (or with no faces), ``V`` is a point cloud and the result is
-    robust-laplacian's ``point_cloud_laplacian`` (``neighbours=30``).
+    the robust Laplacian of the union of its points' Delaunay fans over 3, the construction of
+    robust-laplacian's ``point_cloud_laplacian`` (``neighbours=30``) but invariant to moving
+    the cloud, which 1.1.0's is not (docs/robustness.md).
     """
     try:
         import scipy.sparse as sp

@@ -1,5 +1,5 @@
-//! The Laplacian of a point cloud, as robust-laplacian's `point_cloud_laplacian` builds it
-//! (Sharp & Crane, "A Laplacian for Nonmanifold Triangle Meshes", SGP 2020, §5).
+//! The Laplacian of a point cloud, after Sharp & Crane, "A Laplacian for Nonmanifold Triangle
+//! Meshes" (SGP 2020, §5) and robust-laplacian's `point_cloud_laplacian`.
 //!
 //! Each point `p` with its `k` nearest neighbours (a k-d tree, `kiddo`) gets a tangent plane:
 //! the normal is the least principal direction of the neighbours' offsets `q - p` (the smallest
@@ -7,6 +7,12 @@
 //! triangulated (2-D Delaunay, `spade`); the triangles around `p` (its fan) are kept. The union
 //! of all fans, in which most triangles appear three times, once per corner, goes through the
 //! robust mesh Laplacian ([`super::robust`]), and the result is divided by 3.
+//!
+//! Two choices differ from robust-laplacian 1.1.0, which estimates normals from offsets to
+//! `sum(neighbours) / (k + 1)` in absolute coordinates (so its operators change when the cloud
+//! is translated) and triangulates by an angular sweep with tolerances: here the offsets are
+//! to the point itself and the fan is the exact Delaunay one, so the operators are invariant to
+//! rigid motion, scale and point order (docs/robustness.md has the measured differences).
 //!
 //! Degenerate neighbourhoods never panic: a neighbour on top of `p` is nudged by `1e-6` of the
 //! neighbourhood's radius (as the reference does), coincident neighbours are merged by the
