@@ -161,32 +161,39 @@ def _scipy_fans(P, k=30):
     return np.array(F)
 
 
+def _torus_cloud(rng, n=3000):
+    """``n`` points drawn uniformly on a jittered torus (area-weighted triangles)."""
+    V, F = torus(60, 24, jitter=0.01, seed=2)
+    a = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    f = rng.choice(len(F), size=n, p=a / a.sum())
+    u, v = rng.random(n), rng.random(n)
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    return V[F[f, 0]] + u[:, None] * (V[F[f, 1]] - V[F[f, 0]]) + v[:, None] * (V[F[f, 2]] - V[F[f, 0]])
+
+
+def _ev20(L, M):
+    """The 19 least non-zero eigenvalues of ``L x = lambda M x``."""
+    sla = pytest.importorskip("scipy.sparse.linalg")
+    return np.sort(sla.eigsh(L, k=20, M=sp.csr_matrix(M), sigma=-1e-3, which="LM", tol=1e-12)[0])[1:]
+
+
 def test_point_cloud_operators_are_the_robust_laplacian_of_the_fans():
     """A cloud's pair is the robust Laplacian of the union of its points' Delaunay fans, over
     3. Against the reference's mesh Laplacian of fans built by SciPy: eigenvalues within 2e-3
     (the reference glues coincident copies of a triangle in the order faces are listed, which
     moves its own eigenvalues by 1e-4 to 3e-4 when the same fans are shuffled; wdd's order is
     fixed, and shuffling changes nothing)."""
-    sla = pytest.importorskip("scipy.sparse.linalg")
     pytest.importorskip("scipy.spatial")
-    V, F = torus(60, 24, jitter=0.01, seed=2)
     rng = np.random.default_rng(5)
-    a = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
-    f = rng.choice(len(F), size=3000, p=a / a.sum())
-    u, v = rng.random(3000), rng.random(3000)
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    P = V[F[f, 0]] + u[:, None] * (V[F[f, 1]] - V[F[f, 0]]) + v[:, None] * (V[F[f, 2]] - V[F[f, 0]])
+    P = _torus_cloud(rng)
     fans = _scipy_fans(P)
 
-    def ev(L, M):
-        return np.sort(sla.eigsh(L, k=20, M=sp.csr_matrix(M), sigma=-1e-3, which="LM", tol=1e-12)[0])[1:]
-
     L0, M0 = rl.mesh_laplacian(P, fans)
-    ref = ev(L0 / 3, M0 / 3)
+    ref = _ev20(L0 / 3, M0 / 3)
     L1, M1 = wdd.operators(P)
     assert abs(M1.diagonal().sum() - M0.diagonal().sum() / 3) <= 1e-9 * M1.diagonal().sum()
-    got = ev(L1, M1)
+    got = _ev20(L1, M1)
     assert np.max(np.abs(got - ref) / ref) <= 2e-3
     # The same fans given as a mesh, in two orders: the same operators.
     La, _ = wdd.operators(P, fans[rng.permutation(len(fans))], laplacian="robust")
@@ -209,26 +216,16 @@ def test_the_reference_point_cloud_laplacian_moves_with_the_cloud_and_wdd_does_n
     Here (3000 points of a torus): translating by 60 changes the reference's spectrum by 18 %
     (asserted: over 1 %) and wdd's by 1e-14 (under 1e-8), and centred at the origin the two are
     0.3 % apart (under 1 %)."""
-    sla = pytest.importorskip("scipy.sparse.linalg")
-    V, F = torus(60, 24, jitter=0.01, seed=2)
     rng = np.random.default_rng(6)
-    a = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
-    f = rng.choice(len(F), size=3000, p=a / a.sum())
-    u, v = rng.random(3000), rng.random(3000)
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    P = V[F[f, 0]] + u[:, None] * (V[F[f, 1]] - V[F[f, 0]]) + v[:, None] * (V[F[f, 2]] - V[F[f, 0]])
+    P = _torus_cloud(rng)
     P -= P.mean(0)
-
-    def ev(L, M):
-        return np.sort(sla.eigsh(L, k=20, M=sp.csr_matrix(M), sigma=-1e-3, which="LM", tol=1e-12)[0])[1:]
 
     def rel(x, y):
         return np.max(np.abs(x - y) / y)
 
     shift = np.array([0.0, 0.0, 60.0])
-    ours, ours_moved = ev(*wdd.operators(P)), ev(*wdd.operators(P + shift))
-    ref, ref_moved = ev(*rl.point_cloud_laplacian(P)), ev(*rl.point_cloud_laplacian(P + shift))
+    ours, ours_moved = _ev20(*wdd.operators(P)), _ev20(*wdd.operators(P + shift))
+    ref, ref_moved = _ev20(*rl.point_cloud_laplacian(P)), _ev20(*rl.point_cloud_laplacian(P + shift))
     assert rel(ours_moved, ours) < 1e-8
     assert rel(ref_moved, ref) > 1e-2
     assert rel(ref, ours) < 1e-2
