@@ -47,6 +47,7 @@ pub mod baselines;
 pub mod budget;
 pub mod cache;
 pub mod cancel;
+pub mod combine;
 pub mod config;
 pub mod curve;
 pub mod degenerate;

@@ -30,6 +30,17 @@ impl DistanceMatrix {
     pub fn get(&self, i: usize, j: usize) -> f64 {
         self.values[i * self.n() + j]
     }
+    /// The matrix of the items `keep` (indices, in that order).
+    pub fn subset(&self, keep: &[usize]) -> DistanceMatrix {
+        DistanceMatrix {
+            labels: keep.iter().map(|&i| self.labels[i].clone()).collect(),
+            values: keep
+                .iter()
+                .flat_map(|&i| keep.iter().map(move |&j| (i, j)))
+                .map(|(i, j)| self.get(i, j))
+                .collect(),
+        }
+    }
 }
 
 /// All-pairs distances between curves (upper triangle in parallel, mirrored; zero diagonal).
@@ -538,6 +549,17 @@ mod tests {
     }
     fn cls(c: &[&str]) -> Vec<String> {
         c.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn a_subset_keeps_its_rows_and_columns_in_order() {
+        let d = m(
+            &["a", "b", "c"],
+            &[&[0.0, 1.0, 2.0], &[1.0, 0.0, 3.0], &[2.0, 3.0, 0.0]],
+        );
+        let s = d.subset(&[2, 0]);
+        assert_eq!(s, m(&["c", "a"], &[&[0.0, 2.0], &[2.0, 0.0]]));
+        assert_eq!(d.subset(&[0, 1, 2]), d);
     }
 
     #[test]

@@ -120,6 +120,31 @@ fn demo_end_to_end_and_the_collection_commands() {
         heat.to_str().unwrap(),
     ]);
     assert_eq!(&std::fs::read(&heat).unwrap()[..4], b"\x89PNG");
+    // A chosen subset of classes: only their rows, as an SVG with one cell per pair.
+    let (full_svg, sub_svg) = (dir.path().join("h.svg"), dir.path().join("h2.svg"));
+    let plot_matrix = |out: &Path, only: &[&str]| {
+        let mut args = vec![
+            "plot",
+            "matrix",
+            fr.to_str().unwrap(),
+            "--classes",
+            classes.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        for c in only {
+            args.extend(["--class", c]);
+        }
+        common::TestCommand::new(args)
+    };
+    plot_matrix(&full_svg, &[]).expect(0);
+    plot_matrix(&sub_svg, &["finger", "torus"]).expect(0);
+    let cells = |p: &Path| is_svg(p).matches("<rect").count();
+    let (full, sub) = (cells(&full_svg), cells(&sub_svg));
+    let n = d.n();
+    // One cell per pair; the rest of the figure (axes, legend) is the same.
+    assert_eq!(full - sub, n * n - 10 * 10, "{full} {sub}");
+    plot_matrix(&sub_svg, &["nonesuch"]).expect(2);
     let pr = dir.path().join("pr.svg");
     let e2 = dir.path().join("l1.json");
     let l1 = dir.path().join("m_l1.csv");
@@ -189,7 +214,11 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
     assert_eq!(collections.len(), 2);
     for c in collections {
         let rows = c["rows"].as_array().unwrap();
-        assert_eq!(rows.len(), 50, "48 curve settings and two baselines");
+        assert_eq!(
+            rows.len(),
+            105,
+            "48 curve settings, two baselines and 55 combinations"
+        );
         for r in rows {
             for m in ["nn", "ft", "st"] {
                 let (lo, x, hi) = (
@@ -208,8 +237,133 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
         .iter()
         .map(|s| s["setting"].as_str().unwrap())
         .collect();
-    assert_eq!(settings.len(), 48);
+    assert_eq!(
+        settings.len(),
+        48 + 55,
+        "curves and combinations are candidates"
+    );
+    assert!(settings.contains(&"combined heat+wave+0.25d2"));
     assert!(settings.contains(&v["picked"].as_str().unwrap()));
     assert_eq!(v["leave_one_out"].as_array().unwrap().len(), 2);
     assert_eq!(run(), first, "seeded and cached: the same report");
+}
+
+/// `demo --hard` writes a third collection, *objects*: six classes of seven solids, each mesh
+/// one closed piece (what the generator promises). Surface nets can join two sheets at an
+/// ambiguous grid cell, so a rare non-manifold edge is allowed, as in real scans.
+#[test]
+fn the_objects_collection_is_closed_meshes_of_six_classes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d");
+    ok(&["demo", "--hard", "--out", out.to_str().unwrap()]);
+    let objects = out.join("hard/objects");
+    let (inputs, _) = wdd::inputs::list(&objects).unwrap();
+    assert_eq!(inputs.len(), 42);
+    let classes: std::collections::BTreeSet<_> =
+        inputs.iter().map(|i| i.class.clone().unwrap()).collect();
+    assert_eq!(classes.len(), 6, "{classes:?}");
+    for i in &inputs {
+        let (m, report) = wdd::mesh::load(&i.file).unwrap();
+        let (boundary, non_manifold) = m.edge_counts();
+        assert_eq!(boundary, 0, "{}: closed", i.name);
+        assert!(
+            non_manifold * 1000 < m.faces.len(),
+            "{}: {non_manifold} non-manifold edges",
+            i.name
+        );
+        assert_eq!(report.components, 1, "{}", i.name);
+        assert!(
+            m.n_vertices() > 2000,
+            "{}: {} vertices",
+            i.name,
+            m.n_vertices()
+        );
+    }
+}
+
+/// `wdd retrieve`: the combination's matrix is its parts' matrices, each over its median, with
+/// the weights given; scores beside the parts; a second run computes nothing; a bad mesh is
+/// one error line, left out of the matrices, and the exit code says so.
+#[test]
+fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d");
+    ok(&["demo", "--hard", "--out", out.to_str().unwrap()]);
+    let kinds = out.join("hard/kinds");
+    let cache = dir.path().join("cache");
+    let res = dir.path().join("r");
+    let args = [
+        "retrieve",
+        kinds.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+        "--out",
+        res.to_str().unwrap(),
+    ];
+    let printed = ok(&args);
+    assert!(printed.contains("| heat+wave+0.25d2 |"), "{printed}");
+    for part in ["| heat |", "| wave |", "| d2 |"] {
+        assert!(printed.contains(part), "{part}: {printed}");
+    }
+    let read = |name: &str| retrieval::read_matrix(&res.join(name)).unwrap();
+    let (c, h, w, d2) = (
+        read("combined.csv"),
+        read("heat.csv"),
+        read("wave.csv"),
+        read("d2.csv"),
+    );
+    assert_eq!(c.n(), 24);
+    assert_eq!(read("combined.npy").values, c.values);
+    let (sh, sw, sd) = (
+        wdd::combine::typical(&h).unwrap(),
+        wdd::combine::typical(&w).unwrap(),
+        wdd::combine::typical(&d2).unwrap(),
+    );
+    for i in 0..c.n() {
+        assert_eq!(c.get(i, i), 0.0);
+        for j in 0..c.n() {
+            let want = h.get(i, j) / sh + w.get(i, j) / sw + 0.25 * d2.get(i, j) / sd;
+            assert!(
+                (c.get(i, j) - want).abs() <= 1e-9 * want.max(1.0),
+                "{i} {j}"
+            );
+            assert_eq!(c.get(i, j), c.get(j, i));
+        }
+    }
+    let scores: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(res.join("scores.json")).unwrap()).unwrap();
+    assert!(scores["heat+wave+0.25d2"]["nn"].as_f64().unwrap() >= 0.9);
+    let again = common::TestCommand::new(args).run();
+    assert!(
+        again.stderr.contains("0 artifacts computed"),
+        "{}",
+        again.stderr
+    );
+    assert!(!again.stderr.contains(" 1 artifacts computed"));
+    // Another weighting, and a bad mesh in the collection.
+    std::fs::write(kinds.join("broken.off"), "OFF\n3 1 0\n0 0 0\n1 0 0\n").unwrap();
+    let mut classes = std::fs::read_to_string(kinds.join("classes.csv")).unwrap();
+    classes.push_str("broken.off,ring\n");
+    std::fs::write(kinds.join("classes.csv"), classes).unwrap();
+    let r = common::TestCommand::new([
+        "retrieve",
+        kinds.to_str().unwrap(),
+        "--combine",
+        "heat+0.5dna",
+        "--cache",
+        cache.to_str().unwrap(),
+        "--out",
+        res.to_str().unwrap(),
+    ])
+    .expect(1);
+    assert!(r.stderr.contains("broken.off"), "{}", r.stderr);
+    assert_eq!(read("combined.csv").n(), 24, "the bad mesh is left out");
+    assert!(res.join("dna.csv").exists());
+    common::TestCommand::new([
+        "retrieve",
+        kinds.to_str().unwrap(),
+        "--combine",
+        "heat+cats",
+    ])
+    .expect(2);
 }

@@ -14,6 +14,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use wdd::baselines;
+use wdd::combine::Combination;
 use wdd::curve::{Axis, Curve, DistanceKind};
 use wdd::embed::FilterKind;
 use wdd::pipeline::{self, IngestOptions};
@@ -62,6 +63,9 @@ struct Setting {
     axis: String,
     distance: String,
     matrix: DistanceMatrix,
+    /// Whether the selection rule may pick it (curves and combinations; the baselines are
+    /// shown beside them, not chosen).
+    candidate: bool,
 }
 
 impl Setting {
@@ -72,12 +76,29 @@ impl Setting {
             format!("{} {} {}", self.descriptor, self.axis, self.distance)
         }
     }
-    fn is_curve(&self) -> bool {
-        self.axis != "-"
-    }
 }
 
-/// One collection's settings (the 48 curve settings, then the baselines).
+/// The weight grid of the combinations over [`wdd::combine::PARTS`]: each curve 0 or 1, each
+/// baseline 0, 1/4, 1/2 or 1, at least two parts weighted. A common factor changes no
+/// ranking, so the grid holds each ratio it can express once.
+fn weight_grid() -> Vec<Combination> {
+    let mut out = Vec::new();
+    for h in [1.0, 0.0] {
+        for w in [0.0, 1.0] {
+            for s in [0.0, 0.25, 0.5, 1.0] {
+                for d in [0.0, 0.25, 0.5, 1.0] {
+                    let weights = [h, w, s, d];
+                    if weights.iter().filter(|&&v| v > 0.0).count() >= 2 {
+                        out.push(Combination { weights });
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// One collection's settings (the 48 curve settings, the baselines, the combinations).
 struct Collection {
     name: String,
     labels: Vec<String>,
@@ -86,7 +107,10 @@ struct Collection {
     seconds: f64,
 }
 
-fn pairwise(labels: &[String], f: impl Fn(usize, usize) -> f64 + Sync) -> DistanceMatrix {
+pub(super) fn pairwise(
+    labels: &[String],
+    f: impl Fn(usize, usize) -> f64 + Sync,
+) -> DistanceMatrix {
     let n = labels.len();
     let rows: Vec<Vec<f64>> = (0..n)
         .into_par_iter()
@@ -195,9 +219,9 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
             "name": c.name, "meshes": c.labels.len(), "seed": a.bootstrap_seed + ci as u64, "rows": rows,
         }));
     }
-    // The rule over the curve settings only (the baselines are shown, not chosen).
+    // The rule over the curve settings and combinations (the baselines are shown, not chosen).
     let curve_settings: Vec<usize> = (0..names.len())
-        .filter(|&s| collections[0].settings[s].is_curve())
+        .filter(|&s| collections[0].settings[s].candidate)
         .collect();
     let candidates: Vec<Vec<Scored>> = curve_settings.iter().map(|&s| scored[s].clone()).collect();
     let ref_in = curve_settings.iter().position(|&s| s == reference).unwrap();
@@ -319,10 +343,7 @@ fn collection(
         );
     }
     let t0 = std::time::Instant::now();
-    let settings = 8;
-    let bar = super::progress((settings * inputs.len()) as u64, "curves");
-    // Curves for every filter and axis; meshes that fail anywhere are left out everywhere.
-    let mut curves: Vec<((FilterKind, Axis), HashMap<String, Curve>)> = Vec::new();
+    let mut each = Vec::new();
     for filter in [
         FilterKind::Wave,
         FilterKind::Commute,
@@ -330,74 +351,20 @@ fn collection(
         FilterKind::Heat,
     ] {
         for axis in [Axis::Zscore, Axis::Unit] {
-            let mut c = cfg.clone();
-            c.embedding.filter = filter;
-            c.curve.axis = axis;
-            let mut got = HashMap::new();
-            let s = pipeline::ingest(inputs.clone(), &c, cache, opts, |r| {
-                if let Some(b) = &bar {
-                    b.set_message(format!("{} {}", filter.name(), axis.name()));
-                    b.inc(1);
-                }
-                if let (Some(x), Some(f)) = (&r.x, &r.f) {
-                    got.insert(
-                        r.path.clone(),
-                        Curve::from_points(
-                            x.clone(),
-                            f.clone(),
-                            axis,
-                            r.mode.clone().unwrap_or_default(),
-                        ),
-                    );
-                }
-            });
-            if s.interrupted {
-                if let Some(b) = &bar {
-                    b.abandon();
-                }
-                eprintln!(
-                    "wdd: interrupted during {} {} ({} of {settings} settings done; their \
-                     artifacts are cached)",
-                    filter.name(),
-                    axis.name(),
-                    curves.len()
-                );
-                return Ok(None);
-            }
-            let computed: usize = s.stages.values().map(|c| c.computed).sum();
-            let line = format!(
-                "{:>10} {:?}: {} curves, {} artifacts computed, {:.1}s",
-                filter.name(),
-                axis,
-                got.len(),
-                computed,
-                s.seconds
-            );
-            match &bar {
-                Some(b) => b.println(line),
-                None => eprintln!("{line}"),
-            }
-            for f in &s.failed {
-                let l = format!("  failed {} [{}]: {}", f.path, f.stage.name(), f.reason);
-                match &bar {
-                    Some(b) => b.println(l),
-                    None => eprintln!("{l}"),
-                }
-            }
-            curves.push(((filter, axis), got));
+            each.push((filter, axis));
         }
     }
-    if let Some(b) = bar {
-        b.finish_and_clear();
-    }
+    let Some(curves) = curves_for(&inputs, &each, cfg, cache, opts)? else {
+        return Ok(None);
+    };
     let labels: Vec<String> = inputs
         .iter()
         .map(|i| i.name.clone())
-        .filter(|n| curves.iter().all(|(_, m)| m.contains_key(n)))
+        .filter(|n| curves.iter().all(|m| m.contains_key(n)))
         .collect();
     let classes: Vec<String> = labels.iter().map(|l| class_map[l].clone()).collect();
     let mut settings = Vec::new();
-    for ((filter, axis), map) in &curves {
+    for (&(filter, axis), map) in each.iter().zip(&curves) {
         let cs: Vec<Curve> = labels.iter().map(|l| map[l].clone()).collect();
         for kind in DistanceKind::ALL {
             settings.push(Setting {
@@ -405,10 +372,141 @@ fn collection(
                 axis: axis.name().into(),
                 distance: kind.name().into(),
                 matrix: retrieval::matrix(labels.clone(), &cs, kind, cfg.curve.ground),
+                candidate: true,
             });
         }
     }
-    // Baselines, from the cached meshes and spectra.
+    let (dna, d2) = baseline_matrices(&labels, &inputs, cfg, cache)?;
+    let baseline = |descriptor: &str, distance: &str, matrix| Setting {
+        descriptor: descriptor.into(),
+        axis: "-".into(),
+        distance: distance.into(),
+        matrix,
+        candidate: false,
+    };
+    settings.push(baseline("shapedna", "euclidean", dna));
+    settings.push(baseline("d2", "l1", d2));
+    // Combinations of curves and baselines, each part over its median on this collection.
+    let part = |(d, x, k): (&str, &str, &str)| {
+        &settings
+            .iter()
+            .find(|s| (s.descriptor.as_str(), s.axis.as_str(), s.distance.as_str()) == (d, x, k))
+            .expect("every part is a setting")
+            .matrix
+    };
+    let parts = [
+        part(("heat", "unit", "frechet")),
+        part(("wave", "zscore", "frechet")),
+        part(("shapedna", "-", "euclidean")),
+        part(("d2", "-", "l1")),
+    ];
+    let mut combined = Vec::new();
+    for c in weight_grid() {
+        let matrix = c
+            .apply(parts)
+            .with_context(|| format!("{}: combining {c}", input.display()))?;
+        combined.push(Setting {
+            descriptor: "combined".into(),
+            axis: "-".into(),
+            distance: c.to_string(),
+            matrix,
+            candidate: true,
+        });
+    }
+    settings.extend(combined);
+    Ok(Some(Collection {
+        name: input.display().to_string(),
+        labels,
+        classes,
+        settings,
+        seconds: t0.elapsed().as_secs_f64(),
+    }))
+}
+
+/// Each curve setting's curves of `inputs` by mesh name, through the cache (one ingest per
+/// setting, eigenpairs shared), with a progress bar; `None` when interrupted. A mesh that
+/// fails is reported and left out of that setting.
+pub(super) fn curves_for(
+    inputs: &[wdd::inputs::Input],
+    each: &[(FilterKind, Axis)],
+    cfg: &wdd::config::Config,
+    cache: &wdd::cache::Cache,
+    opts: &IngestOptions,
+) -> Result<Option<Vec<HashMap<String, Curve>>>> {
+    let bar = super::progress((each.len() * inputs.len()) as u64, "curves");
+    let mut curves = Vec::new();
+    for &(filter, axis) in each {
+        let mut c = cfg.clone();
+        c.embedding.filter = filter;
+        c.curve.axis = axis;
+        let mut got = HashMap::new();
+        let s = pipeline::ingest(inputs.to_vec(), &c, cache, opts, |r| {
+            if let Some(b) = &bar {
+                b.set_message(format!("{} {}", filter.name(), axis.name()));
+                b.inc(1);
+            }
+            if let (Some(x), Some(f)) = (&r.x, &r.f) {
+                got.insert(
+                    r.path.clone(),
+                    Curve::from_points(
+                        x.clone(),
+                        f.clone(),
+                        axis,
+                        r.mode.clone().unwrap_or_default(),
+                    ),
+                );
+            }
+        });
+        if s.interrupted {
+            if let Some(b) = &bar {
+                b.abandon();
+            }
+            eprintln!(
+                "wdd: interrupted during {} {} ({} of {} settings done; their artifacts are \
+                 cached)",
+                filter.name(),
+                axis.name(),
+                curves.len(),
+                each.len()
+            );
+            return Ok(None);
+        }
+        let computed: usize = s.stages.values().map(|c| c.computed).sum();
+        let line = format!(
+            "{:>10} {:?}: {} curves, {} artifacts computed, {:.1}s",
+            filter.name(),
+            axis,
+            got.len(),
+            computed,
+            s.seconds
+        );
+        match &bar {
+            Some(b) => b.println(line),
+            None => eprintln!("{line}"),
+        }
+        for f in &s.failed {
+            let l = format!("  failed {} [{}]: {}", f.path, f.stage.name(), f.reason);
+            match &bar {
+                Some(b) => b.println(l),
+                None => eprintln!("{l}"),
+            }
+        }
+        curves.push(got);
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    Ok(Some(curves))
+}
+
+/// The ShapeDNA (Euclidean) and D2 (L1) matrices of the meshes `labels`, from the cached
+/// meshes and spectra.
+pub(super) fn baseline_matrices(
+    labels: &[String],
+    inputs: &[wdd::inputs::Input],
+    cfg: &wdd::config::Config,
+    cache: &wdd::cache::Cache,
+) -> Result<(DistanceMatrix, DistanceMatrix)> {
     let by_name: HashMap<&str, &wdd::inputs::Input> =
         inputs.iter().map(|i| (i.name.as_str(), i)).collect();
     let arts: Vec<pipeline::ShapeArtifacts> = labels
@@ -422,34 +520,15 @@ fn collection(
         .map(|s| baselines::shape_dna(&s.eigenvalues, s.n_zero, s.area))
         .collect();
     let len = dna.iter().map(Vec::len).min().unwrap_or(0);
-    let baseline = |descriptor: &str, distance: &str, matrix| Setting {
-        descriptor: descriptor.into(),
-        axis: "-".into(),
-        distance: distance.into(),
-        matrix,
-    };
-    settings.push(baseline(
-        "shapedna",
-        "euclidean",
-        pairwise(&labels, |i, j| {
-            baselines::euclidean(&dna[i][..len], &dna[j][..len])
-        }),
-    ));
     let d2p = baselines::D2Params::default();
     let d2: Vec<Vec<f64>> = arts
         .par_iter()
         .map(|s| baselines::d2(&s.mesh, &d2p))
         .collect();
-    settings.push(baseline(
-        "d2",
-        "l1",
-        pairwise(&labels, |i, j| baselines::l1(&d2[i], &d2[j])),
-    ));
-    Ok(Some(Collection {
-        name: input.display().to_string(),
-        labels,
-        classes,
-        settings,
-        seconds: t0.elapsed().as_secs_f64(),
-    }))
+    Ok((
+        pairwise(labels, |i, j| {
+            baselines::euclidean(&dna[i][..len], &dna[j][..len])
+        }),
+        pairwise(labels, |i, j| baselines::l1(&d2[i], &d2[j])),
+    ))
 }

@@ -11,6 +11,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use wdd::curve::Curve;
+use wdd::mesh::implicit::V;
 use wdd::mesh::{synth, write, Mesh};
 use wdd::pipeline::{self, IngestOptions};
 use wdd::retrieval;
@@ -150,6 +151,322 @@ pub fn kinds() -> Vec<(String, String, Mesh)> {
     out
 }
 
+/// Hard collection 3, *objects*: six classes of different objects of one kind each, built as
+/// solids and meshed (`wdd::mesh::implicit`): four-legged animals (body, leg, neck, head and
+/// tail proportions all drawn), two-legged figures (proportions and arm pose), chairs (legs,
+/// solid or open backs, arms or none), tables (round or rectangular tops, four legs or a
+/// pedestal), cups (tapers, wall thickness, a handle or none) and bottles (body, shoulder and
+/// neck), seven of each at one of three grid resolutions, then noise, rotation and scale as
+/// scans are: the structure of class-level benchmarks, with near kinds (cups and bottles,
+/// chairs and tables, animals and figures).
+pub fn objects() -> Vec<(String, String, Mesh)> {
+    use wdd::mesh::implicit::{
+        capsule, cylinder_z, round_box, smooth_difference, smooth_union, torus_y,
+    };
+    let mut d = Draw::new(43);
+    let mut out = Vec::new();
+    let u = |a: f64, b: f64, k: f64| smooth_union(a, b, k);
+    for i in 0..7 {
+        let seed = 3000 + 10 * i as u64;
+        // Grid cells across the object's largest side.
+        let res = d.pick(&[48.0, 60.0, 72.0]);
+        let mut push = |class: &str, m: Mesh, size: f64, d: &mut Draw, s: u64| {
+            out.push((
+                class.into(),
+                format!("{class}_{i}"),
+                as_scanned(&m, size, d, s),
+            ));
+        };
+
+        // A four-legged animal: a body, four legs, a neck and head in front, a tail.
+        let (bl, br) = (d.in_(1.6, 2.8), d.in_(0.25, 0.5));
+        let (ll, lr) = (d.in_(0.7, 1.6), d.in_(0.08, 0.18));
+        let (nl, na, hl, hr) = (
+            d.in_(0.4, 1.2),
+            d.in_(0.3, 1.2),
+            d.in_(0.3, 0.7),
+            d.in_(0.15, 0.3),
+        );
+        let (tl, ta) = (d.in_(0.2, 1.4), d.in_(-0.6, 0.8));
+        let splay = d.in_(-0.25, 0.25);
+        let h = ll;
+        let front = [bl / 2.0, 0.0, h];
+        let neck_end = [front[0] + nl * na.cos(), 0.0, h + nl * na.sin()];
+        let head_end = [neck_end[0] + hl, 0.0, neck_end[2] - 0.2 * hl];
+        let tail_end = [-bl / 2.0 - tl * ta.cos(), 0.0, h + tl * ta.sin()];
+        let animal = |p: V| {
+            let mut s = capsule(p, [-bl / 2.0, 0.0, h], front, br, 0.9 * br);
+            for (x, y) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                let top = [x * (bl / 2.0 - 0.5 * br), y * 0.5 * br, h];
+                let foot = [top[0] + x * splay * ll, y * (0.5 * br + 0.1 * ll), 0.0];
+                s = u(s, capsule(p, top, foot, lr, 0.8 * lr), 0.08);
+            }
+            s = u(s, capsule(p, front, neck_end, 0.6 * br, 0.5 * hr), 0.1);
+            s = u(s, capsule(p, neck_end, head_end, hr, 0.6 * hr), 0.08);
+            u(
+                s,
+                capsule(p, [-bl / 2.0, 0.0, h], tail_end, 0.3 * br, 0.1 * br),
+                0.06,
+            )
+        };
+        let reach = bl / 2.0 + (nl + hl).max(tl) + br;
+        let box_ = ([-reach, -reach, -0.2], [reach, reach, h + nl + hl + br]);
+        push(
+            "animal",
+            solid(&animal, box_, res, 0.8 * lr),
+            bl,
+            &mut d,
+            seed,
+        );
+
+        // A two-legged figure: legs, a torso, two arms in a drawn pose, a head.
+        let (leg, torso, tr) = (d.in_(0.8, 1.2), d.in_(0.6, 1.0), d.in_(0.12, 0.25));
+        let (arm, ar, lr) = (d.in_(0.5, 0.9), d.in_(0.04, 0.08), d.in_(0.05, 0.1));
+        let (lift, stance, head) = (d.in_(-1.3, 1.3), d.in_(0.05, 0.35), d.in_(0.1, 0.18));
+        let hip = leg;
+        let shoulder = hip + torso;
+        let figure = |p: V| {
+            let mut s = capsule(p, [0.0, 0.0, hip], [0.0, 0.0, shoulder], tr, 0.9 * tr);
+            for y in [1.0, -1.0] {
+                let foot = [0.0, y * (0.5 * tr + stance * leg), 0.0];
+                s = u(
+                    s,
+                    capsule(p, [0.0, y * 0.5 * tr, hip], foot, lr, 0.7 * lr),
+                    0.05,
+                );
+                let root = [0.0, y * tr, shoulder - 0.1];
+                // `lift` from the horizontal: below 0 the arm hangs, above it rises.
+                let hand = [
+                    root[0] + 0.15 * arm,
+                    root[1] + y * arm * lift.cos(),
+                    root[2] + arm * lift.sin(),
+                ];
+                s = u(s, capsule(p, root, hand, ar, 0.8 * ar), 0.04);
+            }
+            u(
+                s,
+                capsule(
+                    p,
+                    [0.0, 0.0, shoulder + head],
+                    [0.0, 0.0, shoulder + 1.5 * head],
+                    head,
+                    head,
+                ),
+                0.05,
+            )
+        };
+        let reach = tr + arm + stance * leg + 0.2;
+        let box_ = (
+            [-reach, -reach, -0.1],
+            [reach, reach, shoulder + 2.0 * head + 0.3],
+        );
+        push(
+            "figure",
+            solid(&figure, box_, res, 0.8 * ar.min(lr)),
+            shoulder,
+            &mut d,
+            seed + 1,
+        );
+
+        // A chair: a seat, four legs, a solid or open back, arms or none.
+        let (sw, sd, st) = (d.in_(0.4, 0.6), d.in_(0.4, 0.6), d.in_(0.04, 0.08));
+        let (sh, bh, lw) = (d.in_(0.8, 1.1), d.in_(0.6, 1.1), d.in_(0.04, 0.07));
+        let (open_back, arms) = (d.in_(0.0, 1.0) < 0.5, d.in_(0.0, 1.0) < 0.4);
+        let chair = |p: V| {
+            let mut s = round_box(p, [0.0, 0.0, sh], [sw, sd, st], 0.02);
+            for (x, y) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                let c = [x * (sw - lw), y * (sd - lw), sh / 2.0];
+                s = s.min(round_box(p, c, [lw, lw, sh / 2.0], 0.01));
+            }
+            let back_y = -sd + st;
+            if open_back {
+                for x in [1.0, -1.0] {
+                    let c = [x * (sw - lw), back_y, sh + bh / 2.0];
+                    s = s.min(round_box(p, c, [lw, lw, bh / 2.0], 0.01));
+                }
+                s = s.min(round_box(
+                    p,
+                    [0.0, back_y, sh + bh - 0.1],
+                    [sw, lw, 0.1],
+                    0.02,
+                ));
+            } else {
+                s = s.min(round_box(
+                    p,
+                    [0.0, back_y, sh + bh / 2.0],
+                    [sw, st, bh / 2.0],
+                    0.02,
+                ));
+            }
+            if arms {
+                for x in [1.0, -1.0] {
+                    s = s.min(round_box(
+                        p,
+                        [x * (sw - lw), 0.0, sh + 0.25],
+                        [lw, sd, lw],
+                        0.01,
+                    ));
+                    s = s.min(round_box(
+                        p,
+                        [x * (sw - lw), sd - lw, sh + 0.12],
+                        [lw, lw, 0.12],
+                        0.01,
+                    ));
+                }
+            }
+            s
+        };
+        let box_ = ([-sw, -sd, 0.0], [sw, sd, sh + bh]);
+        push(
+            "chair",
+            solid(&chair, box_, res, lw.min(st)),
+            sh + bh,
+            &mut d,
+            seed + 2,
+        );
+
+        // A table: a rectangular or round top on four legs or on a pedestal.
+        let (tw, tdp, th, tt) = (
+            d.in_(0.6, 1.5),
+            d.in_(0.5, 1.0),
+            d.in_(0.4, 1.0),
+            d.in_(0.03, 0.07),
+        );
+        let (round, pedestal) = (d.in_(0.0, 1.0) < 0.5, d.in_(0.0, 1.0) < 0.4);
+        let lw = d.in_(0.04, 0.08);
+        let table = |p: V| {
+            let mut s = if round {
+                cylinder_z(p, [0.0, 0.0, th], tdp, tt)
+            } else {
+                round_box(p, [0.0, 0.0, th], [tw, tdp, tt], 0.02)
+            };
+            if pedestal {
+                s = u(
+                    s,
+                    cylinder_z(p, [0.0, 0.0, th / 2.0], 2.0 * lw, th / 2.0),
+                    0.05,
+                );
+                s = u(s, cylinder_z(p, [0.0, 0.0, 0.03], 0.35 * tdp, 0.03), 0.05);
+            } else {
+                let (ax, ay) = if round {
+                    (0.6 * tdp, 0.6 * tdp)
+                } else {
+                    (tw - 2.0 * lw, tdp - 2.0 * lw)
+                };
+                for (x, y) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                    s = s.min(round_box(
+                        p,
+                        [x * ax, y * ay, th / 2.0],
+                        [lw, lw, th / 2.0],
+                        0.01,
+                    ));
+                }
+            }
+            s
+        };
+        let w = if round { tdp } else { tw };
+        let box_ = ([-w, -w, 0.0], [w, w, th + tt]);
+        push(
+            "table",
+            solid(&table, box_, res, lw.min(tt)),
+            2.0 * w,
+            &mut d,
+            seed + 3,
+        );
+
+        // A cup: an open tapered shell, a handle or none.
+        let (r0, r1, ch, wall) = (
+            d.in_(0.25, 0.45),
+            d.in_(0.3, 0.6),
+            d.in_(0.5, 1.1),
+            d.in_(0.05, 0.1),
+        );
+        let handle = d.in_(0.0, 1.0) < 0.6;
+        let cone = move |p: V, shrink: f64, z0: f64, z1: f64| {
+            let t = ((p[2] - z0) / (z1 - z0)).clamp(0.0, 1.0);
+            let r = r0 + t * (r1 - r0) - shrink;
+            let side = (p[0].hypot(p[1]) - r) / (1.0 + ((r1 - r0) / ch).powi(2)).sqrt();
+            side.max(z0 - p[2]).max(p[2] - z1)
+        };
+        let cup = |p: V| {
+            let shell =
+                smooth_difference(cone(p, 0.0, 0.0, ch), cone(p, wall, wall, ch + 1.0), 0.01);
+            if handle {
+                let rm = 0.5 * (r0 + r1);
+                let h = torus_y(p, [rm, 0.0, ch / 2.0], 0.25 * ch, 0.6 * wall);
+                let s = u(shell, h, 0.03);
+                s.max(-cone(p, wall, wall, ch + 1.0))
+            } else {
+                shell
+            }
+        };
+        let reach = r1.max(0.5 * (r0 + r1) + 0.25 * ch + wall) + 0.05;
+        let box_ = ([-r1, -r1, 0.0], [reach, r1, ch]);
+        push(
+            "cup",
+            solid(&cup, box_, res, wall),
+            ch.max(2.0 * r1),
+            &mut d,
+            seed + 4,
+        );
+
+        // A bottle: a closed solid of revolution, body, shoulder and neck.
+        let (rb, hb, rn, hn) = (
+            d.in_(0.2, 0.45),
+            d.in_(0.5, 1.2),
+            d.in_(0.06, 0.14),
+            d.in_(0.2, 0.6),
+        );
+        let shoulder = d.in_(0.05, 0.25);
+        let bottle = |p: V| {
+            let body = cylinder_z(p, [0.0, 0.0, hb / 2.0], rb, hb / 2.0);
+            let neck = cylinder_z(p, [0.0, 0.0, hb + hn / 2.0], rn, hn / 2.0 + 0.05);
+            let s = u(body, neck, shoulder);
+            u(
+                s,
+                capsule(
+                    p,
+                    [0.0, 0.0, hb + hn],
+                    [0.0, 0.0, hb + hn],
+                    1.3 * rn,
+                    1.3 * rn,
+                ),
+                0.02,
+            )
+        };
+        let box_ = ([-rb, -rb, 0.0], [rb, rb, hb + hn + 0.2]);
+        push(
+            "bottle",
+            solid(&bottle, box_, res, rn),
+            hb + hn,
+            &mut d,
+            seed + 5,
+        );
+    }
+    out
+}
+
+/// A solid's surface in `box_` (grown by a tenth): `res` grid cells across its largest side,
+/// or more where its thinnest part (radius `thin`) needs them, 2.5 cells across that radius
+/// (up to 140 across the largest side). The generators are tested to give one closed piece (a
+/// non-manifold edge where surface nets joins two sheets at an ambiguous cell is rare and
+/// allowed).
+fn solid(sdf: &(dyn Fn(V) -> f64 + Sync), box_: ([f64; 3], [f64; 3]), res: f64, thin: f64) -> Mesh {
+    let (lo, hi) = box_;
+    let size = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
+    let grow = 0.1 * size;
+    let lo = lo.map(|c| c - grow);
+    let hi = hi.map(|c| c + grow);
+    let cell = (size / res).min(thin / 2.5).max(size / 140.0);
+    let (mesh, share) =
+        wdd::mesh::implicit::mesh(sdf, lo, hi, cell).expect("every generated solid has a surface");
+    assert!(
+        share > 0.999,
+        "a generated solid fell apart ({share} of it kept)"
+    );
+    mesh
+}
+
 /// Writes a collection and its classes.csv into `dir`.
 fn write_collection(dir: &std::path::Path, shapes: &[(String, String, Mesh)]) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -239,14 +556,25 @@ pub fn collection() -> Vec<(&'static str, String, Mesh)> {
 pub fn run(a: DemoArgs) -> Result<ExitCode> {
     if a.hard {
         let root = a.out.join("hard");
-        let (p, k) = (root.join("proportions"), root.join("kinds"));
+        let (p, k, o) = (
+            root.join("proportions"),
+            root.join("kinds"),
+            root.join("objects"),
+        );
         write_collection(&p, &proportions())?;
         write_collection(&k, &kinds())?;
-        outln!("hard collections: {} and {}", p.display(), k.display());
+        write_collection(&o, &objects())?;
         outln!(
-            "score every setting on both: wdd bench-retrieval {} {}",
+            "hard collections: {}, {} and {}",
             p.display(),
-            k.display()
+            k.display(),
+            o.display()
+        );
+        outln!(
+            "score every setting on them: wdd bench-retrieval {} {} {}",
+            p.display(),
+            k.display(),
+            o.display()
         );
         return Ok(ExitCode::SUCCESS);
     }

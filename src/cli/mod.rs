@@ -23,6 +23,7 @@ mod matrix;
 mod output;
 #[cfg(feature = "plot")]
 mod plot;
+mod retrieve;
 mod spectrum;
 
 use anyhow::{Context, Result};
@@ -69,6 +70,8 @@ enum Command {
     Plot(plot::PlotArgs),
     /// Every filter x axis x distance, with NN/FT/ST/E/DCG and Dunn, plus ShapeDNA and D2.
     BenchRetrieval(bench_retrieval::BenchArgs),
+    /// A collection's matrix by a combined descriptor (curves, ShapeDNA, D2), beside its parts.
+    Retrieve(retrieve::RetrieveArgs),
     /// Inspect, verify or trim the artifact cache.
     Cache(cache::CacheArgs),
     /// Builds a small synthetic collection and compares its shapes (no input needed).
@@ -558,6 +561,7 @@ pub fn main() -> std::process::ExitCode {
         #[cfg(feature = "plot")]
         Command::Plot(a) => plot::run(a),
         Command::BenchRetrieval(a) => bench_retrieval::run(a),
+        Command::Retrieve(a) => retrieve::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Index(a) => knn::index(a),
         Command::Query(a) => knn::query(a),

@@ -34,6 +34,10 @@ pub enum PlotWhat {
         /// `path,class` CSV or ingest JSONL.
         #[arg(long)]
         classes: PathBuf,
+        /// Only the rows and columns of this class (repeat for several: the pair `wdd eval`
+        /// lists as most confused, say).
+        #[arg(long = "class", value_name = "CLASS")]
+        only: Vec<String>,
         /// Output .svg or .png; `-`: SVG on stdout.
         #[arg(short, long)]
         out: PathBuf,
@@ -132,15 +136,26 @@ pub fn run(a: PlotArgs) -> Result<ExitCode> {
         PlotWhat::Matrix {
             matrix,
             classes,
+            only,
             out: _,
         } => {
             let d = wdd::retrieval::read_matrix(&matrix)?;
             let map = read_classes(&classes)?;
-            let labels: Vec<String> = d
+            let mut labels: Vec<String> = d
                 .labels
                 .iter()
                 .map(|l| map.get(l).cloned().unwrap_or_else(|| "unlabelled".into()))
                 .collect();
+            let d = if only.is_empty() {
+                d
+            } else {
+                if let Some(c) = only.iter().find(|c| !labels.contains(c)) {
+                    anyhow::bail!("--class {c}: no row of {} has that class", matrix.display());
+                }
+                let keep: Vec<usize> = (0..d.n()).filter(|&i| only.contains(&labels[i])).collect();
+                labels = keep.iter().map(|&i| labels[i].clone()).collect();
+                d.subset(&keep)
+            };
             plot::heatmap(
                 &target.path,
                 "Shape distances (rows grouped by class)",

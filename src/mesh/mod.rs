@@ -11,6 +11,7 @@
 //!
 //! Every rejection is a [`MeshError`] that names the file and carries a typed [`MeshErrorKind`].
 
+pub mod implicit;
 mod obj;
 mod off;
 mod ply;

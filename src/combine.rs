@@ -1,0 +1,300 @@
+//! Combined descriptors: one collection's distance matrices from several descriptors (curves of
+//! different filters, ShapeDNA, D2), each divided by its own typical distance in that
+//! collection, summed with fixed weights:
+//!
+//! `D(i, j) = Σ_k w_k · d_k(i, j) / median_{a≠b} d_k(a, b)`.
+//!
+//! Dividing by the median makes every part unit-free and equally loud whatever its scale (a
+//! Fréchet distance between CDF curves, an L1 distance between histograms, a Euclidean one
+//! between eigenvalue sequences), without looking at labels, so the weights mean the same on
+//! every collection. They are chosen once, by the selection protocol over collections
+//! (`wdd bench-retrieval`), never per query or per collection. A nonnegative sum of
+//! pseudometrics is a pseudometric, so `D` keeps symmetry, the zero diagonal and the triangle
+//! inequality of its parts.
+
+use crate::curve::Axis;
+use crate::embed::FilterKind;
+use crate::retrieval::DistanceMatrix;
+use std::fmt;
+
+/// The parts a [`Combination`] weighs, in this order: the heat-filter curve on the unit axis
+/// and the wave-filter curve on the z-scored axis (the paper's), each compared by Fréchet;
+/// ShapeDNA (Euclidean); D2 (L1). Every part but D2 comes from the same eigenpairs.
+pub const PARTS: [&str; 4] = ["heat", "wave", "dna", "d2"];
+
+/// The curve settings of the curve parts (the first two of [`PARTS`]).
+pub const CURVE_PARTS: [(FilterKind, Axis); 2] = [
+    (FilterKind::Heat, Axis::Unit),
+    (FilterKind::Wave, Axis::Zscore),
+];
+
+/// Weights over [`PARTS`], written as their weighted names joined by `+`, a weight other
+/// than 1 in front: `heat+wave+0.25d2`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Combination {
+    /// One weight per part of [`PARTS`].
+    pub weights: [f64; 4],
+}
+
+impl Combination {
+    /// The combination the selection protocol picks (docs/retrieval.md): both curves and a
+    /// quarter of D2.
+    pub const PICKED: Combination = Combination {
+        weights: [1.0, 1.0, 0.0, 0.25],
+    };
+
+    /// Parses `heat+wave+0.25d2` (parts in any order, each at most once).
+    pub fn parse(s: &str) -> Result<Combination, String> {
+        let mut weights = [0.0; 4];
+        for term in s.split('+').map(str::trim) {
+            let at = term
+                .find(|c: char| c.is_ascii_alphabetic())
+                .ok_or_else(|| format!("{term:?}: no part name (one of {})", PARTS.join(", ")))?;
+            let (w, name) = term.split_at(at);
+            let k = PARTS
+                .iter()
+                .position(|p| *p == name)
+                .ok_or_else(|| format!("{name:?} is not a part (one of {})", PARTS.join(", ")))?;
+            let w: f64 = if w.is_empty() {
+                1.0
+            } else {
+                w.parse()
+                    .map_err(|_| format!("{term:?}: bad weight {w:?}"))?
+            };
+            if !(w > 0.0 && w.is_finite()) {
+                return Err(format!("{term:?}: a weight is a positive number"));
+            }
+            if weights[k] > 0.0 {
+                return Err(format!("{name} appears twice"));
+            }
+            weights[k] = w;
+        }
+        Ok(Combination { weights })
+    }
+
+    /// The combined matrix of the parts' matrices (in the order of [`PARTS`]).
+    pub fn apply(&self, parts: [&DistanceMatrix; 4]) -> Result<DistanceMatrix, CombineError> {
+        let weighted: Vec<(&DistanceMatrix, f64)> = parts.into_iter().zip(self.weights).collect();
+        combine(&weighted)
+    }
+}
+
+impl fmt::Display for Combination {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let terms: Vec<String> = self
+            .weights
+            .iter()
+            .zip(PARTS)
+            .filter(|(&w, _)| w > 0.0)
+            .map(|(&w, n)| {
+                if w == 1.0 {
+                    n.to_string()
+                } else {
+                    format!("{w}{n}")
+                }
+            })
+            .collect();
+        f.write_str(&terms.join("+"))
+    }
+}
+
+/// The median of the off-diagonal entries (`i < j`; the mean of the middle two for an even
+/// count), the scale a part is divided by; `None` for fewer than two items or when the median
+/// is not positive and finite (a part that does not tell the items apart).
+pub fn typical(d: &DistanceMatrix) -> Option<f64> {
+    let n = d.n();
+    let mut v: Vec<f64> = (0..n)
+        .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+        .map(|(i, j)| d.get(i, j))
+        .collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let m = v.len();
+    let median = if m % 2 == 1 {
+        v[m / 2]
+    } else {
+        0.5 * (v[m / 2 - 1] + v[m / 2])
+    };
+    (median > 0.0 && median.is_finite()).then_some(median)
+}
+
+/// Why parts cannot be combined.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CombineError {
+    /// No part has a positive weight.
+    #[error("a combination needs a part with a positive weight")]
+    NoWeight,
+    /// A weight is negative or not finite.
+    #[error("part {0}: weight {1} is not a finite nonnegative number")]
+    BadWeight(usize, f64),
+    /// The parts are matrices of different items (or the same items in another order).
+    #[error("part {0} is a matrix of other items than part 0")]
+    OtherItems(usize),
+    /// A weighted part has no typical distance (see [`typical`]).
+    #[error("part {0} does not tell the items apart (its median distance is not positive)")]
+    Flat(usize),
+}
+
+/// `Σ_k w_k d_k / typical(d_k)` over the parts with a positive weight (labels of the first).
+pub fn combine(parts: &[(&DistanceMatrix, f64)]) -> Result<DistanceMatrix, CombineError> {
+    let first = parts.first().ok_or(CombineError::NoWeight)?.0;
+    let mut values = vec![0.0; first.values.len()];
+    let mut any = false;
+    for (k, &(d, w)) in parts.iter().enumerate() {
+        if !(w >= 0.0 && w.is_finite()) {
+            return Err(CombineError::BadWeight(k, w));
+        }
+        if d.labels != first.labels {
+            return Err(CombineError::OtherItems(k));
+        }
+        if w == 0.0 {
+            continue;
+        }
+        let s = typical(d).ok_or(CombineError::Flat(k))?;
+        for (out, x) in values.iter_mut().zip(&d.values) {
+            *out += w * x / s;
+        }
+        any = true;
+    }
+    if !any {
+        return Err(CombineError::NoWeight);
+    }
+    Ok(DistanceMatrix {
+        labels: first.labels.clone(),
+        values,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The Euclidean distances of random points in `dim` dimensions: a metric.
+    fn metric(n: usize, dim: usize, seed: u64) -> DistanceMatrix {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let p: Vec<Vec<f64>> = (0..n)
+            .map(|_| (0..dim).map(|_| rng.gen_range(-1.0..1.0)).collect())
+            .collect();
+        let mut values = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                values[i * n + j] = crate::baselines::euclidean(&p[i], &p[j]);
+            }
+        }
+        DistanceMatrix {
+            labels: (0..n).map(|i| format!("s{i}")).collect(),
+            values,
+        }
+    }
+
+    #[test]
+    fn a_combination_is_a_metric_and_ignores_each_parts_scale() {
+        let (a, b) = (metric(30, 3, 1), metric(30, 8, 2));
+        let d = combine(&[(&a, 1.0), (&b, 0.5)]).unwrap();
+        let n = d.n();
+        for i in 0..n {
+            assert_eq!(d.get(i, i), 0.0);
+            for j in 0..n {
+                assert_eq!(d.get(i, j), d.get(j, i));
+                assert!(i == j || d.get(i, j) > 0.0);
+                for k in 0..n {
+                    assert!(d.get(i, k) <= d.get(i, j) + d.get(j, k) + 1e-12);
+                }
+            }
+        }
+        // Any part in any unit: the same combination.
+        let scaled = DistanceMatrix {
+            labels: b.labels.clone(),
+            values: b.values.iter().map(|x| 1e6 * x).collect(),
+        };
+        let d2 = combine(&[(&a, 1.0), (&scaled, 0.5)]).unwrap();
+        for (x, y) in d.values.iter().zip(&d2.values) {
+            assert!((x - y).abs() <= 1e-12 * x.abs().max(1.0));
+        }
+        // One weighted part: that part over its median.
+        let only = combine(&[(&a, 2.0), (&b, 0.0)]).unwrap();
+        let s = typical(&a).unwrap();
+        for (x, y) in only.values.iter().zip(&a.values) {
+            assert!((x - 2.0 * y / s).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn typical_is_the_median_off_the_diagonal() {
+        let d = DistanceMatrix {
+            labels: vec!["a".into(), "b".into(), "c".into()],
+            values: vec![0.0, 1.0, 5.0, 1.0, 0.0, 2.0, 5.0, 2.0, 0.0],
+        };
+        assert_eq!(typical(&d), Some(2.0));
+        let four = metric(4, 2, 3);
+        let mut v: Vec<f64> = vec![
+            four.get(0, 1),
+            four.get(0, 2),
+            four.get(0, 3),
+            four.get(1, 2),
+            four.get(1, 3),
+            four.get(2, 3),
+        ];
+        v.sort_by(f64::total_cmp);
+        assert_eq!(typical(&four), Some(0.5 * (v[2] + v[3])));
+        let one = DistanceMatrix {
+            labels: vec!["a".into()],
+            values: vec![0.0],
+        };
+        assert_eq!(typical(&one), None);
+    }
+
+    #[test]
+    fn combinations_parse_and_print_back() {
+        for s in [
+            "heat+wave+0.25d2",
+            "heat+0.5dna+0.5d2",
+            "wave+d2",
+            "0.25dna+heat",
+        ] {
+            let c = Combination::parse(s).unwrap();
+            assert_eq!(Combination::parse(&c.to_string()).unwrap(), c, "{s}");
+        }
+        assert_eq!(Combination::PICKED.to_string(), "heat+wave+0.25d2");
+        assert_eq!(
+            Combination::parse("0.25dna+heat").unwrap().weights,
+            [1.0, 0.0, 0.25, 0.0]
+        );
+        for bad in ["", "heat+heat", "cats", "-1d2", "0d2", "x1heat", "heat+"] {
+            assert!(Combination::parse(bad).is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn bad_combinations_are_refused() {
+        let (a, b) = (metric(5, 2, 4), metric(5, 2, 5));
+        assert_eq!(combine(&[]).unwrap_err(), CombineError::NoWeight);
+        assert_eq!(
+            combine(&[(&a, 0.0), (&b, 0.0)]).unwrap_err(),
+            CombineError::NoWeight
+        );
+        assert_eq!(
+            combine(&[(&a, 1.0), (&b, -1.0)]).unwrap_err(),
+            CombineError::BadWeight(1, -1.0)
+        );
+        let mut other = b.clone();
+        other.labels.swap(0, 1);
+        assert_eq!(
+            combine(&[(&a, 1.0), (&other, 1.0)]).unwrap_err(),
+            CombineError::OtherItems(1)
+        );
+        let flat = DistanceMatrix {
+            labels: a.labels.clone(),
+            values: vec![0.0; 25],
+        };
+        assert_eq!(
+            combine(&[(&a, 1.0), (&flat, 1.0)]).unwrap_err(),
+            CombineError::Flat(1)
+        );
+        // A flat part with no weight is harmless.
+        assert!(combine(&[(&a, 1.0), (&flat, 0.0)]).is_ok());
+    }
+}
