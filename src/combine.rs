@@ -12,9 +12,11 @@
 //! pseudometrics is a pseudometric, so `D` keeps symmetry, the zero diagonal and the triangle
 //! inequality of its parts.
 
-use crate::curve::Axis;
+use crate::curve::{Axis, Curve, DistanceKind, GroundMetric};
 use crate::embed::FilterKind;
 use crate::retrieval::DistanceMatrix;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::fmt;
 
 /// The parts a [`Combination`] weighs, in this order: the heat-filter curve on the unit axis
@@ -167,6 +169,178 @@ pub fn combine(parts: &[(&DistanceMatrix, f64)]) -> Result<DistanceMatrix, Combi
     })
 }
 
+/// A curve part's points.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PartCurve {
+    /// x values.
+    pub x: Vec<f64>,
+    /// CDF values.
+    #[serde(rename = "F")]
+    pub f: Vec<f64>,
+}
+
+/// What one mesh's record carries so that a collection of records can be compared by any
+/// combination: the curve parts other than the record's own curve, ShapeDNA and D2.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Parts {
+    /// The combination the records were ingested for (`collection.descriptor`), what
+    /// `wdd matrix` combines by default.
+    pub descriptor: String,
+    /// The curve parts ([`PARTS`] names) that are not the record's own curve.
+    #[serde(default)]
+    pub curves: BTreeMap<String, PartCurve>,
+    /// ShapeDNA: `lambda_i * area` of the non-zero eigenvalues, ascending.
+    pub dna: Vec<f64>,
+    /// D2: the histogram of [`crate::baselines::d2`] with its default parameters.
+    pub d2: Vec<f64>,
+}
+
+/// One collection member for [`part_matrices`]: its label, its own curve and the curve's
+/// setting, and its parts.
+#[derive(Clone, Copy)]
+pub struct Member<'a> {
+    /// Row label.
+    pub label: &'a str,
+    /// The record's own curve.
+    pub curve: &'a Curve,
+    /// Its filter and axis (`None` when the record does not say: its curve is then no part).
+    pub setting: Option<(FilterKind, Axis)>,
+    /// Its parts.
+    pub parts: &'a Parts,
+}
+
+/// Why part matrices cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PartError {
+    /// A member lacks a part the combination weighs.
+    #[error("{label} has no {part} part (ingest it with collection.descriptor naming {part})")]
+    Missing {
+        /// The member.
+        label: String,
+        /// The part.
+        part: &'static str,
+    },
+}
+
+/// The matrices of the parts `c` weighs (in the order of [`PARTS`]; an unweighted part's
+/// matrix is zeros): curves by Fréchet with ground metric `g`, ShapeDNA by Euclidean distance
+/// over the common length, D2 by L1.
+pub fn part_matrices(
+    members: &[Member<'_>],
+    c: &Combination,
+    g: GroundMetric,
+) -> Result<[DistanceMatrix; 4], PartError> {
+    let labels: Vec<String> = members.iter().map(|m| m.label.to_string()).collect();
+    let n = labels.len();
+    let zeros = DistanceMatrix {
+        labels: labels.clone(),
+        values: vec![0.0; n * n],
+    };
+    let mut out: [DistanceMatrix; 4] = std::array::from_fn(|_| zeros.clone());
+    for k in (0..PARTS.len()).filter(|&k| c.weights[k] > 0.0) {
+        let missing = |m: &Member<'_>| PartError::Missing {
+            label: m.label.to_string(),
+            part: PARTS[k],
+        };
+        out[k] = if k < CURVE_PARTS.len() {
+            let (filter, axis) = CURVE_PARTS[k];
+            let curves: Vec<Curve> = members
+                .iter()
+                .map(|m| {
+                    if m.setting == Some((filter, axis)) {
+                        return Ok(m.curve.clone());
+                    }
+                    let p = m.parts.curves.get(PARTS[k]).ok_or_else(|| missing(m))?;
+                    Ok(Curve::from_points(
+                        p.x.clone(),
+                        p.f.clone(),
+                        axis,
+                        m.curve.mode.clone(),
+                    ))
+                })
+                .collect::<Result<_, PartError>>()?;
+            crate::retrieval::matrix(labels.clone(), &curves, DistanceKind::Frechet, g)
+        } else {
+            let vectors: Vec<&[f64]> = members
+                .iter()
+                .map(|m| {
+                    let v = if k == 2 { &m.parts.dna } else { &m.parts.d2 };
+                    if v.is_empty() {
+                        Err(missing(m))
+                    } else {
+                        Ok(v.as_slice())
+                    }
+                })
+                .collect::<Result<_, PartError>>()?;
+            let len = vectors.iter().map(|v| v.len()).min().unwrap_or(0);
+            let mut values = vec![0.0; n * n];
+            for i in 0..n {
+                for j in i + 1..n {
+                    let d = if k == 2 {
+                        crate::baselines::euclidean(&vectors[i][..len], &vectors[j][..len])
+                    } else {
+                        crate::baselines::l1(vectors[i], vectors[j])
+                    };
+                    values[i * n + j] = d;
+                    values[j * n + i] = d;
+                }
+            }
+            DistanceMatrix {
+                labels: labels.clone(),
+                values,
+            }
+        };
+    }
+    Ok(out)
+}
+
+/// Why a collection of records cannot be compared by a combination.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RecordsError {
+    /// A record lacks a part.
+    #[error(transparent)]
+    Part(#[from] PartError),
+    /// The parts do not combine.
+    #[error(transparent)]
+    Combine(#[from] CombineError),
+}
+
+/// The combined matrix of ingest records (`wdd matrix`'s default when records carry parts):
+/// each record's own curve stands for the curve part of its setting, the rest come from its
+/// [`Parts`]; curves by Fréchet with the default ground metric.
+pub fn of_records(
+    records: &[crate::record::LabelledCurve],
+    c: &Combination,
+) -> Result<DistanceMatrix, RecordsError> {
+    let empty = Parts::default();
+    let members: Vec<Member<'_>> = records
+        .iter()
+        .map(|r| Member {
+            label: &r.path,
+            curve: &r.curve,
+            setting: r
+                .filter
+                .as_deref()
+                .and_then(|f| f.parse::<FilterKind>().ok())
+                .map(|f| (f, r.curve.axis)),
+            parts: r.parts.as_ref().unwrap_or(&empty),
+        })
+        .collect();
+    let parts = part_matrices(&members, c, GroundMetric::default())?;
+    Ok(c.apply([&parts[0], &parts[1], &parts[2], &parts[3]])?)
+}
+
+/// The combination records were ingested for, when every record carries parts of the same
+/// one (what `wdd matrix` and `wdd.matrix` compare by when no distance is asked for).
+pub fn records_combination(records: &[crate::record::LabelledCurve]) -> Option<Combination> {
+    let first = records.first()?.parts.as_ref()?.descriptor.as_str();
+    records
+        .iter()
+        .all(|r| r.parts.as_ref().is_some_and(|p| p.descriptor == first))
+        .then(|| Combination::parse(first).ok())
+        .flatten()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -245,6 +419,63 @@ mod tests {
             values: vec![0.0],
         };
         assert_eq!(typical(&one), None);
+    }
+
+    /// A record's own curve stands for its setting's part; other parts come from the record;
+    /// a missing part is named.
+    #[test]
+    fn part_matrices_take_the_own_curve_and_name_what_is_missing() {
+        let c = |f0: f64| Curve::from_points(vec![0.0, 1.0], vec![f0, 1.0], Axis::Unit, "exact");
+        let own = [c(0.0), c(0.5), c(0.25)];
+        let parts: Vec<Parts> = (0..3)
+            .map(|i| Parts {
+                descriptor: "heat+wave+0.25d2".into(),
+                curves: [(
+                    "wave".to_string(),
+                    PartCurve {
+                        x: vec![-1.0, 1.0],
+                        f: vec![0.1 * i as f64, 1.0],
+                    },
+                )]
+                .into(),
+                dna: vec![1.0, 2.0 + i as f64],
+                d2: vec![0.5, 0.5 - 0.1 * i as f64],
+            })
+            .collect();
+        let labels = ["a", "b", "c"];
+        let members: Vec<Member<'_>> = (0..3)
+            .map(|i| Member {
+                label: labels[i],
+                curve: &own[i],
+                setting: Some((FilterKind::Heat, Axis::Unit)),
+                parts: &parts[i],
+            })
+            .collect();
+        let all = Combination::parse("heat+wave+dna+d2").unwrap();
+        let m = part_matrices(&members, &all, GroundMetric::default()).unwrap();
+        // heat: the own curves (F0 0, 0.5, 0.25); Fréchet on equal x is the largest F gap.
+        assert_eq!((m[0].get(0, 1), m[0].get(0, 2)), (0.5, 0.25));
+        assert!((m[1].get(0, 2) - 0.2).abs() < 1e-12, "wave from the parts");
+        assert_eq!(m[2].get(0, 2), 2.0);
+        assert!((m[3].get(0, 1) - 0.1).abs() < 1e-12);
+        // Records of another setting: their curve is no part, and heat is missing.
+        let other: Vec<Member<'_>> = members
+            .iter()
+            .map(|m| Member {
+                setting: Some((FilterKind::Commute, Axis::Unit)),
+                ..*m
+            })
+            .collect();
+        assert_eq!(
+            part_matrices(&other, &all, GroundMetric::default()).unwrap_err(),
+            PartError::Missing {
+                label: "a".into(),
+                part: "heat"
+            }
+        );
+        // Without the heat part, they combine.
+        let no_heat = Combination::parse("wave+d2").unwrap();
+        assert!(part_matrices(&other, &no_heat, GroundMetric::default()).is_ok());
     }
 
     #[test]

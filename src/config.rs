@@ -113,6 +113,41 @@ pub struct Config {
     /// parameter hashes of earlier versions hold; never part of a parameter hash.)
     #[serde(skip_serializing_if = "CacheParams::is_default")]
     pub cache: CacheParams,
+    /// What a collection is compared by. (Left out of serialisations at its default, so
+    /// parameter hashes of earlier versions hold; never part of a parameter hash: it changes
+    /// no curve.)
+    #[serde(skip_serializing_if = "CollectionParams::is_default")]
+    pub collection: CollectionParams,
+}
+
+/// What a collection is compared by: `[collection]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CollectionParams {
+    /// `"curve"` (each mesh's curve, by `curve.distance`) or a combination of parts
+    /// ([`crate::combine::Combination`], e.g. `"heat+wave+0.25d2"`, the default the
+    /// selection protocol picks). With a combination, `wdd ingest` records also carry the
+    /// parts (the other curve, ShapeDNA, D2) and `wdd matrix` combines them.
+    pub descriptor: String,
+}
+
+impl Default for CollectionParams {
+    fn default() -> Self {
+        CollectionParams {
+            descriptor: crate::combine::Combination::PICKED.to_string(),
+        }
+    }
+}
+
+impl CollectionParams {
+    fn is_default(&self) -> bool {
+        *self == CollectionParams::default()
+    }
+
+    /// The combination, or `None` for `"curve"`.
+    pub fn combination(&self) -> Option<crate::combine::Combination> {
+        crate::combine::Combination::parse(&self.descriptor).ok()
+    }
 }
 
 /// The cache's trust settings: `[cache]`.
@@ -212,6 +247,15 @@ impl Config {
 
     /// Checks every value's range.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        let d = &self.collection.descriptor;
+        if d != "curve" {
+            if let Err(e) = crate::combine::Combination::parse(d) {
+                return Err(ConfigError::Range {
+                    key: "collection.descriptor",
+                    msg: format!("{d:?}: {e} (or \"curve\")"),
+                });
+            }
+        }
         let o = &self.operators;
         range(
             "operators.degenerate_rel_area",
@@ -350,6 +394,7 @@ impl Config {
     pub fn apply_preset(&mut self, name: &str) -> Result<(), ConfigError> {
         match name {
             "paper" => {
+                self.collection.descriptor = "curve".into();
                 self.embedding.filter = FilterKind::Wave;
                 self.embedding.wave.selection = EnergySelection::All;
                 self.curve.axis = Axis::Zscore;
@@ -360,6 +405,7 @@ impl Config {
             "default" => {
                 self.embedding = FilterParams::default();
                 self.curve = CurveParams::default();
+                self.collection = CollectionParams::default();
                 Ok(())
             }
             _ => Err(ConfigError::Range {
@@ -384,6 +430,7 @@ impl Config {
         c.operators.laplacian = crate::operators::LaplacianKind::Robust;
         c.operators.mollify_factor = 1e-6;
         c.operators.neighbours = 12;
+        c.collection.descriptor = "curve".into();
         fn walk(v: &serde_json::Value, prefix: &str, out: &mut Vec<String>) {
             for (k, v) in v.as_object().expect("a table") {
                 let path = if prefix.is_empty() {
@@ -444,13 +491,21 @@ impl Config {
         Ok(())
     }
 
-    /// Hash of every parameter that affects results (all but `pipeline`), for records.
-    pub fn params_hash(&self) -> String {
+    /// The parameters a curve depends on: these, with every section that changes no curve
+    /// (`pipeline`, `cache`, `collection`, the histogram build) at its default.
+    pub fn curve_params(&self) -> Config {
         let mut c = self.clone();
         c.pipeline = PipelineParams::default();
         c.cache = CacheParams::default();
+        c.collection = CollectionParams::default();
         // Which build ran changes no result.
         c.histogram.kernel = crate::histogram::KernelChoice::Auto;
+        c
+    }
+
+    /// Hash of every parameter that affects results (all but `pipeline`), for records.
+    pub fn params_hash(&self) -> String {
+        let c = self.curve_params();
         let json = serde_json::to_vec(&serde_json::to_value(&c).expect("config")).expect("json");
         blake3::hash(&json).to_hex()[..16].to_string()
     }
@@ -606,10 +661,22 @@ mod tests {
         assert_eq!(cfg.curve.axis, Axis::Zscore);
         assert_eq!(cfg.curve.distance, DistanceKind::Frechet);
         assert!(cfg.apply_preset("fast").is_err());
-        // The default differs from the paper in the filter and the axis.
+        assert_eq!(cfg.collection.descriptor, "curve");
+        assert_eq!(cfg.collection.combination(), None);
+        assert_eq!(
+            Config::default().collection.combination(),
+            Some(crate::combine::Combination::PICKED)
+        );
+        let mut bad = Config::default();
+        bad.collection.descriptor = "heat+cats".into();
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("collection.descriptor"), "{e}");
+        // The default differs from the paper in the filter, the axis and the descriptor (a
+        // combination; the paper compares curves).
         let mut d = Config::default();
         d.embedding.filter = FilterKind::Wave;
         d.curve.axis = Axis::Zscore;
+        d.collection.descriptor = "curve".into();
         let mut p = Config::default();
         p.apply_preset("paper").unwrap();
         assert_eq!(d, p);

@@ -304,6 +304,8 @@ pub struct LabelledCurve {
     pub key: Option<String>,
     /// The curve's key.
     pub curve_key: Option<String>,
+    /// What combined descriptors need besides the curve, when the record carries it.
+    pub parts: Option<crate::combine::Parts>,
 }
 
 /// Reads the `status: ok` records of a `wdd ingest` JSONL file (error records are counted).
@@ -347,6 +349,7 @@ pub fn parse_jsonl(text: &str, name: &str) -> Result<(Vec<LabelledCurve>, usize)
                     filter: Some(l.filter).filter(|f| !f.is_empty()),
                     key: l.key,
                     curve_key: l.curve_key,
+                    parts: l.parts,
                 })
             }
             _ => errors += 1,
@@ -488,6 +491,7 @@ mod tests {
             filter: Some("wave".into()),
             key: Some(key.into()),
             curve_key: None,
+            parts: None,
         }
     }
 

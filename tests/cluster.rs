@@ -384,6 +384,10 @@ fn three_shards_one_killed_and_restarted_collect_to_the_single_process_curves() 
         &[
             "matrix",
             single.to_str().unwrap(),
+            // Shard rows compare the records' curves (a combination needs the whole
+            // collection's medians), so the single-process matrix here does too.
+            "--descriptor",
+            "curve",
             "--out",
             whole.to_str().unwrap(),
         ],

@@ -69,6 +69,15 @@ fn demo_end_to_end_and_the_collection_commands() {
 
     // The same through the separate commands, PNG included.
     let jsonl = out.join("curves.jsonl");
+    // The default: the records carry parts, and `wdd matrix` combines them as the demo did.
+    let combined = dir.path().join("c.csv");
+    ok(&[
+        "matrix",
+        jsonl.to_str().unwrap(),
+        "--out",
+        combined.to_str().unwrap(),
+    ]);
+    assert_eq!(retrieval::read_csv(&combined).unwrap(), d);
     let m = dir.path().join("m.csv");
     ok(&[
         "matrix",
@@ -78,12 +87,15 @@ fn demo_end_to_end_and_the_collection_commands() {
         "--out",
         m.to_str().unwrap(),
     ]);
+    // The records' own curves (heat, the combination's first part) by each distance.
     let fr = dir.path().join("m_frechet.csv");
-    assert_eq!(retrieval::read_csv(&fr).unwrap(), d);
+    let heat = retrieval::read_csv(&fr).unwrap();
+    assert_eq!(heat.labels, d.labels);
+    assert_ne!(heat.values, d.values);
     let classes = out.join("meshes/classes.csv");
     let e: serde_json::Value = serde_json::from_str(&ok(&[
         "eval",
-        fr.to_str().unwrap(),
+        combined.to_str().unwrap(),
         "--classes",
         classes.to_str().unwrap(),
         "--json",
@@ -333,6 +345,55 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
     let scores: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(res.join("scores.json")).unwrap()).unwrap();
     assert!(scores["heat+wave+0.25d2"]["nn"].as_f64().unwrap() >= 0.9);
+    // The default chain gives the same matrix: `wdd ingest` records carry the parts and
+    // `wdd matrix` combines them; with `--descriptor curve` the records carry none and the
+    // matrix is their curves' (the heat part here).
+    let records = dir.path().join("k.jsonl");
+    ok(&[
+        "ingest",
+        kinds.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+        "--out",
+        records.to_str().unwrap(),
+    ]);
+    let chain = dir.path().join("chain.csv");
+    ok(&[
+        "matrix",
+        records.to_str().unwrap(),
+        "--out",
+        chain.to_str().unwrap(),
+    ]);
+    assert_eq!(retrieval::read_csv(&chain).unwrap(), c);
+    let plain = dir.path().join("plain.jsonl");
+    ok(&[
+        "ingest",
+        kinds.to_str().unwrap(),
+        "--descriptor",
+        "curve",
+        "--cache",
+        cache.to_str().unwrap(),
+        "--out",
+        plain.to_str().unwrap(),
+    ]);
+    assert!(!std::fs::read_to_string(&plain)
+        .unwrap()
+        .contains("\"parts\""));
+    ok(&[
+        "matrix",
+        plain.to_str().unwrap(),
+        "--out",
+        chain.to_str().unwrap(),
+    ]);
+    let heat = retrieval::read_csv(&chain).unwrap();
+    for (x, y) in heat.values.iter().zip(&h.values) {
+        assert!((x - y).abs() <= 1e-12 * y.abs().max(1.0));
+    }
+    // A combination the records carry no part for is refused, naming it.
+    let r =
+        common::TestCommand::new(["matrix", plain.to_str().unwrap(), "--descriptor", "heat+d2"])
+            .expect(2);
+    assert!(r.stderr.contains("no d2 part"), "{}", r.stderr);
     let again = common::TestCommand::new(args).run();
     assert!(
         again.stderr.contains("0 artifacts computed"),

@@ -163,7 +163,10 @@ fn entries_of_another_schema_version_are_recognised_ignored_and_replaced() {
     let dir = tempfile::tempdir().unwrap();
     let input = collection(dir.path());
     let cache = dir.path().join("cache");
-    let first = ingest(&input, &cache, &dir.path().join("a.jsonl"), &[]);
+    // Records without parts: one curve entry per mesh (the parts, a cached entry of their
+    // own, would keep their wave curves' entries unread).
+    let plain = ["--descriptor", "curve"];
+    let first = ingest(&input, &cache, &dir.path().join("a.jsonl"), &plain);
     assert!(first.ok);
     let stage_dir = |s: &str| cache.join(s);
     let curves_now = files_named(&stage_dir("curve"), "");
@@ -177,7 +180,7 @@ fn entries_of_another_schema_version_are_recognised_ignored_and_replaced() {
     std::fs::remove_dir_all(stage_dir("embedding")).unwrap();
     std::fs::remove_dir_all(stage_dir("histogram")).unwrap();
     let out = dir.path().join("b.jsonl");
-    let r = ingest(&input, &cache, &out, &[]);
+    let r = ingest(&input, &cache, &out, &plain);
     let (ok, err, s) = (r.ok, &r.stderr, &r.summary);
     assert!(ok, "{err}");
     assert!(err.contains("written by another version of wdd"), "{err}");

@@ -457,7 +457,7 @@ fn read_curves(path: PathBuf) -> PyResult<(String, usize)> {
             serde_json::json!({
                 "path": c.path, "class": c.class, "x": c.curve.x, "F": c.curve.f,
                 "axis": c.curve.axis, "mode": c.curve.mode, "params_hash": c.params_hash,
-                "filter": c.filter, "key": c.key, "curve_key": c.curve_key,
+                "filter": c.filter, "key": c.key, "curve_key": c.curve_key, "parts": c.parts,
             })
         })
         .collect();
@@ -467,8 +467,12 @@ fn read_curves(path: PathBuf) -> PyResult<(String, usize)> {
 /// The all-pairs distance matrix (`n x n`) of curves given as rows of `x` and `F`, checked as
 /// `wdd matrix` checks a collection (one parameter setting, one axis, no duplicates unless
 /// allowed).
+/// With `descriptor` (a combination, or `"auto"`: the one every curve's `parts` were
+/// ingested for), the combined matrix of the curves and their parts (JSON, one per curve, or
+/// `None`), as `wdd matrix` computes it by default; `"auto"` without parts on every curve, or
+/// no descriptor, compares the curves by `kind`.
 #[pyfunction]
-#[pyo3(signature = (x, f, labels, axes, params_hashes, keys, kind, wx, wf, allow_duplicates))]
+#[pyo3(signature = (x, f, labels, axes, params_hashes, keys, kind, wx, wf, allow_duplicates, filters, parts, descriptor))]
 #[allow(clippy::too_many_arguments)]
 fn matrix<'py>(
     py: Python<'py>,
@@ -482,6 +486,9 @@ fn matrix<'py>(
     wx: f64,
     wf: f64,
     allow_duplicates: bool,
+    filters: Vec<Option<String>>,
+    parts: Vec<Option<String>>,
+    descriptor: Option<String>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let n = labels.len();
     if x.shape() != f.shape()
@@ -489,8 +496,12 @@ fn matrix<'py>(
         || axes.len() != n
         || params_hashes.len() != n
         || keys.len() != n
+        || filters.len() != n
+        || parts.len() != n
     {
-        return Err(value_error("one label, axis, hash and key per curve row"));
+        return Err(value_error(
+            "one label, axis, hash, key, filter and parts per curve row",
+        ));
     }
     let kind: DistanceKind = kind.parse().map_err(value_error)?;
     let (xa, fa) = (x.as_array(), f.as_array());
@@ -507,21 +518,35 @@ fn matrix<'py>(
                 String::from("exact"),
             ),
             params_hash: params_hashes[i].clone(),
-            filter: None,
+            filter: filters[i].clone(),
             key: keys[i].clone(),
             curve_key: None,
+            parts: parts[i]
+                .as_deref()
+                .map(serde_json::from_str::<wdd::combine::Parts>)
+                .transpose()
+                .map_err(|e| value_error(format!("{}: parts: {e}", labels[i])))?,
         });
     }
     let (curves, _) =
         wdd::record::check_collection(curves, allow_duplicates).map_err(value_error)?;
-    let labels: Vec<String> = curves.iter().map(|c| c.path.clone()).collect();
-    let curves: Vec<Curve> = curves.into_iter().map(|c| c.curve).collect();
-    if labels.len() != n {
+    if curves.len() != n {
         return Err(value_error(format!(
             "{} of the {n} curves are exact repeats: pass each curve once",
-            n - labels.len()
+            n - curves.len()
         )));
     }
+    let combination = match descriptor.as_deref() {
+        None | Some("curve") => None,
+        Some("auto") => wdd::combine::records_combination(&curves),
+        Some(s) => Some(wdd::combine::Combination::parse(s).map_err(value_error)?),
+    };
+    if let Some(c) = combination {
+        let d = cancellable(py, || wdd::combine::of_records(&curves, &c))?.map_err(value_error)?;
+        return d.values.into_pyarray(py).reshape([n, n]);
+    }
+    let labels: Vec<String> = curves.iter().map(|c| c.path.clone()).collect();
+    let curves: Vec<Curve> = curves.into_iter().map(|c| c.curve).collect();
     let d = cancellable(py, || {
         wdd::retrieval::matrix(labels, &curves, kind, GroundMetric { wx, wf })
     })?;

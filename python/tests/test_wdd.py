@@ -164,15 +164,32 @@ def test_distance_matrix_and_evaluate_match_the_cli(cli, collection, tmp_path):
     cli("ingest", collection, "--cache", tmp_path / "cache", "-o", records)
     curves = wdd.read_curves(records)
     assert sorted(c.path for c in curves) == sorted(os.listdir(collection))
+    assert all(c.parts["descriptor"] == "heat+wave+0.25d2" for c in curves)
+
+    def cli_matrix(*flags):
+        out = tmp_path / "D.csv"
+        cli("matrix", records, "-o", out, *flags)
+        rows = [l.split(",") for l in out.read_text().splitlines()]
+        labels = rows[0][1:]
+        ref = np.array([[float(v) for v in r[1:]] for r in rows[1:]])
+        order = [labels.index(c.path) for c in curves]
+        return out, ref[np.ix_(order, order)]
+
+    # The default: the records' combination, bit for bit the CLI's; any other weighting of
+    # the same parts, and the curves alone, likewise.
     D = wdd.matrix(curves)
-    out = tmp_path / "D.csv"
-    cli("matrix", records, "-o", out)
-    rows = [l.split(",") for l in out.read_text().splitlines()]
-    labels = rows[0][1:]
-    ref = np.array([[float(v) for v in r[1:]] for r in rows[1:]])
-    order = [labels.index(c.path) for c in curves]
-    np.testing.assert_array_equal(D, ref[np.ix_(order, order)])
+    out, ref = cli_matrix()
+    np.testing.assert_array_equal(D, ref)
     np.testing.assert_array_equal(wdd.matrix(records), D)
+    np.testing.assert_array_equal(wdd.matrix(curves, descriptor="heat+0.5dna"),
+                                  cli_matrix("--descriptor", "heat+0.5dna")[1])
+    curve_only = wdd.matrix(curves, distance="frechet")
+    np.testing.assert_array_equal(curve_only, cli_matrix("--descriptor", "curve")[1])
+    np.testing.assert_array_equal(wdd.matrix(curves, descriptor="curve"), curve_only)
+    assert not np.array_equal(curve_only, D)
+    with pytest.raises(ValueError, match="not both"):
+        wdd.matrix(curves, distance="l1", descriptor="heat+d2")
+    out, _ = cli_matrix()
     assert np.all(D == D.T) and np.all(np.diag(D) == 0)
     classes = tmp_path / "classes.csv"
     classes.write_text("path,class\n" + "".join(f"{c.path},{c.path[:-5]}\n" for c in curves))
@@ -357,7 +374,7 @@ def test_the_knn_graph_loads_in_one_line_with_scipy(cli, collection, tmp_path):
     for path, neighbour, rank, distance in rows:
         i, j = paths.index(path), paths.index(neighbour)
         assert g[i, j] == float(distance)
-    # The graph's distances are the matrix's.
-    D = wdd.matrix(records)
+    # The graph's distances are the curves' matrix's (k-NN compares curves, not combinations).
+    D = wdd.matrix(records, distance="frechet")
     r, c = g.nonzero()
     np.testing.assert_array_equal(np.asarray(g[r, c]).ravel(), D[r, c])

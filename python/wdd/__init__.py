@@ -228,11 +228,13 @@ class Curve:
     the curve's content key in the cache (``keys`` has every stage's).
     """
 
-    __slots__ = ("x", "F", "axis", "mode", "params_hash", "path", "class_", "key", "keys", "record")
+    __slots__ = ("x", "F", "axis", "mode", "params_hash", "path", "class_", "key", "keys", "record",
+                 "filter", "parts")
 
     def __init__(self, x, F, axis: str, mode: str = "exact", params_hash: Optional[str] = None,
                  path: Optional[str] = None, class_: Optional[str] = None, key: Optional[str] = None,
-                 keys: Optional[Dict[str, Any]] = None, record: Optional[Dict[str, Any]] = None):
+                 keys: Optional[Dict[str, Any]] = None, record: Optional[Dict[str, Any]] = None,
+                 filter: Optional[str] = None, parts: Optional[Dict[str, Any]] = None):
         self.x = np.asarray(x, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.float64)
         self.axis = axis
@@ -243,6 +245,8 @@ class Curve:
         self.key = key
         self.keys = keys
         self.record = record
+        self.filter = filter
+        self.parts = parts
 
     @classmethod
     def from_record(cls, r: Dict[str, Any]) -> "Curve":
@@ -251,7 +255,8 @@ class Curve:
             raise ValueError(f"{r.get('path')}: an error record has no curve ({r.get('error')})")
         keys = {"mesh": r.get("key"), "curve": r.get("curve_key")}
         return cls(r["x"], r["F"], r.get("axis", "unit"), r.get("mode") or "exact", r.get("params_hash") or None,
-                   r.get("path"), r.get("class"), r.get("curve_key"), keys, None)
+                   r.get("path"), r.get("class"), r.get("curve_key"), keys, None, r.get("filter") or None,
+                   r.get("parts"))
 
     @property
     def eigenvalues(self) -> Optional[np.ndarray]:
@@ -370,15 +375,23 @@ def read_curves(path: PathLike) -> List[Curve]:
     return [Curve.from_record(c) for c in json.loads(text)]
 
 
-def matrix(curves: Union[PathLike, Sequence[Curve]], distance: str = "frechet", wx: float = 1.0, wf: float = 1.0,
-           allow_duplicates: bool = False) -> np.ndarray:
-    """The symmetric ``n x n`` matrix of distances between curves (zero diagonal).
+def matrix(curves: Union[PathLike, Sequence[Curve]], distance: Optional[str] = None, wx: float = 1.0,
+           wf: float = 1.0, allow_duplicates: bool = False, descriptor: Optional[str] = None) -> np.ndarray:
+    """The symmetric ``n x n`` matrix of distances between shapes (zero diagonal), as ``wdd matrix``.
 
     ``curves`` is a list of :class:`Curve` (or of ok records from :func:`ingest`) or a JSONL
-    file. As ``wdd matrix``, it refuses
-    curves of several parameter settings or axes, and one mesh present twice (by path or by
-    content key) unless ``allow_duplicates``. Computed in parallel without the GIL.
+    file. Records of ``wdd ingest`` carry *parts* by default (the other curve, ShapeDNA, D2;
+    ``collection.descriptor``), and are then compared by the combination they were ingested for
+    (``heat+wave+0.25d2``: each part's distances over their median in this collection, summed
+    with those weights), as ``wdd matrix`` does; ``descriptor`` names another combination of
+    the same parts, or ``"curve"``. With ``distance`` (``frechet``, ``hausdorff``, ``l1``,
+    ``linf``, ``correlation``, ``cosine``), or for curves without parts, the curves themselves
+    are compared. As ``wdd matrix``, it refuses curves of several parameter settings or axes,
+    and one mesh present twice (by path or by content key) unless ``allow_duplicates``.
+    Computed in parallel without the GIL.
     """
+    if distance is not None and descriptor not in (None, "curve"):
+        raise ValueError("give a distance (between curves) or a descriptor (a combination), not both")
     if isinstance(curves, (str, os.PathLike)):
         curves = read_curves(curves)
     curves = [c if isinstance(c, Curve) else Curve.from_record(c) for c in curves]
@@ -391,8 +404,12 @@ def matrix(curves: Union[PathLike, Sequence[Curve]], distance: str = "frechet", 
     X = np.ascontiguousarray(np.stack([c.x for c in curves]))
     Fs = np.ascontiguousarray(np.stack([c.F for c in curves]))
     keys = [None if c.keys is None else c.keys.get("mesh") for c in curves]
+    parts = [None if c.parts is None else json.dumps(c.parts) for c in curves]
+    if descriptor is None:
+        descriptor = "curve" if distance is not None else "auto"
     return _wdd.matrix(X, Fs, labels, [c.axis for c in curves], [c.params_hash for c in curves], keys,
-                       distance, float(wx), float(wf), bool(allow_duplicates))
+                       distance or "frechet", float(wx), float(wf), bool(allow_duplicates),
+                       [c.filter for c in curves], parts, descriptor)
 
 
 def evaluate(D: Any, labels: Sequence[Any]) -> Dict[str, Any]:

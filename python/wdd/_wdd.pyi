@@ -40,6 +40,9 @@ def matrix(
     wx: float,
     wf: float,
     allow_duplicates: bool,
+    filters: List[Optional[str]],
+    parts: List[Optional[str]],
+    descriptor: Optional[str],
 ) -> _F64: ...
 def evaluate(d: _F64, labels: List[str]) -> str: ...
 def parameter_paths() -> List[str]: ...

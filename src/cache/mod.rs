@@ -126,6 +126,7 @@ record_artifact!(Operators, "operators", 1);
 // vertices was noise).
 record_artifact!(PairHistogram, "histogram", 2);
 record_artifact!(Curve, "curve", 1);
+record_artifact!(crate::combine::Parts, "parts", 1);
 
 #[derive(Serialize, Deserialize)]
 struct EigenMeta {
@@ -202,7 +203,7 @@ impl Artifact for Embedding {
 
 /// The stage names in pipeline order (the cache's folders): each artifact's own
 /// [`Artifact::STAGE`], the one place a name is written.
-pub const STAGES: [&str; 7] = [
+pub const STAGES: [&str; 8] = [
     SourceIndex::STAGE,
     MeshArtifact::STAGE,
     Operators::STAGE,
@@ -210,10 +211,11 @@ pub const STAGES: [&str; 7] = [
     Embedding::STAGE,
     PairHistogram::STAGE,
     Curve::STAGE,
+    crate::combine::Parts::STAGE,
 ];
 
 /// Schema versions, in the order of [`STAGES`].
-const SCHEMAS: [u32; 7] = [
+const SCHEMAS: [u32; 8] = [
     SourceIndex::SCHEMA,
     MeshArtifact::SCHEMA,
     Operators::SCHEMA,
@@ -221,6 +223,7 @@ const SCHEMAS: [u32; 7] = [
     Embedding::SCHEMA,
     PairHistogram::SCHEMA,
     Curve::SCHEMA,
+    crate::combine::Parts::SCHEMA,
 ];
 
 /// Schema version of a stage folder (for `cache verify`).

@@ -439,6 +439,8 @@ pub(super) fn curves_for(
         let mut c = cfg.clone();
         c.embedding.filter = filter;
         c.curve.axis = axis;
+        // Each setting's curve is all this needs: the records need not carry parts.
+        c.collection.descriptor = "curve".into();
         let mut got = HashMap::new();
         let s = pipeline::ingest(inputs.to_vec(), &c, cache, opts, |r| {
             if let Some(b) = &bar {

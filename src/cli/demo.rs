@@ -619,7 +619,14 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         })
         .collect();
     let kind = cfg.curve.distance;
-    let d = retrieval::matrix(labels.clone(), &curves, kind, cfg.curve.ground);
+    // The default descriptor: the records' combination when they carry parts.
+    let d = match cfg.collection.combination() {
+        Some(c) => {
+            let (labelled, _) = wdd::record::read_jsonl(&jsonl)?;
+            super::matrix::combined(&labelled, &c)?
+        }
+        None => retrieval::matrix(labels.clone(), &curves, kind, cfg.curve.ground),
+    };
     let csv = a.out.join("distances.csv");
     super::matrix::save(&d, &csv)?;
     super::matrix::save(&d, &a.out.join("distances.npy"))?;

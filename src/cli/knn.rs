@@ -248,13 +248,7 @@ fn first_difference(a: &Config, b: &Config) -> Option<String> {
             _ => (a != b).then(|| format!("{at} ({a} in the index, {b} here)")),
         }
     }
-    let strip = |c: &Config| {
-        let mut c = c.clone();
-        c.pipeline = Default::default();
-        c.cache = Default::default();
-        c.histogram.kernel = Default::default();
-        serde_json::to_value(c).expect("config")
-    };
+    let strip = |c: &Config| serde_json::to_value(c.curve_params()).expect("config");
     walk(&strip(a), &strip(b), "")
 }
 

@@ -8,6 +8,7 @@ use clap::Args;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use wdd::combine::Combination;
 use wdd::curve::{DistanceKind, GroundMetric};
 use wdd::retrieval::{self, DistanceMatrix};
 
@@ -15,9 +16,17 @@ use wdd::retrieval::{self, DistanceMatrix};
 pub struct MatrixArgs {
     /// Records of `wdd ingest` (JSON lines); with --run and no file, the run's merged records.
     pub curves: Option<PathBuf>,
-    /// frechet, hausdorff, l1, linf, correlation, cosine, or all (one file per distance).
-    #[arg(long, default_value = "frechet")]
-    pub distance: String,
+    /// Compare the records' curves by this distance: frechet, hausdorff, l1, linf,
+    /// correlation, cosine, or all (one file per distance). Without it, records that carry
+    /// parts (`collection.descriptor`, by default) are compared by their combination, others
+    /// by Fréchet.
+    #[arg(long, conflicts_with = "descriptor")]
+    pub distance: Option<String>,
+    /// `curve` (the records' curves by Fréchet) or a combination of the parts the records
+    /// carry (`heat+wave+0.25d2`, `heat+0.5dna+0.5d2`, ...). Default: the combination the
+    /// records were ingested for, when they carry parts; else `curve`.
+    #[arg(long)]
+    pub descriptor: Option<String>,
     /// Output: .csv (labelled) or .npy (with a .paths.txt beside it); `-` or none: CSV on
     /// stdout.
     #[arg(long, short)]
@@ -123,6 +132,51 @@ fn matrix_with_progress(
     Some(retrieval::assemble(labels.to_vec(), &blocks).expect("the blocks cover every row"))
 }
 
+/// The combination to compare `curves` by, or `None` for their curves: `--descriptor`, else
+/// (without `--distance`) the one the records were ingested for when every record carries
+/// parts. Shards compare curves: a combination divides by medians over the whole collection.
+fn combination(
+    a: &MatrixArgs,
+    curves: &[wdd::record::LabelledCurve],
+    name: &str,
+    sharded: bool,
+) -> Result<Option<Combination>> {
+    let parse = |s: &str| {
+        Combination::parse(s).map_err(|e| anyhow::anyhow!("descriptor {s:?}: {e} (or \"curve\")"))
+    };
+    let chosen = match a.descriptor.as_deref() {
+        Some("curve") => return Ok(None),
+        Some(s) => Some(parse(s)?),
+        None if a.distance.is_some() => return Ok(None),
+        None => wdd::combine::records_combination(curves),
+    };
+    match chosen {
+        Some(c) if sharded => {
+            if a.descriptor.is_some() {
+                bail!(
+                    "--descriptor {c} with --run: a combination divides each part by its median \
+                     over the whole collection, which one shard's rows do not have; compute it \
+                     with `wdd matrix` on the collected records"
+                );
+            }
+            eprintln!(
+                "wdd: {name}: shard rows compare the records' curves (a combination needs the \
+                 whole collection's medians)"
+            );
+            Ok(None)
+        }
+        c => Ok(c),
+    }
+}
+
+/// The records' combined matrix: each weighted part's matrix over its median, summed.
+pub fn combined(
+    curves: &[wdd::record::LabelledCurve],
+    c: &Combination,
+) -> Result<retrieval::DistanceMatrix> {
+    Ok(wdd::combine::of_records(curves, c)?)
+}
+
 pub fn run(a: MatrixArgs) -> Result<ExitCode> {
     let output = Output::resolve(a.out.as_deref(), &["csv", "npy"], "csv")?;
     let shard = a.shard.resolve()?;
@@ -131,12 +185,34 @@ pub fn run(a: MatrixArgs) -> Result<ExitCode> {
     }
     // With a run, the cache is opened once: for its records and for the rows.
     let cache = a.shard.run.as_ref().map(|_| a.store.open()).transpose()?;
-    let (curves, _) = curves(&a, cache.as_ref())?;
-    let kinds: Vec<DistanceKind> = if a.distance == "all" {
+    let (curves, name) = curves(&a, cache.as_ref())?;
+    let sharded = a.shard.run.is_some();
+    if let Some(c) = combination(&a, &curves, &name, sharded)? {
+        let t = std::time::Instant::now();
+        let d = combined(&curves, &c).with_context(|| name.clone())?;
+        eprintln!(
+            "{c}: {} x {} in {:.2}s (each part over its median; --descriptor curve: the \
+             records' curves alone)",
+            d.n(),
+            d.n(),
+            t.elapsed().as_secs_f64()
+        );
+        match &output.path {
+            None => {
+                let mut w = output.writer()?;
+                retrieval::write_csv(&d, &mut w)?;
+                w.flush()?;
+            }
+            Some(p) => save(&d, p)?,
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let distance = a.distance.as_deref().unwrap_or("frechet");
+    let kinds: Vec<DistanceKind> = if distance == "all" {
         DistanceKind::ALL.to_vec()
     } else {
         vec![
-            a.distance
+            distance
                 .parse::<DistanceArg>()
                 .map_err(anyhow::Error::msg)?
                 .0,

@@ -278,6 +278,10 @@ pub struct StageArgs {
     /// wave filter, z-scored axis, Fréchet) or `default`.
     #[arg(long)]
     pub preset: Option<String>,
+    /// What a collection is compared by: `curve`, or a combination such as
+    /// `heat+wave+0.25d2` (the default; `wdd ingest` records then carry its parts).
+    #[arg(long)]
+    pub descriptor: Option<String>,
     /// Spectral filter: wave, commute, biharmonic, heat.
     #[arg(long)]
     pub filter: Option<FilterKind>,
@@ -339,6 +343,9 @@ impl StageArgs {
         let mut cfg = self.spectral.apply()?;
         if let Some(p) = &self.preset {
             cfg.apply_preset(p)?;
+        }
+        if let Some(d) = &self.descriptor {
+            cfg.collection.descriptor = d.clone();
         }
         if let Some(f) = self.filter {
             cfg.embedding.filter = f;

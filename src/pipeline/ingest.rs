@@ -142,6 +142,12 @@ pub fn ingest(
                         Ok(c) => w.curve = Some(c),
                         Err(e) => Ctx::fail(&mut w, e),
                     }
+                    if w.failure.is_none() && cfg.collection.combination().is_some() {
+                        match ctx.parts(&mut w) {
+                            Ok(p) => w.parts = Some(p),
+                            Err(e) => Ctx::fail(&mut w, e),
+                        }
+                    }
                     w.basis = None;
                 }
                 if to_collector.send(w).is_err() {
@@ -195,6 +201,10 @@ fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> Option<MeshRecord> {
                 break;
             }
         }
+        // Records carry parts only for a combined descriptor.
+        if s == Stage::Parts && cfg.collection.combination().is_none() {
+            continue;
+        }
         let c = summary.stages.get_mut(&s).unwrap();
         if w.computed.contains(&s) {
             c.computed += 1;
@@ -220,6 +230,7 @@ fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> Option<MeshRecord> {
         x: None,
         f: None,
         warnings: Vec::new(),
+        parts: None,
         computed: w.computed.clone(),
         kernel: w.kernel,
     };
@@ -259,6 +270,7 @@ fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> Option<MeshRecord> {
             rec.mode = Some(c.mode);
             rec.x = Some(c.x);
             rec.f = Some(c.f);
+            rec.parts = w.parts;
         }
         (None, None) => unreachable!("a mesh without failure has a curve"),
     }

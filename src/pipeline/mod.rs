@@ -47,17 +47,20 @@ pub enum Stage {
     Histogram,
     /// CDF curve.
     Curve,
+    /// What combined descriptors need besides the curve ([`crate::combine::Parts`]).
+    Parts,
 }
 
 impl Stage {
     /// Every stage in order.
-    pub const ALL: [Stage; 6] = [
+    pub const ALL: [Stage; 7] = [
         Stage::Mesh,
         Stage::Operators,
         Stage::Eigen,
         Stage::Embedding,
         Stage::Histogram,
         Stage::Curve,
+        Stage::Parts,
     ];
     /// Lower-case name: the cache folder of the stage's artifact.
     pub fn name(self) -> &'static str {
@@ -69,6 +72,7 @@ impl Stage {
             Stage::Embedding => embed::Embedding::STAGE,
             Stage::Histogram => histogram::PairHistogram::STAGE,
             Stage::Curve => Curve::STAGE,
+            Stage::Parts => crate::combine::Parts::STAGE,
         }
     }
 

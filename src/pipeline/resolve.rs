@@ -97,6 +97,8 @@ pub(super) struct Work {
     pub(super) ops: Option<Operators>,
     pub(super) basis: Option<Eigenbasis>,
     pub(super) curve: Option<Curve>,
+    /// What a combined descriptor needs besides the curve ([`Ctx::parts`]).
+    pub(super) parts: Option<crate::combine::Parts>,
     pub(super) computed: Vec<Stage>,
     pub(super) kernel: Option<histogram::Kernel>,
     pub(super) failure: Option<(Stage, String)>,
@@ -117,6 +119,7 @@ impl Work {
             ops: None,
             basis: None,
             curve: None,
+            parts: None,
             computed: Vec::new(),
             kernel: None,
             failure: None,
@@ -381,6 +384,82 @@ impl<'a> Ctx<'a> {
             let h = self.histogram(w)?;
             self.timed(w, Stage::Curve, || {
                 Ok::<_, WddError>(curve::curve(&h, self.cfg.curve.axis))
+            })
+        })
+    }
+
+    /// The parts a record carries for combined descriptors: the curves of
+    /// [`crate::combine::CURVE_PARTS`] other than this configuration's own (same eigenpairs,
+    /// through the cache), ShapeDNA and D2. Uses `w.basis` when the work item still has it.
+    pub(super) fn parts(&self, w: &mut Work) -> Result<crate::combine::Parts, WddError> {
+        use crate::combine::{PartCurve, Parts, CURVE_PARTS, PARTS};
+        let k = Self::keys(w);
+        let own = (self.cfg.embedding.filter, self.cfg.curve.axis);
+        // The curve parts other than this configuration's own, each with its configuration.
+        let others: Vec<(&str, Config)> = PARTS
+            .iter()
+            .zip(&CURVE_PARTS)
+            .filter(|(_, &setting)| setting != own)
+            .map(|(name, &(filter, axis))| {
+                let mut pc = self.cfg.clone();
+                pc.embedding.filter = filter;
+                pc.curve.axis = axis;
+                (*name, pc)
+            })
+            .collect();
+        // The entry's key: the eigenbasis (ShapeDNA, and through it the operators and the
+        // mesh of D2), the other parts' curve keys and the descriptor the record names.
+        let curve_keys: Vec<String> = others
+            .iter()
+            .map(|(_, pc)| Keys::derive(k.source, k.mesh, pc).curve.hex())
+            .collect();
+        let key = keys::derive(
+            &k.eigen,
+            Parts::STAGE,
+            Parts::SCHEMA,
+            &serde_json::json!({
+                "curves": curve_keys,
+                "descriptor": self.cfg.collection.descriptor,
+                "d2": "default",
+            }),
+        );
+        self.resolve(&key, || {
+            let basis = self.eigen(w)?;
+            let area = self.operators(w)?.area;
+            let mesh = self.mesh(w)?;
+            let (dna, d2) = self.timed(w, Stage::Parts, || {
+                Ok::<_, WddError>((
+                    crate::baselines::shape_dna(&basis.eigenvalues, basis.n_zero, area),
+                    crate::baselines::d2(&mesh, &crate::baselines::D2Params::default()),
+                ))
+            })?;
+            drop(mesh);
+            let mut curves = BTreeMap::new();
+            let mut basis = Some(basis);
+            for (name, pc) in &others {
+                let sub = Ctx::new(self.cache, pc);
+                let mut pw = Work::new(w.index, w.input.clone());
+                pw.keys = Some(Keys::derive(k.source, k.mesh, pc));
+                pw.n_vertices = w.n_vertices;
+                pw.n_faces = w.n_faces;
+                pw.basis = basis.take();
+                let c = sub.curve(&mut pw)?;
+                let mut seconds = self.seconds.lock().unwrap();
+                for (s, t) in sub.seconds.lock().unwrap().iter() {
+                    *seconds.entry(*s).or_default() += t;
+                }
+                self.write_failures.fetch_add(
+                    sub.write_failures.load(Ordering::Relaxed),
+                    Ordering::Relaxed,
+                );
+                w.computed.extend(pw.computed);
+                curves.insert(name.to_string(), PartCurve { x: c.x, f: c.f });
+            }
+            Ok(Parts {
+                descriptor: self.cfg.collection.descriptor.clone(),
+                curves,
+                dna,
+                d2,
             })
         })
     }

@@ -49,6 +49,10 @@ pub struct MeshRecord {
     /// `pipeline.strict` a mesh with warnings fails instead.
     #[serde(default)]
     pub warnings: Vec<crate::degenerate::Warning>,
+    /// What combined descriptors need besides the curve (with `collection.descriptor` a
+    /// combination): the other curve, ShapeDNA, D2 ([`crate::combine::Parts`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parts: Option<crate::combine::Parts>,
     /// Stages computed for this mesh in this run (the rest came from the cache).
     #[serde(default)]
     pub computed: Vec<Stage>,
@@ -226,6 +230,19 @@ mod tests {
             x: Some(vec![0.0, 0.1 + 0.2, 1.0]),
             f: Some(vec![0.0, 1.0 / 3.0, 1.0]),
             warnings: vec![crate::degenerate::Warning::Components { components: 2 }],
+            parts: Some(crate::combine::Parts {
+                descriptor: "heat+wave+0.25d2".into(),
+                curves: [(
+                    "wave".to_string(),
+                    crate::combine::PartCurve {
+                        x: vec![-1.5, 0.25, 2.0],
+                        f: vec![0.0, 0.5, 1.0],
+                    },
+                )]
+                .into(),
+                dna: vec![1.0 / 3.0, 7.25],
+                d2: vec![0.1, 0.9],
+            }),
             computed: vec![Stage::Mesh, Stage::Curve],
             kernel: Some(histogram::Kernel::Avx2),
         };
@@ -236,6 +253,7 @@ mod tests {
             x: None,
             f: None,
             kernel: None,
+            parts: None,
             ..ok.clone()
         };
         for r in [ok, err] {
