@@ -261,10 +261,11 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
 }
 
 /// `demo --hard` writes a third collection, *objects*: six classes of seven solids, each mesh
-/// one closed piece (what the generator promises). Surface nets can join two sheets at an
-/// ambiguous grid cell, so a rare non-manifold edge is allowed, as in real scans.
+/// one piece, closed unless the scan simulation punched holes in it (about three in ten).
+/// Surface nets can join two sheets at an ambiguous grid cell, so a rare non-manifold edge is
+/// allowed, as in real scans.
 #[test]
-fn the_objects_collection_is_closed_meshes_of_six_classes() {
+fn the_objects_collection_is_one_piece_meshes_of_six_classes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("d");
     ok(&["demo", "--hard", "--out", out.to_str().unwrap()]);
@@ -274,10 +275,17 @@ fn the_objects_collection_is_closed_meshes_of_six_classes() {
     let classes: std::collections::BTreeSet<_> =
         inputs.iter().map(|i| i.class.clone().unwrap()).collect();
     assert_eq!(classes.len(), 6, "{classes:?}");
+    let mut closed = 0;
     for i in &inputs {
         let (m, report) = wdd::mesh::load(&i.file).unwrap();
         let (boundary, non_manifold) = m.edge_counts();
-        assert_eq!(boundary, 0, "{}: closed", i.name);
+        let edges = m.faces.len() * 3 / 2;
+        closed += usize::from(boundary == 0);
+        assert!(
+            boundary * 50 < edges,
+            "{}: {boundary} boundary edges",
+            i.name
+        );
         assert!(
             non_manifold * 1000 < m.faces.len(),
             "{}: {non_manifold} non-manifold edges",
@@ -291,6 +299,10 @@ fn the_objects_collection_is_closed_meshes_of_six_classes() {
             m.n_vertices()
         );
     }
+    assert!(
+        (21..42).contains(&closed),
+        "{closed} of 42 closed: some, not all, have holes"
+    );
 }
 
 /// `wdd retrieve`: the combination's matrix is its parts' matrices, each over its median, with

@@ -50,9 +50,19 @@ impl Draw {
 }
 
 /// A mesh as a scan would give it: remeshed at one of a few resolutions (already in `mesh`),
-/// vertex noise relative to its size, then a random rotation and scale.
+/// vertex noise relative to its size, on three meshes in ten one to three holes (each 2-4 % of
+/// the bounding-box diagonal across), then a random rotation and scale. The holes have a
+/// random stream of their own, so every other draw is that of the collections without them.
 fn as_scanned(mesh: &Mesh, size: f64, d: &mut Draw, seed: u64) -> Mesh {
-    let noisy = synth::jitter(mesh, d.in_(0.002, 0.01) * size, seed);
+    use rand::{Rng, SeedableRng};
+    let mut h = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x686f_6c65);
+    let mesh = if h.gen::<f64>() < 0.3 {
+        let (holes, radius) = (h.gen_range(1..=3), h.gen_range(0.01..0.02));
+        synth::punch_holes(mesh, holes, radius, h.gen())
+    } else {
+        mesh.clone()
+    };
+    let noisy = synth::jitter(&mesh, d.in_(0.002, 0.01) * size, seed);
     let axis = [d.in_(-1.0, 1.0), d.in_(-1.0, 1.0), d.in_(0.1, 1.0)];
     // Any angle; the bound is 6.28 rather than TAU because the collections of
     // docs/retrieval.md were drawn with it (changing it changes every mesh).

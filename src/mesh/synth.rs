@@ -326,6 +326,60 @@ pub fn jitter(mesh: &Mesh, amplitude: f64, seed: u64) -> Mesh {
     }
 }
 
+/// The holes of a partial scan: removes every face with a corner within `radius` (a fraction
+/// of the bounding-box diagonal) of each of `holes` random vertices, then the vertices no face
+/// uses, and keeps the largest connected piece.
+pub fn punch_holes(mesh: &Mesh, holes: usize, radius: f64, seed: u64) -> Mesh {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for v in &mesh.vertices {
+        for k in 0..3 {
+            lo[k] = lo[k].min(v[k]);
+            hi[k] = hi[k].max(v[k]);
+        }
+    }
+    let r = radius * (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt();
+    let centres: Vec<[f64; 3]> = (0..holes)
+        .map(|_| mesh.vertices[rng.gen_range(0..mesh.vertices.len())])
+        .collect();
+    let inside = |v: &[f64; 3]| {
+        centres
+            .iter()
+            .any(|c| (0..3).map(|k| (v[k] - c[k]).powi(2)).sum::<f64>() < r * r)
+    };
+    let cut: Vec<bool> = mesh.vertices.iter().map(inside).collect();
+    let faces: Vec<[u32; 3]> = mesh
+        .faces
+        .iter()
+        .filter(|f| !f.iter().any(|&i| cut[i as usize]))
+        .copied()
+        .collect();
+    let (label, count) = super::component_labels(mesh.vertices.len(), faces.iter().copied());
+    let mut size = vec![0usize; count];
+    for f in &faces {
+        size[label[f[0] as usize] as usize] += 1;
+    }
+    let keep = (0..count)
+        .max_by_key(|&c| (size[c], usize::MAX - c))
+        .unwrap_or(0) as u32;
+    let mut index = vec![u32::MAX; mesh.vertices.len()];
+    let mut vertices = Vec::new();
+    let faces = faces
+        .iter()
+        .filter(|f| label[f[0] as usize] == keep)
+        .map(|f| {
+            f.map(|i| {
+                if index[i as usize] == u32::MAX {
+                    index[i as usize] = vertices.len() as u32;
+                    vertices.push(mesh.vertices[i as usize]);
+                }
+                index[i as usize]
+            })
+        })
+        .collect();
+    Mesh { vertices, faces }
+}
+
 /// Concatenates meshes into one (several components).
 pub fn union(meshes: &[Mesh]) -> Mesh {
     let mut out = Mesh {
@@ -391,5 +445,32 @@ mod tests {
         let t = torus(2.0, 0.5, 30, 12);
         assert_eq!(t.edge_counts(), (0, 0));
         assert_eq!(t.components().1, 1);
+    }
+
+    /// A hole of chord radius r in the unit sphere removes a cap of area pi r^2 (Archimedes),
+    /// plus at most a ring of faces one edge wide; it leaves one piece with one boundary loop.
+    #[test]
+    fn a_hole_removes_its_cap_and_leaves_one_piece() {
+        let s = icosphere(4);
+        let radius = 0.1;
+        let r = radius * 2.0 * 3f64.sqrt();
+        let h = punch_holes(&s, 1, radius, 7);
+        assert_eq!(h.components().1, 1);
+        let (boundary, non_manifold) = h.edge_counts();
+        assert!(boundary > 0 && non_manifold == 0);
+        let removed = s.area() - h.area();
+        let edge = 4.0 * std::f64::consts::PI.sqrt() / (s.faces.len() as f64).sqrt() * 1.6;
+        let pi = std::f64::consts::PI;
+        assert!(removed > 0.97 * pi * r * r, "{removed} vs {}", pi * r * r);
+        assert!(removed < pi * (r + edge).powi(2), "{removed}");
+        // No vertex is left without a face, none is inside the hole.
+        let mut used = vec![false; h.vertices.len()];
+        for f in &h.faces {
+            for &i in f {
+                used[i as usize] = true;
+            }
+        }
+        assert!(used.iter().all(|&u| u));
+        assert_eq!(punch_holes(&s, 0, radius, 7).faces.len(), s.faces.len());
     }
 }
