@@ -325,13 +325,7 @@ fn collection(
     opts: &IngestOptions,
 ) -> Result<Option<Collection>> {
     let (inputs, _) = wdd::inputs::list(input)?;
-    let class_map: HashMap<String, String> = match &a.classes {
-        Some(p) => super::eval::read_classes(p)?,
-        None => inputs
-            .iter()
-            .filter_map(|i| Some((i.name.clone(), i.class.clone()?)))
-            .collect(),
-    };
+    let class_map = super::eval::class_map(a.classes.as_deref(), &inputs)?;
     let inputs: Vec<_> = inputs
         .into_iter()
         .filter(|i| class_map.contains_key(&i.name))

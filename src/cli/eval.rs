@@ -36,6 +36,21 @@ pub fn read_classes(path: &std::path::Path) -> Result<HashMap<String, String>> {
         .collect())
 }
 
+/// Classes by input name: from `classes` (a `path,class` CSV or an ingest JSONL) when given,
+/// else the inputs' own (a folder's classes.csv, a manifest's class column).
+pub fn class_map(
+    classes: Option<&std::path::Path>,
+    inputs: &[wdd::inputs::Input],
+) -> Result<HashMap<String, String>> {
+    Ok(match classes {
+        Some(p) => read_classes(p)?,
+        None => inputs
+            .iter()
+            .filter_map(|i| Some((i.name.clone(), i.class.clone()?)))
+            .collect(),
+    })
+}
+
 pub fn print_table(e: &Evaluation, w: &mut impl Write) -> std::io::Result<()> {
     writeln!(w, "| queries | NN | FT | ST | E | DCG | Dunn |")?;
     writeln!(w, "|---|---|---|---|---|---|---|")?;

@@ -55,6 +55,19 @@ pub fn save(d: &DistanceMatrix, path: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Writes `d` to `path` (CSV or .npy by extension), or as CSV to the output's stream.
+fn write(d: &DistanceMatrix, output: &Output, path: Option<&Path>) -> Result<()> {
+    match path {
+        Some(p) => save(d, p),
+        None => {
+            let mut w = output.writer()?;
+            retrieval::write_csv(d, &mut w)?;
+            w.flush()?;
+            Ok(())
+        }
+    }
+}
+
 /// The labelled curves: from the file, or from the run's merged records.
 fn curves(
     a: &MatrixArgs,
@@ -188,6 +201,24 @@ pub fn run(a: MatrixArgs) -> Result<ExitCode> {
     let (curves, name) = curves(&a, cache.as_ref())?;
     let sharded = a.shard.run.is_some();
     if let Some(c) = combination(&a, &curves, &name, sharded)? {
+        // Records of another curve setting (`--filter commute`, say) carry both curve parts;
+        // their own curves are then in no part, which the user should hear of.
+        let own = curves.first().and_then(|r| {
+            let f = r
+                .filter
+                .as_deref()?
+                .parse::<wdd::embed::FilterKind>()
+                .ok()?;
+            Some((f, r.curve.axis))
+        });
+        if let Some((f, x)) = own.filter(|s| !wdd::combine::CURVE_PARTS.contains(s)) {
+            eprintln!(
+                "wdd: {name}: the records' own curves ({} filter, {} axis) are no part of {c}; \
+                 --descriptor curve compares them",
+                f.name(),
+                x.name()
+            );
+        }
         let t = std::time::Instant::now();
         let d = combined(&curves, &c).with_context(|| name.clone())?;
         eprintln!(
@@ -197,14 +228,7 @@ pub fn run(a: MatrixArgs) -> Result<ExitCode> {
             d.n(),
             t.elapsed().as_secs_f64()
         );
-        match &output.path {
-            None => {
-                let mut w = output.writer()?;
-                retrieval::write_csv(&d, &mut w)?;
-                w.flush()?;
-            }
-            Some(p) => save(&d, p)?,
-        }
+        write(&d, &output, output.path.as_deref())?;
         return Ok(ExitCode::SUCCESS);
     }
     let distance = a.distance.as_deref().unwrap_or("frechet");
@@ -270,20 +294,13 @@ pub fn run(a: MatrixArgs) -> Result<ExitCode> {
             t.elapsed().as_secs_f64()
         );
         match &output.path {
-            None => {
-                let mut w = output.writer()?;
-                retrieval::write_csv(&d, &mut w)?;
-                w.flush()?;
-            }
-            Some(p) if kinds.len() == 1 => save(&d, p)?,
-            Some(p) => {
+            Some(p) if kinds.len() > 1 => {
                 let stem = p.file_stem().unwrap_or_default().to_string_lossy();
                 let ext = p.extension().map_or("csv".into(), |e| e.to_string_lossy());
-                save(
-                    &d,
-                    &p.with_file_name(format!("{stem}_{}.{ext}", kind.name())),
-                )?
+                let each = p.with_file_name(format!("{stem}_{}.{ext}", kind.name()));
+                write(&d, &output, Some(&each))?
             }
+            p => write(&d, &output, p.as_deref())?,
         }
     }
     Ok(ExitCode::SUCCESS)

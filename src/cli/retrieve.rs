@@ -8,7 +8,6 @@ use super::bench_retrieval::{baseline_matrices, curves_for};
 use super::StageArgs;
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use std::collections::HashMap;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -54,13 +53,7 @@ pub fn run(a: RetrieveArgs) -> Result<ExitCode> {
     if inputs.len() < 2 {
         bail!("{}: need at least two meshes", a.input.display());
     }
-    let class_map: HashMap<String, String> = match &a.classes {
-        Some(p) => super::eval::read_classes(p)?,
-        None => inputs
-            .iter()
-            .filter_map(|i| Some((i.name.clone(), i.class.clone()?)))
-            .collect(),
-    };
+    let class_map = super::eval::class_map(a.classes.as_deref(), &inputs)?;
     // The weighted curve parts, through the cache.
     let weighted: Vec<usize> = (0..PARTS.len())
         .filter(|&k| combination.weights[k] > 0.0)
