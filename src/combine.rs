@@ -15,6 +15,7 @@
 use crate::curve::{Axis, Curve, DistanceKind, GroundMetric};
 use crate::embed::FilterKind;
 use crate::retrieval::DistanceMatrix;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
@@ -273,18 +274,23 @@ pub fn part_matrices(
                 })
                 .collect::<Result<_, PartError>>()?;
             let len = vectors.iter().map(|v| v.len()).min().unwrap_or(0);
-            let mut values = vec![0.0; n * n];
-            for i in 0..n {
-                for j in i + 1..n {
-                    let d = if k == 2 {
-                        crate::baselines::euclidean(&vectors[i][..len], &vectors[j][..len])
-                    } else {
-                        crate::baselines::l1(vectors[i], vectors[j])
-                    };
-                    values[i * n + j] = d;
-                    values[j * n + i] = d;
+            let d = |i: usize, j: usize| {
+                if k == 2 {
+                    crate::baselines::euclidean(&vectors[i][..len], &vectors[j][..len])
+                } else {
+                    crate::baselines::l1(vectors[i], vectors[j])
                 }
-            }
+            };
+            // Row by row in parallel; both triangles from the same (symmetric) arithmetic.
+            let values: Vec<f64> = (0..n)
+                .into_par_iter()
+                .flat_map_iter(|i| (0..n).map(move |j| (i, j)))
+                .map(|(i, j)| match i.cmp(&j) {
+                    std::cmp::Ordering::Equal => 0.0,
+                    std::cmp::Ordering::Less => d(i, j),
+                    std::cmp::Ordering::Greater => d(j, i),
+                })
+                .collect();
             DistanceMatrix {
                 labels: labels.clone(),
                 values,

@@ -240,6 +240,13 @@ def test_ingest_streams_records_and_shares_the_cache_with_the_cli(cli, collectio
         assert a["F"].tolist() == b["F"] and a["curve_key"] == b["curve_key"]
     # Records go straight into a matrix, the same as the CLI's records read back.
     np.testing.assert_array_equal(wdd.matrix(ok), wdd.matrix(out))
+    # The records' parts are the CLI's; with descriptor="curve" there are none, and the
+    # matrix of such records is their curves'.
+    for a, b in zip(ok, [r for r in cli_records if r["status"] == "ok"]):
+        assert a["parts"]["dna"] == b["parts"]["dna"] and a["parts"]["d2"] == b["parts"]["d2"]
+    plain = [r for r in wdd.ingest(collection, cache=cache, descriptor="curve") if r["status"] == "ok"]
+    assert all("parts" not in r for r in plain)
+    np.testing.assert_array_equal(wdd.matrix(plain), wdd.matrix(ok, distance="frechet"))
     with pytest.raises(ValueError, match="no curve"):
         wdd.matrix(records)
     # ... and Python finds what the CLI computed.
