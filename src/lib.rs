@@ -21,7 +21,10 @@
 //!
 //! Every stage is a pure function of its input and a parameter struct with a `Default` that
 //! matches `docs/spec.md`; [`config::Config`] gathers them (`pipeline.toml`), [`pipeline`]
-//! runs them in order, and [`record`] writes the curve files downstream tools read. Around them, [`cache`]
+//! runs them in order, and [`record`] writes the curve files downstream tools read. A collection
+//! is compared by [`combine`]: curves of two filters, ShapeDNA and D2 ([`baselines`]), each
+//! over its median distance, summed with the weights the selection protocol ([`selection`])
+//! picks; [`retrieval`] scores the matrix. Around them, [`cache`]
 //! keeps every artifact under a content key (on disk, or in an object store read through a
 //! local copy), and [`shard`] and [`run`] split a collection over independent processes (a
 //! cluster's array jobs) and merge the records they stored.

@@ -1,8 +1,9 @@
 //! `wdd demo`: a built-in labelled collection of synthetic shapes (isometric bends, remeshings
 //! and jitter of four base surfaces) written to disk and ingested through the cached pipeline,
-//! then the Fréchet distance table and the nearest-neighbour score, with no input data at all.
-//! `wdd demo --hard` writes instead the two hard collections the selection protocol of
-//! `wdd bench-retrieval` is run on (near proportions; different objects of one kind).
+//! then the distance table of the default collection descriptor and the retrieval scores, with
+//! no input data at all. `wdd demo --hard` writes instead the three hard collections the
+//! selection protocol of `wdd bench-retrieval` is run on (near proportions; different objects
+//! of one kind, as tubes and as solids).
 
 use super::StageArgs;
 use anyhow::{Context, Result};
