@@ -439,4 +439,19 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
         "heat+cats",
     ])
     .expect(2);
+    // Without --combine, the configured collection descriptor (the bad mesh is still there).
+    let toml = dir.path().join("p.toml");
+    std::fs::write(&toml, "[collection]\ndescriptor = \"wave+0.5dna\"\n").unwrap();
+    let r = common::TestCommand::new([
+        "retrieve",
+        kinds.to_str().unwrap(),
+        "--config",
+        toml.to_str().unwrap(),
+        "--cache",
+        cache.to_str().unwrap(),
+        "--out",
+        res.to_str().unwrap(),
+    ])
+    .expect(1);
+    assert!(r.stdout.contains("wave+0.5dna: 24 meshes"), "{}", r.stdout);
 }

@@ -22,9 +22,10 @@ pub struct RetrieveArgs {
     pub input: PathBuf,
     /// The combination, as weighted parts joined by `+` (parts: heat = the heat curve on the
     /// unit axis, wave = the wave curve on the z-scored axis, both by Fréchet; dna = ShapeDNA;
-    /// d2 = D2), each part divided by its median distance in this collection.
-    #[arg(long, default_value_t = Combination::PICKED.to_string())]
-    pub combine: String,
+    /// d2 = D2), each part divided by its median distance in this collection. Default:
+    /// `collection.descriptor` (`heat+wave+0.25d2`), or that when it is `curve`.
+    #[arg(long)]
+    pub combine: Option<String>,
     /// `path,class` CSV (default: the collection's own classes, when it has them).
     #[arg(long)]
     pub classes: Option<PathBuf>,
@@ -39,9 +40,11 @@ pub struct RetrieveArgs {
 }
 
 pub fn run(a: RetrieveArgs) -> Result<ExitCode> {
-    let combination = Combination::parse(&a.combine)
-        .map_err(|e| anyhow::anyhow!("--combine {}: {e}", a.combine))?;
     let mut cfg = a.stages.config()?;
+    let combination = match &a.combine {
+        Some(c) => Combination::parse(c).map_err(|e| anyhow::anyhow!("--combine {c}: {e}"))?,
+        None => cfg.collection.combination().unwrap_or(Combination::PICKED),
+    };
     a.store.apply(&mut cfg.pipeline);
     let cache = a.store.open(&cfg)?;
     let opts = IngestOptions::default();
