@@ -273,31 +273,46 @@ pub fn part_matrices(
                     }
                 })
                 .collect::<Result<_, PartError>>()?;
-            let len = vectors.iter().map(|v| v.len()).min().unwrap_or(0);
-            let d = |i: usize, j: usize| {
-                if k == 2 {
-                    crate::baselines::euclidean(&vectors[i][..len], &vectors[j][..len])
-                } else {
-                    crate::baselines::l1(vectors[i], vectors[j])
-                }
-            };
-            // Row by row in parallel; both triangles from the same (symmetric) arithmetic.
-            let values: Vec<f64> = (0..n)
-                .into_par_iter()
-                .flat_map_iter(|i| (0..n).map(move |j| (i, j)))
-                .map(|(i, j)| match i.cmp(&j) {
-                    std::cmp::Ordering::Equal => 0.0,
-                    std::cmp::Ordering::Less => d(i, j),
-                    std::cmp::Ordering::Greater => d(j, i),
-                })
-                .collect();
-            DistanceMatrix {
-                labels: labels.clone(),
-                values,
+            if k == 2 {
+                dna_matrix(&labels, &vectors)
+            } else {
+                d2_matrix(&labels, &vectors)
             }
         };
     }
     Ok(out)
+}
+
+/// The ShapeDNA part: Euclidean distances over the sequences' common length.
+pub fn dna_matrix(labels: &[String], dna: &[&[f64]]) -> DistanceMatrix {
+    let len = dna.iter().map(|v| v.len()).min().unwrap_or(0);
+    pairwise(labels, |i, j| {
+        crate::baselines::euclidean(&dna[i][..len], &dna[j][..len])
+    })
+}
+
+/// The D2 part: L1 distances between the histograms.
+pub fn d2_matrix(labels: &[String], d2: &[&[f64]]) -> DistanceMatrix {
+    pairwise(labels, |i, j| crate::baselines::l1(d2[i], d2[j]))
+}
+
+/// The symmetric matrix of a symmetric `d(i, j)` (computed for `i < j`), row by row in
+/// parallel, zero diagonal.
+fn pairwise(labels: &[String], d: impl Fn(usize, usize) -> f64 + Sync) -> DistanceMatrix {
+    let n = labels.len();
+    let values: Vec<f64> = (0..n)
+        .into_par_iter()
+        .flat_map_iter(|i| (0..n).map(move |j| (i, j)))
+        .map(|(i, j)| match i.cmp(&j) {
+            std::cmp::Ordering::Equal => 0.0,
+            std::cmp::Ordering::Less => d(i, j),
+            std::cmp::Ordering::Greater => d(j, i),
+        })
+        .collect();
+    DistanceMatrix {
+        labels: labels.to_vec(),
+        values,
+    }
 }
 
 /// Why a collection of records cannot be compared by a combination.

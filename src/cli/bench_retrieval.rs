@@ -107,21 +107,6 @@ struct Collection {
     seconds: f64,
 }
 
-pub(super) fn pairwise(
-    labels: &[String],
-    f: impl Fn(usize, usize) -> f64 + Sync,
-) -> DistanceMatrix {
-    let n = labels.len();
-    let rows: Vec<Vec<f64>> = (0..n)
-        .into_par_iter()
-        .map(|i| (0..n).map(|j| if i == j { 0.0 } else { f(i, j) }).collect())
-        .collect();
-    DistanceMatrix {
-        labels: labels.to_vec(),
-        values: rows.concat(),
-    }
-}
-
 /// The reference of the selection rule: the paper's setting.
 const PAPER: (&str, &str, &str) = ("wave", "zscore", "frechet");
 
@@ -515,16 +500,15 @@ pub(super) fn baseline_matrices(
         .iter()
         .map(|s| baselines::shape_dna(&s.eigenvalues, s.n_zero, s.area))
         .collect();
-    let len = dna.iter().map(Vec::len).min().unwrap_or(0);
     let d2p = baselines::D2Params::default();
     let d2: Vec<Vec<f64>> = arts
         .par_iter()
         .map(|s| baselines::d2(&s.mesh, &d2p))
         .collect();
+    let dna: Vec<&[f64]> = dna.iter().map(Vec::as_slice).collect();
+    let d2: Vec<&[f64]> = d2.iter().map(Vec::as_slice).collect();
     Ok((
-        pairwise(labels, |i, j| {
-            baselines::euclidean(&dna[i][..len], &dna[j][..len])
-        }),
-        pairwise(labels, |i, j| baselines::l1(&d2[i], &d2[j])),
+        wdd::combine::dna_matrix(labels, &dna),
+        wdd::combine::d2_matrix(labels, &d2),
     ))
 }
