@@ -13,7 +13,7 @@
 //! flops: one pass over all pairs, the cost floor; a second pass, when the provisional bracket
 //! misses, shows as half the rate), the histogram's time over that floor at the rate faer's
 //! tile products reach on this machine in the same precision (measured right after the run),
-//! and for the tori the speed-up over the SciPy/NumPy reference
+//! the same over the single-precision floor (the certified `f64` builds' aim), and for the tori the speed-up over the SciPy/NumPy reference
 //! timings of the speed issue (ARPACK shift-invert with CHOLMOD, 2 threads, same machine
 //! kind): eigenpairs and end to end.
 
@@ -148,18 +148,22 @@ fn one(spec: &str, sampled: bool, f32: bool, kernel: KernelChoice) {
         n * (n - 1.0) / 2.0
     };
     let tm = &tm;
-    let (gflops, floor) = if sampled {
-        ("-".to_string(), "-".to_string())
+    // The histogram's time over its own precision's floor, and over the single-precision
+    // floor (what the certified f64 builds aim at).
+    let (gflops, floor, floor32) = if sampled {
+        ("-".to_string(), "-".to_string(), "-".to_string())
     } else {
+        let rate32 = matmul_rate(dims, |v| v as f32);
         let rate = if f32 {
-            matmul_rate(dims, |v| v as f32)
+            rate32
         } else {
             matmul_rate(dims, |v| v)
         };
-        let floor_s = pairs * 2.0 * dim / (rate * 1e9);
+        let over = |rate: f64| format!("{:.2}x", tm.histogram * rate * 1e9 / (pairs * 2.0 * dim));
         (
             format!("{:.1}", pairs * 2.0 * dim / tm.histogram / 1e9),
-            format!("{:.2}x", tm.histogram / floor_s),
+            over(rate),
+            over(rate32),
         )
     };
     let reference = SCIPY
@@ -172,7 +176,7 @@ fn one(spec: &str, sampled: bool, f32: bool, kernel: KernelChoice) {
         )
     });
     println!(
-        "| {} {} | {} | {ran} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.2e} | {} | {floor} | {re} | {rt} |",
+        "| {} {} | {} | {ran} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.2e} | {} | {floor} | {floor32} | {re} | {rt} |",
         spec.split(':').next().unwrap(),
         n_vertices,
         match (sampled, f32) {
@@ -259,8 +263,8 @@ fn main() {
             )
             .unwrap_or_default()
     );
-    println!("| mesh | pairs | kernel | operators s | eigen s | embed s | histogram s | total s | peak MiB | pairs/s | hist GFLOP/s | hist / floor | eigen vs SciPy | total vs SciPy |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| mesh | pairs | kernel | operators s | eigen s | embed s | histogram s | total s | peak MiB | pairs/s | hist GFLOP/s | hist / floor | hist / f32 floor | eigen vs SciPy | total vs SciPy |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let exe = std::env::current_exe().unwrap();
     for spec in runs {
         let status = Command::new(&exe)

@@ -29,7 +29,7 @@ pub(super) fn available() -> bool {
 const NR: usize = 8;
 /// Row vectors per register block: `V * NR = 24` accumulators and `V` row vectors in
 /// registers, the broadcasts as memory operands.
-const V: usize = 3;
+pub(super) const V: usize = 3;
 
 /// Per-thread buffers of the fused pass, reused from tile to tile.
 pub(super) struct Scratch<T> {
@@ -47,16 +47,14 @@ impl<T> Default for Scratch<T> {
     }
 }
 
-/// The embedding in panels of one vector's worth of rows (`W = 64 / size_of::<T>()`), k-major:
-/// `out[(r / W * dim + k) * W + r % W] = x[r][k]`, zero past the last row. A row vector of the
-/// product is one aligned-size load from it, a column's broadcast one element; rows are packed
-/// once per pass (`N * dim` values), not per tile.
-pub(super) fn pack<T: Copy + Default>(x: &[T], dim: usize) -> Vec<T> {
-    let w = 64 / std::mem::size_of::<T>();
+/// The embedding in panels of `w` rows (one vector's worth), k-major:
+/// `out[(r / w * dim + k) * w + r % w] = x[r][k]`, zero past the last row, then `extra` panels
+/// of zeros (a register block of `extra + 1` row vectors starting in any panel with rows stays
+/// in the buffer). A row vector of the product is one load from it, a column's broadcast one
+/// element; rows are packed once per pass (`N * dim` values), not per tile.
+pub(super) fn pack<T: Copy + Default>(x: &[T], dim: usize, w: usize, extra: usize) -> Vec<T> {
     let n = x.len().checked_div(dim).unwrap_or(0);
-    // `V - 1` panels of zeros past the last: a block starting in any panel with rows stays in
-    // the buffer.
-    let mut out = vec![T::default(); (n.div_ceil(w) + V - 1) * dim * w];
+    let mut out = vec![T::default(); (n.div_ceil(w) + extra) * dim * w];
     for (panel, chunk) in out.chunks_mut(dim * w).enumerate() {
         for r in 0..w.min(n.saturating_sub(panel * w)) {
             let row = &x[(panel * w + r) * dim..(panel * w + r + 1) * dim];
@@ -233,7 +231,7 @@ pub(super) fn bin_exact(
 /// # Safety
 /// Every index in `pend[..npend]` lies inside `lanes`.
 #[inline(always)]
-unsafe fn drain(lanes: &mut [u64], pend: &[u32], npend: &mut usize, per: usize) {
+pub(super) unsafe fn drain(lanes: &mut [u64], pend: &[u32], npend: &mut usize, per: usize) {
     unsafe {
         for _ in 0..per {
             if *npend == 0 {

@@ -1,27 +1,39 @@
-//! The double-precision exact pass at single-precision speed on AVX2 processors: Gram blocks
-//! from `f32` products, binned with a certificate (the method of the AMX pass, with `f32`
-//! operands instead of a bfloat16 split).
+//! The double-precision exact pass at single-precision speed on AVX2 processors: a
+//! register-blocked `f32` Gram product fused with a certified binning (the method of the AMX
+//! pass, with `f32` operands instead of a bfloat16 split, and the register blocking of the
+//! AVX-512 pass).
 //!
-//! The embedding is rounded to `f32` once per pass and each tile's Gram block is one faer
-//! `f32` product. For a pair, `d2 = (r_p + r_q) - 2 g` in `f32` (with `r` the squared norms
-//! rounded to `f32` and `g` the `f32` product) is within `eps (|x_p|^2 + |x_q|^2)` of the
-//! `f64` distance ([`eps`]: the rounding of the coordinates, `2 u`, the summation of `dim`
-//! products in any order, `gamma_dim`, and the `f32` roundings of the norms, their sum and
-//! `d2`, `4.02 u`; 6.3e-6 at `dim = 99`). So the bin of a pair is known unless its distance is
-//! within that error (or the `f32` rounding of `t = (d - min) / delta`) of a bin edge, could be
-//! an extreme (below `lo` or above `hi`, [`Thresholds`]), or cancelled (below `1e-3` of the
-//! norms): those pairs, well under one per cent, are recomputed directly in `f64` and binned
-//! as the `f64` pass bins them. Counts and extremes are therefore those of `f64` distances; the
-//! caller checks that a recomputed pair lies at or beyond each threshold (the certificate) and
+//! The embedding is rounded to `f32` once per pass and packed in panels of eight rows,
+//! k-major. A block of 24 rows (three row vectors) by 4 columns is one product of twelve
+//! accumulators that stay in registers (per step: three row loads, four broadcasts, twelve
+//! FMAs; the count increments of the previous block issued one a step beside them), and its
+//! 96 squared distances are binned before they leave the registers: no product tile is
+//! written to memory and read back, which is what kept the faer-product build of this pass at
+//! 1.6x its `f32` floor.
+//!
+//! For a pair, `d2 = (r_p + r_q) - 2 g` in `f32` (with `r` the squared norms rounded to `f32`
+//! and `g` the `f32` product) is within `eps (|x_p|^2 + |x_q|^2)` of the `f64` distance
+//! ([`eps`]: the rounding of the coordinates, `2 u`, the summation of `dim` products in any
+//! order, `gamma_dim`, and the `f32` roundings of the norms, their sum and `d2`, `4.02 u`;
+//! 6.3e-6 at `dim = 99`). So the bin of a pair is known unless its distance is within that
+//! error (or the `f32` rounding of `t = (d - min) / delta`) of a bin edge, could be an extreme
+//! (below `lo` or above `hi`, [`Thresholds`]), or cancelled (below `1e-3` of the norms): those
+//! pairs, well under one per cent, are recomputed directly in `f64` and binned as the `f64`
+//! pass bins them. Counts and extremes are therefore those of `f64` distances; the caller
+//! checks that a recomputed pair lies at or beyond each threshold (the certificate) and
 //! otherwise runs the plain `f64` pass.
 //!
-//! Moments are summed in `f64` from `e2 = |x_p|^2 + |x_q|^2 - 2 g` with the norms in `f64`, the
-//! root by one Newton step from the `f32` one (`d + (e2 - d^2) / 2d`, the reciprocal refined
-//! once): within about 1e-10 of those of the `f64` pass on the test clouds.
+//! Moments: each block's `f32` distances of the sure pairs and their squares are summed in
+//! `f32` (at most twelve terms a lane), the blocks and the recomputed pairs in `f64`. These are
+//! the moments of the `f32` distances: the mean within about 5e-9 of the `f64` pass's on the
+//! test clouds, the standard deviation within about 7e-8 (the roundings of a pair's distance
+//! and of its square are correlated, and mostly cancel in the variance). A per-pair `f64`
+//! Newton step on the root (`d + (e2 - d^2) / 2d` with `e2` from the `f64` norms) would make
+//! them as accurate as the `f64` pass's, at about a fifth of the pass more on the EPYC (its
+//! binning took 0.83 of the product's time in the profile, against 0.54 without it).
 
-use super::avx512::{cancelled as recompute, finish_tile, merge_lanes};
+use super::avx512::{cancelled as recompute, drain, finish_tile, first, merge_lanes, pack};
 use super::{Acc, Block, Exact, Pass, Thresholds, CLOSE};
-use faer::MatRef;
 use std::arch::x86_64::*;
 
 /// Absolute part of the bound (coordinates and products below `2^-126` lose relative accuracy).
@@ -29,15 +41,22 @@ const TINY: f32 = 1e-30;
 
 /// Lanes per vector.
 const L: usize = 8;
+/// Row vectors per register block.
+const V: usize = 3;
+/// Columns per register block (one broadcast each per step).
+const NR: usize = 4;
+/// Rows per register block.
+const MR: usize = V * L;
 
-/// The embedding in single precision, with what the certificate needs.
+/// The embedding in single precision, packed for the fused product, with what the
+/// certificate needs.
 pub(super) struct Single {
-    /// Row-major `n x dim`, each value rounded to nearest `f32`.
-    pub(super) data: Vec<f32>,
-    /// `|x_p|^2` (of the `f64` rows) rounded to `f32`.
+    /// Panels of eight rows, k-major ([`pack`]), each value rounded to nearest `f32`.
+    packed: Vec<f32>,
+    dim: usize,
+    /// `|x_p|^2` (of the `f64` rows) rounded to `f32`, then `MR` zeros (a block's loads past
+    /// the last row stay inside).
     norms: Vec<f32>,
-    /// `|x_p|^2` in `f64`, for the moments.
-    norms64: Vec<f64>,
     /// The bound of [`eps`].
     eps: f32,
 }
@@ -53,12 +72,19 @@ impl Single {
         if dim == 0 || !(hi <= 1e20 && (lo >= 1e-20 || lo == 0.0) && hi >= 1e-20) {
             return None;
         }
+        let x32: Vec<f32> = x.iter().map(|&v| v as f32).collect();
+        let pad = std::iter::repeat_n(0.0, MR);
         Some(Single {
-            data: x.iter().map(|&v| v as f32).collect(),
-            norms: norms.iter().map(|&v| v as f32).collect(),
-            norms64: norms.to_vec(),
+            packed: pack(&x32, dim, L, V - 1),
+            dim,
+            norms: norms.iter().map(|&v| v as f32).chain(pad).collect(),
             eps: eps(dim),
         })
+    }
+
+    /// Rows of the embedding.
+    fn n(&self) -> usize {
+        self.norms.len() - MR
     }
 }
 
@@ -66,8 +92,8 @@ impl Single {
 /// `u = 2^-24`.
 ///
 /// Rounding the coordinates to `f32` changes each product by at most `(2 u + u^2) |a b|`;
-/// summing `dim` rounded products in any order (faer's blocking and vector lanes) adds at
-/// most `gamma_dim (1 + u)^2 sum |a b|`; with `sum |a_k b_k| <= |x_p| |x_q|` (Cauchy–Schwarz)
+/// summing `dim` products in any order, rounded one by one or fused (here one FMA chain per
+/// lane) adds at most `gamma_dim (1 + u)^2 sum |a b|`; with `sum |a_k b_k| <= |x_p| |x_q|` (Cauchy–Schwarz)
 /// and `2 |x_p| |x_q| <= |x_p|^2 + |x_q|^2`, `2 g` is off by at most
 /// `(2.0001 u + 1.0001 gamma_dim)` of the norms. The `f32` roundings of the norms, their sum
 /// and `d2` (`|d2| <= 2 (|x_p|^2 + |x_q|^2)`) add `4.02 u`.
@@ -78,42 +104,133 @@ pub(super) fn eps(dim: usize) -> f32 {
     (((2.0001 + 4.02) * u + 1.0001 * gamma) * (1.0 + 1e-6)) as f32
 }
 
-/// The certified pass over one tile whose `f32` Gram block (`ni x nj`, column-major) is `g`
-/// (upper triangle only when `diagonal`), under `p`; `lanes` is per-thread scratch.
+/// `g[c * V + v] = sum_k a_v[k] b_c[k]` over `dim >= 1` steps, for the three row vectors
+/// `a_v` at `ap + v * panel` values and the four columns at `bp` (both advancing eight values
+/// a step), issuing one pending increment of `pend[..npend]` a step. In assembly so that the
+/// twelve accumulators stay in registers (the compiler spills some of them): per step three
+/// row loads, four broadcasts, twelve FMAs.
 ///
 /// # Safety
-/// The processor must have AVX2 and FMA; `s` is the embedding of `ex` in single precision and
-/// `blk` lies inside it.
+/// The processor has AVX2 and FMA; `ap` (three row vectors `panel` values apart) and `bp`
+/// are readable for `dim` steps of eight values; `pend[..npend]` index inside `lanes`.
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn gram(
+    ap: *const f32,
+    panel: usize,
+    bp: *const f32,
+    dim: usize,
+    lanes: *mut u64,
+    pend: *const u32,
+    npend: &mut usize,
+) -> [__m256; V * NR] {
+    let mut g = [_mm256_setzero_ps(); V * NR];
+    debug_assert!(dim >= 1);
+    // SAFETY: the loads stay inside the rows and columns the caller vouches for, and each
+    // increment's index is a pending one.
+    unsafe {
+        std::arch::asm!(
+            "2:",
+            "vmovups ymm12, [{a}]",
+            "vmovups ymm13, [{a} + {pa}]",
+            "vmovups ymm14, [{a} + {pa}*2]",
+            "vbroadcastss ymm15, dword ptr [{b}]",
+            "vfmadd231ps ymm0, ymm12, ymm15",
+            "vfmadd231ps ymm1, ymm13, ymm15",
+            "vfmadd231ps ymm2, ymm14, ymm15",
+            "vbroadcastss ymm15, dword ptr [{b} + 4]",
+            "vfmadd231ps ymm3, ymm12, ymm15",
+            "vfmadd231ps ymm4, ymm13, ymm15",
+            "vfmadd231ps ymm5, ymm14, ymm15",
+            "vbroadcastss ymm15, dword ptr [{b} + 8]",
+            "vfmadd231ps ymm6, ymm12, ymm15",
+            "vfmadd231ps ymm7, ymm13, ymm15",
+            "vfmadd231ps ymm8, ymm14, ymm15",
+            "vbroadcastss ymm15, dword ptr [{b} + 12]",
+            "vfmadd231ps ymm9, ymm12, ymm15",
+            "vfmadd231ps ymm10, ymm13, ymm15",
+            "vfmadd231ps ymm11, ymm14, ymm15",
+            "test {np}, {np}",
+            "jz 3f",
+            "dec {np}",
+            "mov {t:e}, dword ptr [{pend} + {np}*4]",
+            "inc qword ptr [{lanes} + {t}*8]",
+            "3:",
+            "add {a}, 32",
+            "add {b}, 32",
+            "dec {k}",
+            "jnz 2b",
+            a = inout(reg) ap => _,
+            pa = in(reg) panel * 4,
+            b = inout(reg) bp => _,
+            k = inout(reg) dim => _,
+            np = inout(reg) *npend,
+            pend = in(reg) pend,
+            lanes = in(reg) lanes,
+            t = out(reg) _,
+            inout("ymm0") g[0],
+            inout("ymm1") g[1],
+            inout("ymm2") g[2],
+            inout("ymm3") g[3],
+            inout("ymm4") g[4],
+            inout("ymm5") g[5],
+            inout("ymm6") g[6],
+            inout("ymm7") g[7],
+            inout("ymm8") g[8],
+            inout("ymm9") g[9],
+            inout("ymm10") g[10],
+            inout("ymm11") g[11],
+            out("ymm12") _,
+            out("ymm13") _,
+            out("ymm14") _,
+            out("ymm15") _,
+            options(nostack),
+        );
+    }
+    g
+}
+
+/// The certified pass over one tile (`blk`, upper triangle only when `diagonal`) of the
+/// embedding `ex`, whose single-precision image is `s`, under `p`; `lanes` is per-thread
+/// scratch.
+///
+/// # Safety
+/// The processor must have AVX2 and FMA; `s` is the embedding of `ex` in single precision.
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
 pub(super) unsafe fn tile(
     acc: &mut Acc,
     ex: &Exact<'_>,
     s: &Single,
-    g: MatRef<'_, f32>,
     blk: &Block,
     diagonal: bool,
     p: Pass,
     th: Thresholds,
     lanes: &mut Vec<u64>,
 ) {
-    let n = s.norms.len();
+    let (n, dim) = (s.n(), s.dim);
+    // Blocks start on panels, and their columns lie in one panel.
     assert!(
-        blk.i0 + blk.ni <= n
+        blk.i0.is_multiple_of(L)
+            && blk.j0.is_multiple_of(NR)
+            && blk.ni >= 1
+            && blk.nj >= 1
+            && blk.i0 + blk.ni <= n
             && blk.j0 + blk.nj <= n
-            && g.nrows() == blk.ni
-            && g.ncols() == blk.nj
-            && ex.data.len() == n * ex.dim,
+            && s.packed.len() == (n.div_ceil(L) + V - 1) * dim * L
+            && ex.data.len() == n * dim,
         "tile outside the embedding"
     );
     let bn = p.bin;
     let stride = bn.bins + 2;
     lanes.clear();
     lanes.resize(L * stride, 0);
-    let skip = (bn.bins + 1) as u32;
-    // SAFETY (the whole body): loads read `L` values at `k + L <= rows <= ni` of the rows'
-    // norms (inside `norms`, asserted above) and of a contiguous column of `g`; count
-    // increments index `l * stride + i` with `l < L` and `i <= bins + 1 < stride`.
+    let skip = (bn.bins + 1) as f32;
+    // SAFETY (the whole body): a row block's loads read panels `(i0 + r0) / L + v`, `v < V`,
+    // with `i0 + r0 < n`, inside the `V - 1` zero panels past the last (asserted above); a
+    // column's, lane `(j0 + c0) % L + c < L` of panel `(j0 + c0) / L`; norms at most `MR - 1`
+    // past row `n - 1`, inside their padding; count increments index `l * stride + i` with
+    // `l < L` and `i <= bins + 1 < stride`.
     unsafe {
         let (two, zero) = (_mm256_set1_ps(2.0), _mm256_setzero_ps());
         let (close, eps, tiny, ulps) = (
@@ -125,117 +242,143 @@ pub(super) unsafe fn tile(
         // Below one bin in 1e4 the f32 arithmetic of t itself is not trusted; the
         // provisional edges' guard band is added to it.
         let g0 = _mm256_set1_ps(p.guard.max(<f32 as super::Real>::GUARD_BINS) as f32);
-        let (vmin, vinv, vtop) = (
+        let (vmin, vinv) = (
             _mm256_set1_ps(bn.min as f32),
             _mm256_set1_ps(bn.inv_delta as f32),
-            _mm256_set1_ps(bn.bins as f32),
         );
         let sign = _mm256_set1_ps(-0.0);
         let (vlo, vhi) = (_mm256_set1_ps(th.lo), _mm256_set1_ps(th.hi));
-        let two64 = _mm256_set1_pd(2.0);
+        let bits = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+        let offs = _mm256_mullo_epi32(
+            _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+            _mm256_set1_epi32(stride as i32),
+        );
+        // A block's sums (at most 12 terms a lane) widened to f64.
+        let wide = |v: __m256| {
+            _mm256_add_pd(
+                _mm256_cvtps_pd(_mm256_castps256_ps128(v)),
+                _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v)),
+            )
+        };
         let (mut vs, mut vs2) = (_mm256_setzero_pd(), _mm256_setzero_pd());
         let mut lohi = (f64::INFINITY, f64::NEG_INFINITY);
         let mut sums = (0.0f64, 0.0f64);
-        let mut idx = [0u32; L];
-        let np32 = s.norms.as_ptr().add(blk.i0);
-        let np64 = s.norms64.as_ptr().add(blk.i0);
-        for c in 0..blk.nj {
-            let q = blk.j0 + c;
-            let rows = if diagonal { c } else { blk.ni };
-            let col = g
-                .col(c)
-                .try_as_col_major()
-                .expect("contiguous tile")
-                .as_slice();
-            let gp = col.as_ptr();
-            let vrq = _mm256_set1_ps(*s.norms.get_unchecked(q));
-            let vrq64 = _mm256_set1_pd(*s.norms64.get_unchecked(q));
-            let full = rows / L * L;
-            for k in (0..full).step_by(L) {
-                let rp = _mm256_loadu_ps(np32.add(k));
-                let gv = _mm256_loadu_ps(gp.add(k));
-                let sum = _mm256_add_ps(rp, vrq);
-                let d2 = _mm256_fnmadd_ps(two, gv, sum);
-                let err = _mm256_fmadd_ps(sum, eps, tiny);
-                let d2c = _mm256_max_ps(d2, zero);
-                let d = _mm256_sqrt_ps(d2c);
-                let t = _mm256_mul_ps(_mm256_sub_ps(d, vmin), vinv);
-                let r = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
-                let off = _mm256_andnot_ps(sign, _mm256_sub_ps(t, r));
-                // Sure: (|off| - g0) d >= (err / d + 8 u d) inv d, multiplied out by d >= 0
-                // (the error of d from that of d2, err / 2d, and the f32 roundings of the
-                // root, of min and 1 / delta, of d - min and of t: 5 u d inv at most, as
-                // d inv >= t), not a possible extreme, not cancelled. Ordered comparisons:
-                // a NaN is never sure.
-                let slack = _mm256_mul_ps(_mm256_sub_ps(off, g0), d);
-                let bound = _mm256_mul_ps(_mm256_fmadd_ps(d2c, ulps, err), vinv);
-                let floor = _mm256_max_ps(_mm256_mul_ps(close, sum), _mm256_add_ps(vlo, err));
-                let sure = _mm256_and_ps(
-                    _mm256_and_ps(
-                        _mm256_cmp_ps::<_CMP_GE_OQ>(slack, bound),
-                        _mm256_cmp_ps::<_CMP_GT_OQ>(d2, floor),
-                    ),
-                    _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_add_ps(d2, err), vhi),
-                );
-                let bin = _mm256_min_ps(_mm256_max_ps(_mm256_ceil_ps(t), zero), vtop);
-                let bin = _mm256_blendv_ps(_mm256_set1_ps(skip as f32), bin, sure);
-                _mm256_storeu_si256(idx.as_mut_ptr().cast(), _mm256_cvttps_epi32(bin));
-                // Moments of the sure pairs in f64 (see the module header).
-                let rcp = _mm256_rcp_ps(_mm256_add_ps(d, d));
-                let rcp = _mm256_mul_ps(rcp, _mm256_fnmadd_ps(_mm256_add_ps(d, d), rcp, two));
-                let halves = |v: __m256| {
-                    [
-                        _mm256_cvtps_pd(_mm256_castps256_ps128(v)),
-                        _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v)),
-                    ]
-                };
-                let (gs, ds, rs) = (halves(gv), halves(d), halves(rcp));
-                let m = _mm256_castps_si256(sure);
-                let masks = [
-                    _mm256_castsi256_pd(_mm256_cvtepi32_epi64(_mm256_castsi256_si128(m))),
-                    _mm256_castsi256_pd(_mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(m))),
-                ];
-                for e in 0..2 {
-                    let rp64 = _mm256_loadu_pd(np64.add(k + 4 * e));
-                    let e2 = _mm256_fnmadd_pd(two64, gs[e], _mm256_add_pd(rp64, vrq64));
-                    let e2 = _mm256_max_pd(e2, _mm256_setzero_pd());
-                    let step = _mm256_mul_pd(_mm256_fnmadd_pd(ds[e], ds[e], e2), rs[e]);
-                    let root = _mm256_add_pd(ds[e], step);
-                    vs = _mm256_add_pd(vs, _mm256_and_pd(root, masks[e]));
-                    vs2 = _mm256_add_pd(vs2, _mm256_and_pd(e2, masks[e]));
-                }
-                for (l, &i) in idx.iter().enumerate() {
-                    *lanes.get_unchecked_mut(l * stride + i as usize) += 1;
-                }
-                let unsure = !_mm256_movemask_ps(sure) & 0xff;
-                if unsure != 0 {
-                    recompute(
-                        acc,
-                        lanes,
-                        ex,
-                        p,
-                        (blk.i0 + k, q),
-                        unsure as u32,
-                        &mut lohi,
-                        &mut sums,
-                    );
-                }
+        let mut pend = [0u32; MR * NR];
+        let mut npend = 0usize;
+        let panel = dim * L;
+        for ib in 0..blk.ni.div_ceil(MR) {
+            let r0 = ib * MR;
+            let ap = s.packed.as_ptr().add((blk.i0 + r0) * dim);
+            let mut rows = [0u32; V];
+            let mut rp = [zero; V];
+            for v in 0..V {
+                rows[v] = first(blk.ni as isize - (r0 + v * L) as isize, L as u32);
+                rp[v] = _mm256_loadu_ps(s.norms.as_ptr().add(blk.i0 + r0 + v * L));
             }
-            // The last rows % 8 pairs of the column, directly.
-            if full < rows {
-                let tail = (1u32 << (rows - full)) - 1;
-                recompute(
-                    acc,
-                    lanes,
-                    ex,
-                    p,
-                    (blk.i0 + full, q),
-                    tail,
-                    &mut lohi,
-                    &mut sums,
+            for jb in 0..blk.nj.div_ceil(NR) {
+                let c0 = jb * NR;
+                if diagonal && r0 + 1 >= c0 + NR {
+                    continue; // every row at or below every column: no pair p < q
+                }
+                let q0 = blk.j0 + c0;
+                let bp = s.packed.as_ptr().add(q0 / L * L * dim + q0 % L);
+                let g = gram(
+                    ap,
+                    panel,
+                    bp,
+                    dim,
+                    lanes.as_mut_ptr(),
+                    pend.as_ptr(),
+                    &mut npend,
                 );
+                drain(lanes, &pend, &mut npend, MR * NR);
+                let (mut cs, mut cs2) = (zero, zero);
+                for c in 0..NR {
+                    let q = c0 + c;
+                    if q >= blk.nj {
+                        break;
+                    }
+                    let qq = blk.j0 + q;
+                    let vrq = _mm256_set1_ps(*s.norms.get_unchecked(qq));
+                    for v in 0..V {
+                        let mut valid = rows[v];
+                        if diagonal {
+                            valid &= first(q as isize - (r0 + v * L) as isize, L as u32);
+                        }
+                        if valid == 0 {
+                            continue;
+                        }
+                        let gv = g[c * V + v];
+                        let sum = _mm256_add_ps(rp[v], vrq);
+                        let d2 = _mm256_fnmadd_ps(two, gv, sum);
+                        let err = _mm256_fmadd_ps(sum, eps, tiny);
+                        let d2c = _mm256_max_ps(d2, zero);
+                        let d = _mm256_sqrt_ps(d2c);
+                        let t = _mm256_mul_ps(_mm256_sub_ps(d, vmin), vinv);
+                        let r =
+                            _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
+                        let off = _mm256_andnot_ps(sign, _mm256_sub_ps(t, r));
+                        // Sure: (|off| - g0) d >= (err / d + 8 u d) inv d, multiplied out by
+                        // d >= 0 (the error of d from that of d2, err / 2d, and the f32
+                        // roundings of the root, of min and 1 / delta, of d - min and of t:
+                        // 5 u d inv at most, as d inv >= t), not a possible extreme, not
+                        // cancelled, and a pair of this block. Ordered comparisons: a NaN is
+                        // never sure.
+                        let slack = _mm256_mul_ps(_mm256_sub_ps(off, g0), d);
+                        let bound = _mm256_mul_ps(_mm256_fmadd_ps(d2c, ulps, err), vinv);
+                        let floor =
+                            _mm256_max_ps(_mm256_mul_ps(close, sum), _mm256_add_ps(vlo, err));
+                        let mut sure = _mm256_and_ps(
+                            _mm256_and_ps(
+                                _mm256_cmp_ps::<_CMP_GE_OQ>(slack, bound),
+                                _mm256_cmp_ps::<_CMP_GT_OQ>(d2, floor),
+                            ),
+                            _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_add_ps(d2, err), vhi),
+                        );
+                        if valid != 0xff {
+                            // Lanes past the block's rows or on or below the diagonal.
+                            sure = _mm256_and_ps(
+                                sure,
+                                _mm256_castsi256_ps(_mm256_cmpeq_epi32(
+                                    _mm256_and_si256(_mm256_set1_epi32(valid as i32), bits),
+                                    bits,
+                                )),
+                            );
+                        }
+                        // No clamp to 0..=bins: a sure pair's bin is certain and lies in it
+                        // (on the provisional bracket, a distance outside it is below `lo` or
+                        // above `hi`, so never sure; on the exact one, within `g0` of the edge
+                        // bins 0 and `bins` is never sure either). The others are dropped.
+                        let bin = _mm256_blendv_ps(_mm256_set1_ps(skip), _mm256_ceil_ps(t), sure);
+                        _mm256_storeu_si256(
+                            pend.as_mut_ptr().add(npend).cast(),
+                            _mm256_add_epi32(_mm256_cvttps_epi32(bin), offs),
+                        );
+                        npend += L;
+                        // Moments of the sure pairs, a block's in `f32` (module header).
+                        let ds = _mm256_and_ps(d, sure);
+                        cs = _mm256_add_ps(cs, ds);
+                        cs2 = _mm256_fmadd_ps(ds, ds, cs2);
+                        let unsure = valid & !(_mm256_movemask_ps(sure) as u32);
+                        if unsure != 0 {
+                            recompute(
+                                acc,
+                                lanes,
+                                ex,
+                                p,
+                                (blk.i0 + r0 + v * L, qq),
+                                unsure,
+                                &mut lohi,
+                                &mut sums,
+                            );
+                        }
+                    }
+                }
+                vs = _mm256_add_pd(vs, wide(cs));
+                vs2 = _mm256_add_pd(vs2, wide(cs2));
             }
         }
+        drain(lanes, &pend, &mut npend, MR * NR);
         merge_lanes(acc, lanes, stride, L);
         let mut out = [0.0f64; 4];
         _mm256_storeu_pd(out.as_mut_ptr(), vs);

@@ -143,7 +143,7 @@ pub(super) fn exact_in<T: Real>(
     };
     #[cfg(target_arch = "x86_64")]
     let packed = if matches!(kernel, Kernel::Avx512 | Kernel::Amx) {
-        avx512::pack(data, emb.dim)
+        avx512::pack(data, emb.dim, 64 / std::mem::size_of::<T>(), avx512::V - 1)
     } else {
         Vec::new()
     };
@@ -159,10 +159,6 @@ pub(super) fn exact_in<T: Real>(
         } else {
             None
         };
-    #[cfg(target_arch = "x86_64")]
-    let x32 = operands32
-        .as_ref()
-        .map(|s| MatRef::from_row_major_slice(&s.data, n, emb.dim));
     let block = |i0: usize, j0: usize| Block {
         i0,
         ni: t.min(n - i0),
@@ -199,7 +195,6 @@ pub(super) fn exact_in<T: Real>(
                     let scratch = (
                         Scratch::<T>::default(),
                         AmxScratch::default(),
-                        None::<Mat<f32>>,
                         Vec::<u64>::new(),
                     );
                     (Acc::new(bins), None::<Mat<T>>, scratch)
@@ -225,31 +220,20 @@ pub(super) fn exact_in<T: Real>(
                         return (acc, g, scratch);
                     }
                     #[cfg(target_arch = "x86_64")]
-                    if let (Kernel::Avx2, true, Some(p), Some(sg), Some(x32)) =
-                        (kernel, certify, pass, &operands32, x32)
+                    if let (Kernel::Avx2, true, Some(p), Some(sg)) =
+                        (kernel, certify, pass, &operands32)
                     {
-                        let gm = scratch.2.get_or_insert_with(|| Mat::<f32>::zeros(t, t));
-                        let mut gv = gm.as_mut().submatrix_mut(0, 0, b.ni, b.nj);
-                        matmul(
-                            gv.as_mut(),
-                            Accum::Replace,
-                            x32.subrows(b.i0, b.ni),
-                            x32.subrows(b.j0, b.nj).transpose(),
-                            1.0f32,
-                            Par::Seq,
-                        );
                         // SAFETY: `Kernel::Avx2` passed `check()`; `sg` is this embedding.
                         unsafe {
                             certified::tile(
                                 &mut acc,
                                 &ex,
                                 sg,
-                                gv.as_ref(),
                                 b,
                                 b.i0 == b.j0,
                                 p,
                                 th,
-                                &mut scratch.3,
+                                &mut scratch.2,
                             )
                         };
                         return (acc, g, scratch);
@@ -355,6 +339,8 @@ pub(super) fn exact_in<T: Real>(
         if kernel == Kernel::Amx {
             kernel = Kernel::Avx512;
         }
+        #[cfg(test)]
+        CERTIFICATE_FAILED.with(|c| c.set(c.get() + 1));
         certify = false;
         acc = run(&tiles, Some(first), kernel, th, certify);
         if crate::cancel::requested() {
@@ -418,6 +404,12 @@ pub(super) fn exact_in<T: Real>(
     );
     h.kernel = Some(kernel);
     Ok((h, single))
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Certified passes on this thread whose certificate failed (so the plain pass ran).
+    pub(super) static CERTIFICATE_FAILED: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
 }
 
 /// The embedding in double precision and where a tile starts, so that single-precision

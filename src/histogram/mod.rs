@@ -18,15 +18,16 @@
 //! The pass has four builds with the same counts ([`Kernel`]; `histogram.kernel` picks one,
 //! `auto` the fastest the processor has, and one it lacks is refused with the missing
 //! feature named): portable Rust (faer's product, then the tile binned column by column), AVX2
-//! (`src/histogram/certified.rs` for f64: faer's product in `f32`, a rigorous bound on its
-//! error, and the pairs it leaves in doubt recomputed directly in `f64`; for f32 the columns
-//! binned in AVX2), on AVX-512 processors a fused kernel (`src/histogram/avx512.rs`) that bins
-//! each register block of the product before it leaves the registers, and for `f64` on
-//! processors with AMX-BF16 a pass on the tile unit (`src/histogram/amx.rs`): products of a
-//! six-part bfloat16 split, a rigorous bound on their error, and the pairs it leaves in doubt
-//! (under one per cent) recomputed directly in `f64`. The certified builds' counts and
-//! extremes are those of `f64` distances; their mean and standard deviation are those of
-//! their low-precision products summed in `f64` (within about 1e-8).
+//! (`src/histogram/certified.rs` for f64: a register-blocked `f32` product fused with the
+//! binning, a rigorous bound on its error, and the pairs it leaves in doubt recomputed directly
+//! in `f64`; for f32 faer's product and the columns binned in AVX2), on AVX-512 processors a
+//! fused kernel (`src/histogram/avx512.rs`) that bins each register block of the product
+//! before it leaves the registers, and for `f64` on processors with AMX-BF16 a pass on the
+//! tile unit (`src/histogram/amx.rs`): products of a six-part bfloat16 split, a rigorous bound
+//! on their error, and the pairs it leaves in doubt (under one per cent) recomputed directly
+//! in `f64`. The certified builds' counts and extremes are those of `f64` distances; their
+//! mean and standard deviation are those of their low-precision distances (AMX within about
+//! 1e-11 and 1e-9 of the `f64` ones, AVX2 5e-9 and 7e-8 on the test clouds).
 //!
 //! Sampled mode draws `ceil(ln(2/alpha) / (2 eps^2))` pairs uniformly with replacement; by the
 //! Dvoretzky–Kiefer–Wolfowitz–Massart inequality the empirical CDF of their distances is then
@@ -305,7 +306,8 @@ pub fn histogram(
 pub enum Kernel {
     /// Plain Rust, pair by pair or in chunks the compiler may vectorise (every processor).
     Portable,
-    /// x86-64 AVX2 and FMA: faer's product, then the tile binned column by column.
+    /// x86-64 AVX2 and FMA: for `f64` a certified `f32` product fused with the binning
+    /// (`certified.rs`); for `f32` faer's product, then the tile binned column by column.
     Avx2,
     /// x86-64 AVX-512 F/DQ/VL: the product and the binning fused, a tile per call.
     Avx512,

@@ -439,7 +439,16 @@ fn every_kernel_gives_the_same_histogram() {
                 // largest.
                 let extreme = |a: f64, b: f64| (a - b).abs() <= 1e-12 * reference.stats.max;
                 for one_pass in [true, false] {
+                    let failed = super::exact::CERTIFICATE_FAILED.with(|c| c.get());
                     let (h, _s) = exact(&emb, &params, one_pass, kernel).unwrap();
+                    // The certified passes ran as such: their certificate held (each of these
+                    // clouds has its extreme pairs inside the thresholds).
+                    assert_eq!(
+                        super::exact::CERTIFICATE_FAILED.with(|c| c.get()),
+                        failed,
+                        "certificate failed: {kernel:?} {precision:?} n {}",
+                        emb.n
+                    );
                     let what = format!(
                         "{kernel:?} {precision:?} n {} tile {tile} one_pass {one_pass} {_s}",
                         emb.n
@@ -450,7 +459,14 @@ fn every_kernel_gives_the_same_histogram() {
                     assert!(close_to(h.stats.mean, reference.stats.mean, rel), "{what}");
                     // The standard deviation comes from the sums of d and d^2: the rounding
                     // of each d (1e-16 or 1e-7) grows by (mean / std)^2 (1e9 for the simplex).
-                    let unit = if precision.is_f64() { 1e-14 } else { 1e-6 };
+                    // The certified AVX2 pass's sum of squares is exact and its mean within
+                    // `rel` (`certified.rs`): its std is off by about that times
+                    // (mean / std)^2, which leaves it unchecked on the simplex.
+                    let unit = match (kernel, precision) {
+                        (Kernel::Avx2, Precision::F64) => rel,
+                        (_, Precision::F64) => 1e-14,
+                        (_, Precision::F32) => 1e-6,
+                    };
                     let cond = (reference.stats.mean / reference.stats.std).powi(2);
                     assert!(
                         close_to(h.stats.std, reference.stats.std, std_rel + unit * cond),
