@@ -17,11 +17,15 @@
 //! order, `gamma_dim`, and the `f32` roundings of the norms, their sum and `d2`, `4.02 u`;
 //! 6.3e-6 at `dim = 99`). So the bin of a pair is known unless its distance is within that
 //! error (or the `f32` rounding of `t = (d - min) / delta`) of a bin edge, could be an extreme
-//! (below `lo` or above `hi`, [`Thresholds`]), or cancelled (below `1e-3` of the norms): those
-//! pairs, well under one per cent, are recomputed directly in `f64` and binned as the `f64`
-//! pass bins them. Counts and extremes are therefore those of `f64` distances; the caller
+//! (below `lo` or above `hi`, [`Thresholds`]): those pairs, well under one per cent, are
+//! recomputed directly in `f64` and binned as the `f64` pass bins them. (Close pairs, whose
+//! Gram distance cancels, need no test of their own: the bound is absolute, so their bin is in
+//! doubt, and they are recomputed, only when it is.) Counts and extremes are therefore those of `f64` distances; the caller
 //! checks that a recomputed pair lies at or beyond each threshold (the certificate) and
-//! otherwise runs the plain `f64` pass.
+//! otherwise runs the plain `f64` pass. The bracket's guess takes the same route: the
+//! farthest-pairs probe on `f32` products with its candidates recomputed in `f64`
+//! ([`Single::farthest`]), then this kernel over the near tiles with the probes' values as
+//! thresholds, so that every pair that could be an extreme is recomputed.
 //!
 //! Moments: each block's `f32` distances of the sure pairs and their squares are summed in
 //! `f32` (at most twelve terms a lane), the blocks and the recomputed pairs in `f64`. These are
@@ -33,7 +37,8 @@
 //! binning took 0.83 of the product's time in the profile, against 0.54 without it).
 
 use super::avx512::{cancelled as recompute, drain, finish_tile, first, merge_lanes, pack};
-use super::{Acc, Block, Exact, Pass, Thresholds, CLOSE};
+use super::probe::farthest_pairs_probe;
+use super::{Acc, Block, Exact, Pass, Thresholds};
 use std::arch::x86_64::*;
 
 /// Absolute part of the bound (coordinates and products below `2^-126` lose relative accuracy).
@@ -51,7 +56,9 @@ const MR: usize = V * L;
 /// The embedding in single precision, packed for the fused product, with what the
 /// certificate needs.
 pub(super) struct Single {
-    /// Panels of eight rows, k-major ([`pack`]), each value rounded to nearest `f32`.
+    /// Row-major `n x dim`, each value rounded to nearest `f32` (for the probes).
+    data: Vec<f32>,
+    /// The same in panels of eight rows, k-major ([`pack`]).
     packed: Vec<f32>,
     dim: usize,
     /// `|x_p|^2` (of the `f64` rows) rounded to `f32`, then `MR` zeros (a block's loads past
@@ -76,6 +83,7 @@ impl Single {
         let pad = std::iter::repeat_n(0.0, MR);
         Some(Single {
             packed: pack(&x32, dim, L, V - 1),
+            data: x32,
             dim,
             norms: norms.iter().map(|&v| v as f32).chain(pad).collect(),
             eps: eps(dim),
@@ -85,6 +93,25 @@ impl Single {
     /// Rows of the embedding.
     fn n(&self) -> usize {
         self.norms.len() - MR
+    }
+
+    /// The farthest-pairs probe ([`farthest_pairs_probe`]) on `f32` products, its largest
+    /// squared distance recomputed directly in `f64` (`ex`): every pair within twice the bound
+    /// of the largest `f32` one is recomputed, and the largest true one is among them (its
+    /// `f32` value is at most the bound below its true one, the largest `f32` one at most the
+    /// bound above its own). `None` when too many pairs are that close.
+    pub(super) fn farthest(&self, ex: &Exact<'_>) -> Option<f64> {
+        let n = self.n();
+        let x = faer::MatRef::from_row_major_slice(&self.data, n, self.dim);
+        let top = self.norms[..n].iter().fold(0.0f32, |m, &v| m.max(v));
+        let margin = 2.1 * f64::from(self.eps) * 2.0 * f64::from(top);
+        let pairs = farthest_pairs_probe(x, &self.norms[..n], margin, 1 << 16)?;
+        Some(
+            pairs
+                .iter()
+                .map(|&(_, p, q)| ex.d2(p, q))
+                .fold(f64::NEG_INFINITY, f64::max),
+        )
     }
 }
 
@@ -233,8 +260,7 @@ pub(super) unsafe fn tile(
     // `l < L` and `i <= bins + 1 < stride`.
     unsafe {
         let (two, zero) = (_mm256_set1_ps(2.0), _mm256_setzero_ps());
-        let (close, eps, tiny, ulps) = (
-            _mm256_set1_ps(CLOSE),
+        let (eps, tiny, ulps) = (
             _mm256_set1_ps(s.eps),
             _mm256_set1_ps(TINY),
             _mm256_set1_ps(8.0 * f32::EPSILON / 2.0),
@@ -249,6 +275,7 @@ pub(super) unsafe fn tile(
         let sign = _mm256_set1_ps(-0.0);
         let (vlo, vhi) = (_mm256_set1_ps(th.lo), _mm256_set1_ps(th.hi));
         let bits = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+        let vskip = _mm256_set1_epi32((bn.bins + 1) as i32);
         let offs = _mm256_mullo_epi32(
             _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
             _mm256_set1_epi32(stride as i32),
@@ -319,15 +346,16 @@ pub(super) unsafe fn tile(
                             _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
                         let off = _mm256_andnot_ps(sign, _mm256_sub_ps(t, r));
                         // Sure: (|off| - g0) d >= (err / d + 8 u d) inv d, multiplied out by
-                        // d >= 0 (the error of d from that of d2, err / 2d, and the f32
-                        // roundings of the root, of min and 1 / delta, of d - min and of t:
-                        // 5 u d inv at most, as d inv >= t), not a possible extreme, not
-                        // cancelled, and a pair of this block. Ordered comparisons: a NaN is
-                        // never sure.
+                        // d >= 0 (the error of d from that of d2, at most err / d as
+                        // |sqrt a - sqrt b| <= |a - b| / sqrt a, and the f32 roundings of the
+                        // root, of min and 1 / delta, of d - min and of t: 5 u d inv at most,
+                        // as d inv >= t), not a possible extreme, and a pair of this block.
+                        // A cancelled pair needs no test of its own: the bound is absolute,
+                        // so a close pair is only in doubt when its bin is. Ordered
+                        // comparisons: a NaN is never sure.
                         let slack = _mm256_mul_ps(_mm256_sub_ps(off, g0), d);
                         let bound = _mm256_mul_ps(_mm256_fmadd_ps(d2c, ulps, err), vinv);
-                        let floor =
-                            _mm256_max_ps(_mm256_mul_ps(close, sum), _mm256_add_ps(vlo, err));
+                        let floor = _mm256_add_ps(vlo, err);
                         let mut sure = _mm256_and_ps(
                             _mm256_and_ps(
                                 _mm256_cmp_ps::<_CMP_GE_OQ>(slack, bound),
@@ -345,14 +373,16 @@ pub(super) unsafe fn tile(
                                 )),
                             );
                         }
-                        // No clamp to 0..=bins: a sure pair's bin is certain and lies in it
-                        // (on the provisional bracket, a distance outside it is below `lo` or
-                        // above `hi`, so never sure; on the exact one, within `g0` of the edge
-                        // bins 0 and `bins` is never sure either). The others are dropped.
+                        // A sure pair's bin is certain and lies in 1..=bins (a distance outside
+                        // the bracket is below `lo` or above `hi`, and one within `g0` of an
+                        // edge, never sure), so no clamp to the bins; the unsigned minimum
+                        // with the dropped slot only keeps every index inside the counts
+                        // whatever the caller's bracket. The others are dropped.
                         let bin = _mm256_blendv_ps(_mm256_set1_ps(skip), _mm256_ceil_ps(t), sure);
+                        let bin = _mm256_min_epu32(_mm256_cvttps_epi32(bin), vskip);
                         _mm256_storeu_si256(
                             pend.as_mut_ptr().add(npend).cast(),
-                            _mm256_add_epi32(_mm256_cvttps_epi32(bin), offs),
+                            _mm256_add_epi32(bin, offs),
                         );
                         npend += L;
                         // Moments of the sure pairs, a block's in `f32` (module header).

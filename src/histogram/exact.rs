@@ -286,12 +286,47 @@ pub(super) fn exact_in<T: Real>(
     } else {
         kernel
     };
-    let guess = run(&near, extremes, guess_kernel, Thresholds::NONE, false);
+    let near2 = closest_pairs_probe(data, emb.dim, &norms, &emb.data);
+    let plain_far2 = || {
+        farthest_pairs_probe(x, &norms, 0.0, usize::MAX)
+            .into_iter()
+            .flatten()
+            .fold(f64::NEG_INFINITY, |m, c| m.max(c.0))
+    };
+    // The certified pass takes the probe and the guess on `f32` products too: the probe's
+    // candidates and the near tiles' pairs that could be extremes recomputed in `f64`.
+    #[cfg(target_arch = "x86_64")]
+    let certified_far2 = operands32.as_ref().and_then(|s| {
+        s.farthest(&Exact {
+            data: &emb.data,
+            dim: emb.dim,
+            i0: 0,
+            j0: 0,
+        })
+    });
+    #[cfg(not(target_arch = "x86_64"))]
+    let certified_far2: Option<f64> = None;
+    let far2 = certified_far2.unwrap_or_else(plain_far2);
+    let guess = if certified_far2.is_some() {
+        // Pairs below the closest probe's or above the farthest probe's are recomputed (the
+        // thresholds rounded outwards), so the extremes are those of the plain guess; a sure
+        // pair lies inside the throwaway bracket, whose counts are dropped.
+        let th = Thresholds {
+            lo: f32_at_least(near2),
+            hi: f32_at_most(far2),
+        };
+        let pass = Pass {
+            bin: Binning::new(near2.max(0.0).sqrt(), far2.max(0.0).sqrt(), bins),
+            guard: 0.0,
+            scale: 0.0,
+        };
+        run(&near, Some(pass), kernel, th, true)
+    } else {
+        run(&near, extremes, guess_kernel, Thresholds::NONE, false)
+    };
     if crate::cancel::requested() {
         return Err(HistogramError::Interrupted);
     }
-    let far2 = farthest_pairs_probe(x, &norms);
-    let near2 = closest_pairs_probe(data, emb.dim, &norms, &emb.data);
     let (lo2, hi2) = (guess.min2.min(near2), guess.max2.max(far2));
     if !(lo2.is_finite() && hi2.is_finite()) {
         return Err(HistogramError::NonFinite);
@@ -410,6 +445,26 @@ pub(super) fn exact_in<T: Real>(
 thread_local! {
     /// Certified passes on this thread whose certificate failed (so the plain pass ran).
     pub(super) static CERTIFICATE_FAILED: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+/// The least `f32` at or above `v` (infinity above the `f32` range).
+fn f32_at_least(v: f64) -> f32 {
+    let r = v as f32;
+    if f64::from(r) < v {
+        r.next_up()
+    } else {
+        r
+    }
+}
+
+/// The greatest `f32` at or below `v`.
+fn f32_at_most(v: f64) -> f32 {
+    let r = v as f32;
+    if f64::from(r) > v {
+        r.next_down()
+    } else {
+        r
+    }
 }
 
 /// The embedding in double precision and where a tile starts, so that single-precision

@@ -72,8 +72,16 @@ fn dot<T: Real>(a: &[T], b: &[T]) -> T {
 /// Largest squared distance between the points most likely to hold the diameter and all
 /// points, computed as the tiles compute it (Gram products): the points farthest from the
 /// centroid (`n / 64`, at least 64 and at most 1024: a few per cent of the pass), and
-/// farthest-point chains of 3 steps from the 16 farthest of them.
-pub(super) fn farthest_pairs_probe<T: Real>(x: MatRef<'_, T>, norms: &[T]) -> f64 {
+/// farthest-point chains of 3 steps from the 16 farthest of them. Returns the pairs `(d2, p,
+/// q)` within `margin` of that largest one (with `margin = 0`, those equal to it), so that a
+/// caller whose products carry an error bound can recompute the candidates exactly; `None`
+/// when more than `cap` pairs are that close (nearly equal distances everywhere).
+pub(super) fn farthest_pairs_probe<T: Real>(
+    x: MatRef<'_, T>,
+    norms: &[T],
+    margin: f64,
+    cap: usize,
+) -> Option<Vec<(f64, usize, usize)>> {
     let (n, dim) = (x.nrows(), x.ncols());
     let row = |p: usize| (0..dim).map(move |c| x[(p, c)].wide());
     let mut centroid = vec![0.0; dim];
@@ -158,7 +166,7 @@ pub(super) fn farthest_pairs_probe<T: Real>(x: MatRef<'_, T>, norms: &[T]) -> f6
     let probe_norms: Vec<T> = probe.iter().map(|&p| norms[p]).collect();
     // Column blocks of the probe's Gram rows, so memory stays a few MiB at any `n`.
     const COLS: usize = 2048;
-    (0..n.div_ceil(COLS))
+    let mut candidates = (0..n.div_ceil(COLS))
         .into_par_iter()
         .map(|blk| {
             let (j0, nj) = (blk * COLS, COLS.min(n - blk * COLS));
@@ -171,15 +179,35 @@ pub(super) fn farthest_pairs_probe<T: Real>(x: MatRef<'_, T>, norms: &[T]) -> f6
                 T::of(1.0),
                 Par::Seq,
             );
+            // The pairs within `margin` of the running largest (a superset of those within
+            // it of the overall largest; NaNs are passed over, as `f64::max` does).
             let mut best = f64::NEG_INFINITY;
+            let mut near_best = Vec::new();
             for q in 0..nj {
                 let col = g.col(q).try_as_col_major().expect("contiguous").as_slice();
                 let rq = norms[j0 + q];
-                for (&rp, &gpq) in probe_norms.iter().zip(col) {
-                    best = best.max(T::d2(rp, rq, gpq));
+                for (r, (&rp, &gpq)) in probe_norms.iter().zip(col).enumerate() {
+                    let d2 = T::d2(rp, rq, gpq);
+                    if d2 >= best - margin {
+                        best = best.max(d2);
+                        near_best.push((d2, probe[r], j0 + q));
+                        if near_best.len() > cap.max(4096) {
+                            // Rising distances: drop those the running largest has passed.
+                            near_best.retain(|c: &(f64, usize, usize)| c.0 >= best - margin);
+                            if near_best.len() > cap {
+                                return None;
+                            }
+                        }
+                    }
                 }
             }
-            best
+            Some(near_best)
         })
-        .reduce(|| f64::NEG_INFINITY, f64::max)
+        .collect::<Option<Vec<_>>>()?
+        .into_iter()
+        .flatten()
+        .collect::<Vec<_>>();
+    let best = candidates.iter().fold(f64::NEG_INFINITY, |m, c| m.max(c.0));
+    candidates.retain(|c| c.0 >= best - margin);
+    (candidates.len() <= cap).then_some(candidates)
 }

@@ -415,6 +415,7 @@ fn every_kernel_gives_the_same_histogram() {
                 ..Default::default()
             };
             let (reference, _) = exact(&emb, &params, false, Kernel::Portable).unwrap();
+            let (_, plain_one_pass) = exact(&emb, &params, true, Kernel::Portable).unwrap();
             let close_to = |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * b.abs().max(1e-300);
             for &kernel in &kernels {
                 // The AMX and AVX2 f64 passes certify the counts and extremes of the
@@ -440,7 +441,16 @@ fn every_kernel_gives_the_same_histogram() {
                 let extreme = |a: f64, b: f64| (a - b).abs() <= 1e-12 * reference.stats.max;
                 for one_pass in [true, false] {
                     let failed = super::exact::CERTIFICATE_FAILED.with(|c| c.get());
-                    let (h, _s) = exact(&emb, &params, one_pass, kernel).unwrap();
+                    let (h, single) = exact(&emb, &params, one_pass, kernel).unwrap();
+                    // Every build's bracket guess holds where the portable one does (the
+                    // certified ones take theirs from f32 products and f64 recomputes).
+                    if one_pass {
+                        assert_eq!(
+                            single, plain_one_pass,
+                            "{kernel:?} {precision:?} n {}",
+                            emb.n
+                        );
+                    }
                     // The certified passes ran as such: their certificate held (each of these
                     // clouds has its extreme pairs inside the thresholds).
                     assert_eq!(
@@ -450,7 +460,7 @@ fn every_kernel_gives_the_same_histogram() {
                         emb.n
                     );
                     let what = format!(
-                        "{kernel:?} {precision:?} n {} tile {tile} one_pass {one_pass} {_s}",
+                        "{kernel:?} {precision:?} n {} tile {tile} one_pass {one_pass} {single}",
                         emb.n
                     );
                     assert_eq!(h.counts, reference.counts, "{what}");
