@@ -73,7 +73,7 @@ fn dot<T: Real>(a: &[T], b: &[T]) -> T {
 /// points, computed as the tiles compute it (Gram products): the points farthest from the
 /// centroid (`n / 64`, at least 64 and at most 1024: a few per cent of the pass), and
 /// farthest-point chains of 3 steps from the 16 farthest of them. Returns the pairs `(d2, p,
-/// q)` within `margin` of that largest one (with `margin = 0`, those equal to it), so that a
+/// q)` within `margin` of that largest one (with `margin = 0`, a pair holding it per block of columns), so that a
 /// caller whose products carry an error bound can recompute the candidates exactly; `None`
 /// when more than `cap` pairs are that close (nearly equal distances everywhere).
 pub(super) fn farthest_pairs_probe<T: Real>(
@@ -183,20 +183,23 @@ pub(super) fn farthest_pairs_probe<T: Real>(
             // it of the overall largest; NaNs are passed over, as `f64::max` does).
             let mut best = f64::NEG_INFINITY;
             let mut near_best = Vec::new();
+            let mut limit = 4096;
             for q in 0..nj {
                 let col = g.col(q).try_as_col_major().expect("contiguous").as_slice();
                 let rq = norms[j0 + q];
                 for (r, (&rp, &gpq)) in probe_norms.iter().zip(col).enumerate() {
                     let d2 = T::d2(rp, rq, gpq);
-                    if d2 >= best - margin {
+                    // Ties add nothing when `margin = 0` (all rows equal would store every pair).
+                    if d2 > best || (margin > 0.0 && d2 >= best - margin) {
                         best = best.max(d2);
                         near_best.push((d2, probe[r], j0 + q));
-                        if near_best.len() > cap.max(4096) {
+                        if near_best.len() > limit {
                             // Rising distances: drop those the running largest has passed.
                             near_best.retain(|c: &(f64, usize, usize)| c.0 >= best - margin);
                             if near_best.len() > cap {
                                 return None;
                             }
+                            limit = limit.max(2 * near_best.len());
                         }
                     }
                 }

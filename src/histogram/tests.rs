@@ -488,6 +488,36 @@ fn every_kernel_gives_the_same_histogram() {
     }
 }
 
+/// A cloud whose rows are all the same point: every distance is 0 (one bin), on every build,
+/// and the farthest-pairs probe, for which every pair ties, keeps none of the ties.
+#[test]
+fn a_cloud_of_one_point_repeated() {
+    let row = [0.3, -0.2, 0.7, 0.1, 0.5];
+    let emb = Embedding {
+        n: 3000,
+        dim: row.len(),
+        data: row
+            .iter()
+            .copied()
+            .cycle()
+            .take(3000 * row.len())
+            .collect::<Vec<_>>()
+            .into(),
+        weights: vec![1.0; row.len()],
+    };
+    for kernel in runnable_kernels() {
+        let (h, _) = exact(&emb, &HistogramParams::default(), true, kernel).unwrap();
+        assert_eq!(h.counts.iter().sum::<u64>(), 3000 * 2999 / 2, "{kernel:?}");
+        assert_eq!(h.counts[0], 3000 * 2999 / 2, "{kernel:?}");
+        assert!(h.stats.max.abs() < 1e-12, "{kernel:?}");
+    }
+    let norms = vec![row.iter().map(|v| v * v).sum::<f64>(); emb.n];
+    let x = MatRef::from_row_major_slice(&emb.data, emb.n, emb.dim);
+    let best = farthest_pairs_probe(x, &norms, 0.0, usize::MAX).unwrap();
+    // One pair per block of 2048 columns, not the 3000 x 64 ties.
+    assert!(best.len() <= emb.n.div_ceil(2048), "{}", best.len());
+}
+
 /// The histogram of [`all_distances`], binned in `f64` (moments from the same distances).
 fn direct_histogram(emb: &Embedding, bins: usize) -> PairHistogram {
     let d = all_distances(emb);
