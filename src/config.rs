@@ -347,6 +347,13 @@ impl Config {
         if let Err(e) = h.kernel.resolve() {
             range("histogram.kernel", false, e.to_string())?;
         }
+        if h.weights == crate::histogram::PairWeights::Area && h.pairs == PairMode::Exact {
+            range(
+                "histogram.weights",
+                false,
+                crate::histogram::AREA_NEEDS_SAMPLED,
+            )?;
+        }
         if let PairMode::Sampled { eps, alpha, .. } = h.pairs {
             range(
                 "histogram.pairs.eps",
@@ -426,6 +433,7 @@ impl Config {
         c.pipeline.strict = true;
         c.histogram.precision = crate::histogram::Precision::F32;
         c.histogram.kernel = crate::histogram::KernelChoice::Portable;
+        c.histogram.weights = crate::histogram::PairWeights::Area;
         c.cache.secret_file = "-".into();
         c.operators.laplacian = crate::operators::LaplacianKind::Robust;
         c.operators.mollify_factor = 1e-6;
@@ -455,6 +463,11 @@ impl Config {
     /// (`k` for `eigen.k`, `pairs` for `histogram.pairs`), as the Python keywords do; a value
     /// of the wrong type or out of range is an error naming the parameter.
     pub fn set(&mut self, name: &str, value: serde_json::Value) -> Result<(), ConfigError> {
+        self.set_all([(name.to_string(), value)])
+    }
+
+    /// One parameter set by name and type-checked, ranges not yet checked.
+    fn assign(&mut self, name: &str, value: serde_json::Value) -> Result<(), ConfigError> {
         let err = |msg: String| ConfigError::Param {
             name: name.to_string(),
             msg,
@@ -485,7 +498,21 @@ impl Config {
         at.as_object_mut()
             .expect("a table")
             .insert(parts[parts.len() - 1].to_string(), value);
-        let next: Config = serde_json::from_value(tree).map_err(|e| err(e.to_string()))?;
+        *self = serde_json::from_value(tree).map_err(|e| err(e.to_string()))?;
+        Ok(())
+    }
+
+    /// [`Config::set`] for several parameters at once, checked together when all are set (so
+    /// that `weights = "area"` and sampled `pairs` may come in either order); on an error
+    /// nothing is changed.
+    pub fn set_all(
+        &mut self,
+        values: impl IntoIterator<Item = (String, serde_json::Value)>,
+    ) -> Result<(), ConfigError> {
+        let mut next = self.clone();
+        for (name, value) in values {
+            next.assign(&name, value)?;
+        }
         next.validate()?;
         *self = next;
         Ok(())
@@ -569,6 +596,31 @@ mod tests {
         assert!(e("k", "many".into()).contains("`k`"));
         assert!(e("axis", "sideways".into()).contains("`axis`"));
         assert!(e("k", 0.into()).contains("eigen.k"));
+        // Area weights need sampled pairs: alone they are refused, with them accepted in
+        // either order, and a refused set changes nothing.
+        assert!(e("weights", "area".into()).contains("histogram.weights"));
+        let sampled = serde_json::json!({"mode": "sampled", "eps": 1e-2, "alpha": 1e-3, "seed": 1});
+        for order in [["weights", "pairs"], ["pairs", "weights"]] {
+            let mut c = Config::default();
+            c.set_all(order.map(|n| {
+                let v = if n == "weights" {
+                    "area".into()
+                } else {
+                    sampled.clone()
+                };
+                (n.to_string(), v)
+            }))
+            .unwrap();
+            assert_eq!(c.histogram.weights, crate::histogram::PairWeights::Area);
+        }
+        let mut c = Config::default();
+        assert!(c
+            .set_all([
+                ("k".to_string(), 20.into()),
+                ("weights".to_string(), "area".into())
+            ])
+            .is_err());
+        assert_eq!(c, Config::default());
         // A short name that two sections share must be given in full.
         let dup = last
             .iter()
@@ -610,6 +662,10 @@ mod tests {
         check(
             &crate::histogram::KernelChoice::ALL,
             crate::histogram::KernelChoice::name,
+        );
+        check(
+            &crate::histogram::PairWeights::ALL,
+            crate::histogram::PairWeights::name,
         );
     }
 

@@ -198,3 +198,41 @@ fn kernel_flag_runs_the_named_build_or_refuses_it() {
     assert_eq!(res.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&res.stderr).contains("sse9"));
 }
+
+/// `--pair-weights area` weighs each pair by its lumped masses, on sampled pairs: the record
+/// names it in its parameters and its curve differs from the vertex-weighted one; asking for
+/// it with exact pairs is refused before anything runs, saying what it needs.
+#[test]
+fn pair_weights_flag_needs_sampled_pairs() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, _) = meshes(dir.path());
+    let curve = |weights: &str| {
+        let out = dir.path().join(format!("{weights}.json"));
+        ok(&[
+            "curve",
+            a.to_str().unwrap(),
+            "--sampled",
+            "--eps",
+            "0.01",
+            "--pair-weights",
+            weights,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        v
+    };
+    let (area, vertex) = (curve("area"), curve("vertex"));
+    assert_eq!(area["params"]["histogram"]["weights"], "area");
+    assert!(vertex["params"]["histogram"].get("weights").is_none());
+    assert_ne!(area["F"], vertex["F"]);
+    assert_ne!(area["params_hash"], vertex["params_hash"]);
+    let res = wdd(&["curve", a.to_str().unwrap(), "--pair-weights", "area"]);
+    assert_eq!(res.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert!(
+        err.contains("histogram.weights") && err.contains("sampled"),
+        "{err}"
+    );
+}

@@ -5,7 +5,7 @@
 use wdd::config::Config;
 use wdd::curve::{self, Axis};
 use wdd::embed;
-use wdd::histogram::{self, dkw_pairs, HistogramParams, PairMode};
+use wdd::histogram::{self, dkw_pairs, HistogramParams, PairMode, PairWeights};
 use wdd::mesh::synth;
 use wdd::pipeline::{self, Timings};
 
@@ -75,5 +75,97 @@ fn sampled_cdf_is_within_the_dkw_bound_of_the_exact_one() {
     assert!(
         df < 2e-3 && dx < 3.5e-2 && frechet < 3.5e-2,
         "sampled curve far from exact: dF {df}, dx {dx}, Fréchet {frechet}"
+    );
+}
+
+/// The torus of [`synth::torus`] with its rings moved along the axis: ring `i` at angle
+/// `2 pi s + a sin(2 pi s)` for `s = i / nu`, so one side has `(1 + a) / (1 - a)` times the
+/// vertex density of the other. The same surface, sampled unevenly.
+fn warped_torus(nu: usize, nv: usize, a: f64) -> wdd::mesh::Mesh {
+    use std::f64::consts::PI;
+    let mut m = synth::torus(2.0, 0.8, nu, nv);
+    for i in 0..nu {
+        let s = i as f64 / nu as f64;
+        let u = 2.0 * PI * s + a * (2.0 * PI * s).sin();
+        for j in 0..nv {
+            let w = 2.0 * PI * j as f64 / nv as f64;
+            let rr = 2.0 + 0.8 * w.cos();
+            m.vertices[i * nv + j] = [rr * u.cos(), rr * u.sin(), 0.8 * w.sin()];
+        }
+    }
+    m
+}
+
+/// Area weights make the distance distribution a property of the surface, not of its
+/// sampling: an evenly and an unevenly sampled torus (four times the vertex density on one
+/// side) give area-weighted CDFs within a few `eps` of each other (`eps`: the DKW bound of
+/// each draw), while their vertex-weighted CDFs differ many times more; and the curves follow.
+#[test]
+fn area_weighted_curves_do_not_depend_on_the_sampling_density() {
+    let cfg = Config::default();
+    let (eps, alpha) = (1e-3, 1e-3);
+    let params = |weights| HistogramParams {
+        pairs: PairMode::Sampled {
+            eps,
+            alpha,
+            seed: 0,
+        },
+        weights,
+        ..Default::default()
+    };
+    // Per mesh: the sorted distances of both draws, and both curves.
+    let draws = |mesh: &wdd::mesh::Mesh| {
+        let mut t = Timings::default();
+        let (ops, basis) = pipeline::spectrum(mesh, &cfg, &mut t).unwrap();
+        let emb = embed::embed(&basis, &cfg.embedding).unwrap();
+        let count = dkw_pairs(eps, alpha);
+        let mut vertex = histogram::sample_distances(&emb, count, 0);
+        let mut area = histogram::sample_weighted_distances(&emb, &ops.mass, count, 0).unwrap();
+        vertex.sort_by(f64::total_cmp);
+        area.sort_by(f64::total_cmp);
+        let curve = |w| {
+            let h = histogram::histogram_with_mass(&emb, &ops.mass, &params(w)).unwrap();
+            curve::curve(&h, Axis::Unit)
+        };
+        (
+            [vertex, area],
+            [curve(PairWeights::Vertex), curve(PairWeights::Area)],
+        )
+    };
+    let (even, even_curves) = draws(&synth::torus(2.0, 0.8, 120, 40));
+    let (uneven, uneven_curves) = draws(&warped_torus(120, 40, 0.6));
+    let sup = |a: &[f64], b: &[f64]| {
+        let top = a[a.len() - 1].max(b[b.len() - 1]);
+        (0..=1000)
+            .map(|i| {
+                let t = top * i as f64 / 1000.0;
+                let f = |d: &[f64]| d.partition_point(|x| *x <= t) as f64 / d.len() as f64;
+                (f(a) - f(b)).abs()
+            })
+            .fold(0.0, f64::max)
+    };
+    let [vertex, area] = [0, 1].map(|w| sup(&even[w], &uneven[w]));
+    let [cv, ca] = [0, 1].map(|w| {
+        curve::distance(
+            &even_curves[w],
+            &uneven_curves[w],
+            curve::DistanceKind::Frechet,
+            Default::default(),
+        )
+    });
+    eprintln!(
+        "even vs uneven torus: sup |F_even - F_uneven| vertex weights {vertex:.4}, area weights \
+         {area:.4} (eps {eps}); curves (Fréchet): vertex {cv:.4}, area {ca:.4}"
+    );
+    // Measured (seed 0, the same on every CPU): CDFs 0.0008 against 0.0513; curves 0.0097
+    // against 0.0296, the area curves' distance being mostly the sampled range's (each curve
+    // spans its own sample's extremes, see the test above).
+    assert!(
+        area <= 3.0 * eps && area < 0.1 * vertex,
+        "CDFs: area weights {area}, vertex weights {vertex}"
+    );
+    assert!(
+        ca < 0.5 * cv,
+        "curves: area weights {ca}, vertex weights {cv}"
     );
 }

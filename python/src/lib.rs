@@ -126,7 +126,7 @@ fn cancellable<T: Send>(py: Python<'_>, f: impl FnOnce() -> T + Send) -> PyResul
 }
 
 /// The configuration of a call: `config` (a `pipeline.toml`), then `preset`, then every other
-/// key of `params` (a JSON object) by [`Config::set`].
+/// key of `params` (a JSON object), all set and then checked together by [`Config::set_all`].
 fn config(params: &str) -> PyResult<Config> {
     let mut map: serde_json::Map<String, serde_json::Value> =
         serde_json::from_str(params).map_err(value_error)?;
@@ -140,9 +140,7 @@ fn config(params: &str) -> PyResult<Config> {
         Some(serde_json::Value::String(p)) => cfg.apply_preset(&p).map_err(value_error)?,
         Some(v) => return Err(value_error(format!("preset must be a name, got {v}"))),
     }
-    for (name, value) in map {
-        cfg.set(&name, value).map_err(value_error)?;
-    }
+    cfg.set_all(map).map_err(value_error)?;
     Ok(cfg)
 }
 

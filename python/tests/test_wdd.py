@@ -74,12 +74,27 @@ def test_keywords_are_pipeline_toml_names(tmp_path):
         ({"filter": "blur"}, "filter"),
         ({"preset": "fancy"}, "preset"),
         ({"pairs": {"mode": "sampled"}}, "pairs"),
+        ({"weights": "area"}, "histogram.weights"),
     ],
 )
 def test_bad_parameters_raise_value_error_naming_them(tmp_path, kw, names):
     V, F = torus(12, 6)
     with pytest.raises(ValueError, match=names):
         wdd.curve(V, F, **kw)
+
+
+def test_area_weights_with_sampled_pairs_in_either_order():
+    # Keywords are set together and then checked, so the pair that needs the other may come
+    # first; area weights change the curve and its parameter hash, vertex weights are the
+    # default and stay out of the parameters (so earlier hashes hold).
+    V, F = torus(20, 10, jitter=0.01)
+    pairs = {"mode": "sampled", "eps": 1e-2, "alpha": 1e-3, "seed": 0}
+    a = wdd.curve(V, F, k=30, **{"histogram.weights": "area", "pairs": pairs})
+    b = wdd.curve(V, F, k=30, weights="area", **{"histogram.pairs": pairs})
+    assert a.params["histogram"]["weights"] == "area" and a.F.tolist() == b.F.tolist()
+    v = wdd.curve(V, F, k=30, pairs=pairs)
+    assert "weights" not in v.params["histogram"] and v.params_hash != a.params_hash
+    assert v.F.tolist() != a.F.tolist()
 
 
 def test_bad_meshes_raise_mesh_error_with_file_stage_and_reason(tmp_path):

@@ -323,6 +323,11 @@ pub struct StageArgs {
     /// counts, so this changes no result and no cache key.
     #[arg(long)]
     pub kernel: Option<wdd::histogram::KernelChoice>,
+    /// What each vertex pair weighs: vertex (each pair once, the paper's) or area (the
+    /// product of the two lumped masses: the same distribution for any sampling of a surface,
+    /// a mesh and a point cloud of it alike; needs --sampled).
+    #[arg(long)]
+    pub pair_weights: Option<wdd::histogram::PairWeights>,
     /// Fail a mesh with degenerate input (k cut, several components, no distance spread)
     /// instead of warning; for nightly jobs.
     #[arg(long)]
@@ -373,6 +378,9 @@ impl StageArgs {
         }
         if let Some(k) = self.kernel {
             cfg.histogram.kernel = k;
+        }
+        if let Some(w) = self.pair_weights {
+            cfg.histogram.weights = w;
         }
         if self.strict {
             cfg.pipeline.strict = true;

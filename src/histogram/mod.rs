@@ -31,7 +31,9 @@
 //!
 //! Sampled mode draws `ceil(ln(2/alpha) / (2 eps^2))` pairs uniformly with replacement; by the
 //! Dvoretzky–Kiefer–Wolfowitz–Massart inequality the empirical CDF of their distances is then
-//! within `eps` of the exact one everywhere, with probability `1 - alpha`.
+//! within `eps` of the exact one everywhere, with probability `1 - alpha`. With area weights
+//! ([`PairWeights::Area`]) pairs are drawn by the product of their lumped masses instead, and
+//! the bound holds for that distribution (the exact pass counts vertex pairs only).
 //!
 //! Where each part lives: this file holds the parameters, the result, the builds' dispatch
 //! ([`Kernel`]) and the entry point; `exact.rs` the pass (tiles, bracket, certificate, the
@@ -68,8 +70,8 @@ use avx512::Scratch;
 use exact::*;
 use portable::*;
 use probe::{closest_pairs_probe, farthest_pairs_probe};
-pub use sampled::sample_distances;
 use sampled::sampled;
+pub use sampled::{sample_distances, sample_weighted_distances};
 /// Buffers of the fused pass (none off x86-64).
 #[cfg(not(target_arch = "x86_64"))]
 struct Scratch<T>(std::marker::PhantomData<T>);
@@ -99,6 +101,31 @@ pub enum PairMode {
         /// Seed of the pair sampler.
         seed: u64,
     },
+}
+
+/// What each pair of vertices weighs in the distribution.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PairWeights {
+    /// Every vertex pair counts once: the distribution over vertex pairs (the paper's). It
+    /// depends on how the vertices sample the surface: a finely triangulated part, or a
+    /// denser scan, counts more.
+    #[default]
+    Vertex,
+    /// Pair `(p, q)` weighs `m_p m_q`, the product of the lumped masses: each vertex stands
+    /// for its share of the surface, so the distribution is that of pairs of surface points,
+    /// the same for any sampling of one surface (a mesh and a point cloud of it, two
+    /// resolutions). Pairs are drawn by weight, so it needs sampled pairs.
+    Area,
+}
+
+crate::config::named_enum!(PairWeights, "pair weights", { Vertex => "vertex", Area => "area" });
+
+impl PairWeights {
+    /// Whether this is the default, [`PairWeights::Vertex`].
+    pub fn is_vertex(&self) -> bool {
+        *self == PairWeights::Vertex
+    }
 }
 
 /// Arithmetic of the exact pass's Gram products and distances.
@@ -140,6 +167,10 @@ pub struct HistogramParams {
     /// no cache key or parameter hash; left out when `auto`).
     #[serde(skip_serializing_if = "KernelChoice::is_auto")]
     pub kernel: KernelChoice,
+    /// What each pair weighs (left out when `vertex`, the default, so that earlier keys stay
+    /// valid).
+    #[serde(skip_serializing_if = "PairWeights::is_vertex")]
+    pub weights: PairWeights,
 }
 
 impl Default for HistogramParams {
@@ -150,6 +181,7 @@ impl Default for HistogramParams {
             tile: 512,
             precision: Precision::F64,
             kernel: KernelChoice::Auto,
+            weights: PairWeights::Vertex,
         }
     }
 }
@@ -161,6 +193,9 @@ impl HistogramParams {
         let mut v = serde_json::json!({"bins": self.bins, "pairs": self.pairs});
         if self.precision == Precision::F32 && self.pairs == PairMode::Exact {
             v["precision"] = serde_json::json!("f32");
+        }
+        if self.weights == PairWeights::Area {
+            v["weights"] = serde_json::json!("area");
         }
         v
     }
@@ -270,9 +305,25 @@ pub enum HistogramError {
     },
 }
 
-/// Computes the pair histogram of an embedding.
+/// Computes the pair histogram of an embedding, every vertex pair counting once
+/// ([`PairWeights::Vertex`]; [`histogram_with_mass`] takes the masses area weights need).
 pub fn histogram(
     emb: &Embedding,
+    params: &HistogramParams,
+) -> Result<PairHistogram, HistogramError> {
+    if params.weights == PairWeights::Area {
+        return Err(HistogramError::BadParameter(
+            "area pair weights need the vertex masses (histogram_with_mass)".into(),
+        ));
+    }
+    histogram_with_mass(emb, &[], params)
+}
+
+/// Computes the pair histogram of an embedding whose vertices have lumped masses `mass` (read
+/// only when `params.weights` is [`PairWeights::Area`]).
+pub fn histogram_with_mass(
+    emb: &Embedding,
+    mass: &[f64],
     params: &HistogramParams,
 ) -> Result<PairHistogram, HistogramError> {
     if emb.n < 2 {
@@ -284,6 +335,9 @@ pub fn histogram(
         ));
     }
     match &params.pairs {
+        PairMode::Exact if params.weights == PairWeights::Area => {
+            Err(HistogramError::BadParameter(AREA_NEEDS_SAMPLED.into()))
+        }
         PairMode::Exact => {
             let kernel = params.kernel.resolve()?;
             exact(emb, params, true, kernel).map(|(h, _)| h)
@@ -294,10 +348,15 @@ pub fn histogram(
                     "sampled mode needs 0 < eps < 1 and 0 < alpha < 1 (eps = {eps}, alpha = {alpha})"
                 )));
             }
-            sampled(emb, params.bins, *eps, *alpha, *seed)
+            let mass = (params.weights == PairWeights::Area).then_some(mass);
+            sampled(emb, mass, params.bins, *eps, *alpha, *seed)
         }
     }
 }
+
+/// Why area weights with exact pairs are refused (the config check says the same).
+pub const AREA_NEEDS_SAMPLED: &str = "area pair weights are drawn: they need sampled pairs \
+     (histogram.pairs = { mode = \"sampled\", ... } or --sampled)";
 
 /// A build of the exact pass. Every build gives the same counts and extremes; they differ in
 /// speed and in the instructions they execute.

@@ -1,22 +1,34 @@
-//! Sampled mode: `ceil(ln(2/alpha) / (2 eps^2))` pairs drawn uniformly with replacement, so
-//! that by the Dvoretzky–Kiefer–Wolfowitz–Massart inequality the empirical CDF of their
-//! distances is within `eps` of the exact one everywhere with probability `1 - alpha`.
+//! Sampled mode: `ceil(ln(2/alpha) / (2 eps^2))` pairs drawn with replacement, so that by the
+//! Dvoretzky–Kiefer–Wolfowitz–Massart inequality the empirical CDF of their distances is within
+//! `eps` of the exact one everywhere with probability `1 - alpha`.
+//!
+//! Pairs `p != q` are drawn uniformly (every vertex pair counts once, [`super::PairWeights::Vertex`])
+//! or with probability proportional to `m_p m_q`, the product of the lumped masses
+//! ([`super::PairWeights::Area`]): each vertex stands for its share of the surface, so the
+//! distribution is that of pairs of surface points and does not depend on how densely the
+//! vertices sample each part. Both draws are i.i.d. from their target, so the bound holds for
+//! each.
 
 use super::{dkw_pairs, finish, Binning, HistogramError, PairHistogram, SampleBound, FIXED};
 use crate::embed::Embedding;
+use rand::distributions::{Distribution, WeightedIndex};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 pub(super) fn sampled(
     emb: &Embedding,
+    mass: Option<&[f64]>,
     bins: usize,
     eps: f64,
     alpha: f64,
     seed: u64,
 ) -> Result<PairHistogram, HistogramError> {
     let total = dkw_pairs(eps, alpha);
-    let d = sample_distances(emb, total, seed);
+    let d = match mass {
+        None => sample_distances(emb, total, seed),
+        Some(m) => sample_weighted_distances(emb, m, total, seed)?,
+    };
     let (min, max) = d
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
@@ -51,6 +63,58 @@ pub(super) fn sampled(
 /// deterministic order for a given `seed` whatever the thread count.
 pub fn sample_distances(emb: &Embedding, count: u64, seed: u64) -> Vec<f64> {
     let n = emb.n;
+    draw(emb, count, seed, |rng| {
+        let p = rng.gen_range(0..n);
+        let mut q = rng.gen_range(0..n - 1);
+        if q >= p {
+            q += 1;
+        }
+        (p, q)
+    })
+}
+
+/// Distances of `count` pairs `p != q` drawn with replacement with probability proportional
+/// to `mass[p] * mass[q]` (both ends drawn by mass, the pair redrawn when they coincide, which
+/// leaves the distribution conditioned on `p != q` exactly), deterministic for a given `seed`.
+///
+/// `mass` needs one finite, non-negative entry per vertex, at least two of them positive, and
+/// no vertex holding nine tenths of the total or more (so that a draw rarely repeats).
+pub fn sample_weighted_distances(
+    emb: &Embedding,
+    mass: &[f64],
+    count: u64,
+    seed: u64,
+) -> Result<Vec<f64>, HistogramError> {
+    let bad = |why: String| Err(HistogramError::BadParameter(format!("pair weights: {why}")));
+    if mass.len() != emb.n {
+        return bad(format!("{} masses for {} vertices", mass.len(), emb.n));
+    }
+    if let Some(p) = mass.iter().position(|m| !(m.is_finite() && *m >= 0.0)) {
+        return bad(format!("vertex {p} has mass {}", mass[p]));
+    }
+    let sum: f64 = mass.iter().sum();
+    let largest = mass.iter().cloned().fold(0.0, f64::max);
+    if !(sum > 0.0) || largest >= 0.9 * sum {
+        return bad("one vertex holds nearly all the mass (or none has any)".into());
+    }
+    let index = WeightedIndex::new(mass)
+        .map_err(|e| HistogramError::BadParameter(format!("pair weights: {e}")))?;
+    Ok(draw(emb, count, seed, |rng| loop {
+        let (p, q) = (index.sample(rng), index.sample(rng));
+        if p != q {
+            break (p, q);
+        }
+    }))
+}
+
+/// The distances of `count` pairs from `pair`, drawn in chunks of `2^16`, chunk `c` from
+/// stream `c` of the seeded generator, so the result does not depend on the thread count.
+fn draw(
+    emb: &Embedding,
+    count: u64,
+    seed: u64,
+    pair: impl Fn(&mut ChaCha8Rng) -> (usize, usize) + Sync,
+) -> Vec<f64> {
     const CHUNK: u64 = 1 << 16;
     (0..count.div_ceil(CHUNK))
         .into_par_iter()
@@ -60,11 +124,7 @@ pub fn sample_distances(emb: &Embedding, count: u64, seed: u64) -> Vec<f64> {
             let len = CHUNK.min(count - c * CHUNK);
             (0..len)
                 .map(|_| {
-                    let p = rng.gen_range(0..n);
-                    let mut q = rng.gen_range(0..n - 1);
-                    if q >= p {
-                        q += 1;
-                    }
+                    let (p, q) = pair(&mut rng);
                     emb.row(p)
                         .iter()
                         .zip(emb.row(q))

@@ -600,3 +600,124 @@ fn dkw_pair_count() {
     assert_eq!(dkw_pairs(1e-3, 1e-3), 3_800_452);
     assert_eq!(dkw_pairs(0.1, 0.05), 185);
 }
+
+/// Masses that grow with the first coordinate, so that area weights move the distribution.
+fn lopsided_masses(emb: &Embedding) -> Vec<f64> {
+    (0..emb.n)
+        .map(|p| 0.1 + 4.0 * emb.row(p)[0].powi(2))
+        .collect()
+}
+
+/// The CDF of the pair distances with pair `(p, q)` weighing `m_p m_q`, at `t`, directly.
+fn weighted_cdf(emb: &Embedding, mass: &[f64], t: &[f64]) -> Vec<f64> {
+    let (mut below, mut total) = (vec![0.0; t.len()], 0.0);
+    for p in 0..emb.n {
+        for q in p + 1..emb.n {
+            let d = emb
+                .row(p)
+                .iter()
+                .zip(emb.row(q))
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                .sqrt();
+            let w = mass[p] * mass[q];
+            total += w;
+            for (b, &t) in below.iter_mut().zip(t) {
+                if d <= t {
+                    *b += w;
+                }
+            }
+        }
+    }
+    below.iter().map(|b| b / total).collect()
+}
+
+fn ecdf(d: &mut [f64], t: &[f64]) -> Vec<f64> {
+    d.sort_by(f64::total_cmp);
+    t.iter()
+        .map(|t| d.partition_point(|x| x <= t) as f64 / d.len() as f64)
+        .collect()
+}
+
+fn sup(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Area-weighted draws are within the DKW bound of the weighted CDF (computed pair by pair),
+/// for several seeds, while uniform draws are not: the weights matter and are honoured.
+#[test]
+fn area_weighted_draws_are_within_the_dkw_bound_of_the_weighted_cdf() {
+    let emb = random_embedding(300, 5, 21);
+    let mass = lopsided_masses(&emb);
+    let t: Vec<f64> = (0..=200).map(|i| 2.2 * i as f64 / 200.0).collect();
+    let exact = weighted_cdf(&emb, &mass, &t);
+    let (eps, alpha) = (1e-2, 1e-3);
+    for seed in 0..3 {
+        let mut d = sample_weighted_distances(&emb, &mass, dkw_pairs(eps, alpha), seed).unwrap();
+        let err = sup(&ecdf(&mut d, &t), &exact);
+        assert!(err <= eps, "seed {seed}: sup |F_n - F_w| = {err} > {eps}");
+        let mut u = sample_distances(&emb, dkw_pairs(eps, alpha), seed);
+        let off = sup(&ecdf(&mut u, &t), &exact);
+        assert!(off > 3.0 * eps, "uniform draws fit the weighted CDF: {off}");
+    }
+    // Equal masses draw from the uniform distribution over pairs.
+    let mut d = sample_weighted_distances(&emb, &vec![2.5; emb.n], 40_000, 7).unwrap();
+    let mut all = all_distances(&emb);
+    let err = sup(&ecdf(&mut d, &t), &ecdf(&mut all, &t));
+    assert!(err <= eps, "equal masses: {err}");
+}
+
+/// Through the parameters: area weights need the masses and sampled pairs; the histogram's
+/// counts are those of the weighted draws, deterministic per seed.
+#[test]
+fn area_weights_through_the_parameters() {
+    let emb = random_embedding(200, 4, 3);
+    let mass = lopsided_masses(&emb);
+    let sampled = HistogramParams {
+        pairs: PairMode::Sampled {
+            eps: 2e-2,
+            alpha: 1e-3,
+            seed: 4,
+        },
+        weights: PairWeights::Area,
+        ..Default::default()
+    };
+    let h = histogram_with_mass(&emb, &mass, &sampled).unwrap();
+    assert_eq!(h.stats.n_pairs, dkw_pairs(2e-2, 1e-3));
+    assert_eq!(h.counts.iter().sum::<u64>(), h.stats.n_pairs);
+    assert_eq!(h, histogram_with_mass(&emb, &mass, &sampled).unwrap());
+    let vertex = HistogramParams {
+        weights: PairWeights::Vertex,
+        ..sampled.clone()
+    };
+    assert_ne!(h.counts, histogram(&emb, &vertex).unwrap().counts);
+    let bad = |mass: &[f64], p: &HistogramParams| match histogram_with_mass(&emb, mass, p) {
+        Err(HistogramError::BadParameter(m)) => m,
+        other => panic!("accepted: {other:?}"),
+    };
+    assert!(bad(
+        &mass,
+        &HistogramParams {
+            pairs: PairMode::Exact,
+            ..sampled.clone()
+        }
+    )
+    .contains("sampled"));
+    assert!(matches!(
+        histogram(&emb, &sampled),
+        Err(HistogramError::BadParameter(_))
+    ));
+    assert!(bad(&mass[1..], &sampled).contains("199 masses for 200"));
+    let mut m = mass.clone();
+    m[7] = f64::NAN;
+    assert!(bad(&m, &sampled).contains("vertex 7"));
+    m[7] = -1.0;
+    assert!(bad(&m, &sampled).contains("vertex 7"));
+    let mut one = vec![0.0; emb.n];
+    one[3] = 1.0;
+    assert!(bad(&one, &sampled).contains("nearly all"));
+    assert!(bad(&vec![0.0; emb.n], &sampled).contains("nearly all"));
+}

@@ -369,9 +369,15 @@ impl<'a> Ctx<'a> {
         let k = Self::keys(w);
         self.resolve(&k.histogram, || {
             let e = self.embedding(w)?;
+            // Area weights read the lumped masses (the operators' key is under the embedding's,
+            // so the histogram's key covers them).
+            let mass = match self.cfg.histogram.weights {
+                histogram::PairWeights::Area => self.operators(w)?.mass,
+                histogram::PairWeights::Vertex => Vec::new(),
+            };
             let _span = tracing::info_span!("histogram", path = %w.input.name).entered();
             let h = self.timed(w, Stage::Histogram, || {
-                histogram::histogram(&e, &self.cfg.histogram)
+                histogram::histogram_with_mass(&e, &mass, &self.cfg.histogram)
             })?;
             w.kernel = h.kernel;
             Ok(h)
