@@ -95,6 +95,9 @@ pub(super) struct Work {
     pub(super) n_vertices: usize,
     pub(super) n_faces: usize,
     pub(super) ops: Option<Operators>,
+    /// The lumped masses, kept past the eigen stage for area pair weights (a mesh in memory
+    /// cannot be read again to rebuild its operators).
+    pub(super) mass: Option<Vec<f64>>,
     pub(super) basis: Option<Eigenbasis>,
     pub(super) curve: Option<Curve>,
     /// What a combined descriptor needs besides the curve ([`Ctx::parts`]).
@@ -117,6 +120,7 @@ impl Work {
             n_vertices: 0,
             n_faces: 0,
             ops: None,
+            mass: None,
             basis: None,
             curve: None,
             parts: None,
@@ -371,9 +375,10 @@ impl<'a> Ctx<'a> {
             let e = self.embedding(w)?;
             // Area weights read the lumped masses (the operators' key is under the embedding's,
             // so the histogram's key covers them).
-            let mass = match self.cfg.histogram.weights {
-                histogram::PairWeights::Area => self.operators(w)?.mass,
-                histogram::PairWeights::Vertex => Vec::new(),
+            let mass = match (self.cfg.histogram.weights, w.mass.take()) {
+                (histogram::PairWeights::Area, Some(m)) => m,
+                (histogram::PairWeights::Area, None) => self.operators(w)?.mass,
+                (histogram::PairWeights::Vertex, _) => Vec::new(),
             };
             let _span = tracing::info_span!("histogram", path = %w.input.name).entered();
             let h = self.timed(w, Stage::Histogram, || {
@@ -476,6 +481,7 @@ impl<'a> Ctx<'a> {
         w.failure = Some((stage, e.to_string()));
         w.mesh = None;
         w.ops = None;
+        w.mass = None;
         w.basis = None;
     }
 }
@@ -626,9 +632,11 @@ fn to_curve(ctx: &Ctx<'_>, mut w: Work) -> Result<Resolved, WddError> {
     // get the operators, and a copy of the basis (a memory map shares its pages).
     let ops = ctx.operators(&mut w)?;
     let (area, degenerate_triangles) = (ops.area, ops.degenerate_triangles);
+    let mass = (cfg.histogram.weights == histogram::PairWeights::Area).then(|| ops.mass.clone());
     w.ops = Some(ops);
     let basis = ctx.eigen(&mut w)?;
     w.ops = None;
+    w.mass = mass;
     w.basis = Some(basis.clone());
     let curve = ctx.curve(&mut w)?;
     w.basis = None;
