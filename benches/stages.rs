@@ -121,6 +121,7 @@ fn one(spec: &str, sampled: bool, f32: bool, kernel: KernelChoice) {
             eps: 1e-3,
             alpha: 1e-3,
             seed: 0,
+            range: Default::default(),
         };
     }
     // Peak memory is the first run's (later runs start with what the allocator kept).

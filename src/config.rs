@@ -587,6 +587,7 @@ mod tests {
             eps: 1e-2,
             alpha: 1e-3,
             seed: 1,
+            range: Default::default(),
         };
         assert_eq!(c, want);
         let e = |name: &str, v: serde_json::Value| {
@@ -746,6 +747,7 @@ mod tests {
             eps: 1e-3,
             alpha: 1e-3,
             seed: 5,
+            range: Default::default(),
         };
         let text = toml::to_string(&cfg).unwrap();
         assert_eq!(Config::from_toml(&text, "t").unwrap(), cfg);

@@ -1,6 +1,7 @@
 //! Exact against sampled pairs on a 5,000-vertex mesh: the sampled empirical CDF of the raw
 //! distances stays within the DKW bound `eps` at the exact curve's bin edges, and the extra
-//! error of the sampled curve (its own min, max, mean and std) is measured.
+//! error of the sampled curve (its range from the sample and the probes, its own mean and
+//! std) is measured; area pair weights against a change of vertex density.
 
 use wdd::config::Config;
 use wdd::curve::{self, Axis};
@@ -38,8 +39,8 @@ fn sampled_cdf_is_within_the_dkw_bound_of_the_exact_one() {
         worst_raw <= eps,
         "sup |F_n - F| = {worst_raw:e} > eps = {eps:e}"
     );
-    // The sampled curve re-bins on the sample's own [min, max] and z-scores with its own
-    // moments; measure what that adds.
+    // The sampled curve bins on the sample's [min, max] widened by the probes and z-scores
+    // with the sample's moments; measure what that adds.
     let sampled = histogram::histogram(
         &emb,
         &HistogramParams {
@@ -47,6 +48,7 @@ fn sampled_cdf_is_within_the_dkw_bound_of_the_exact_one() {
                 eps,
                 alpha,
                 seed: 0,
+                range: Default::default(),
             },
             ..Default::default()
         },
@@ -70,10 +72,19 @@ fn sampled_cdf_is_within_the_dkw_bound_of_the_exact_one() {
         sampled.stats.min, sampled.stats.max, exact.stats.min, exact.stats.max
     );
     assert_eq!(cs.mode, "sampled");
-    // Measured (seed 0, the same on every CPU): dF 6.7e-4, dx 1.15e-2, Fréchet 1.15e-2. The
-    // sample is deterministic, so these allow 3x that and no more.
+    // The range is the sample's widened by the probes, which find this mesh's farthest pair
+    // (the sample alone fell short of it: x was off by 1.15e-2 before they were used).
+    let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
     assert!(
-        df < 2e-3 && dx < 3.5e-2 && frechet < 3.5e-2,
+        rel(sampled.stats.max, exact.stats.max) < 1e-12,
+        "sampled max {} against exact {}",
+        sampled.stats.max,
+        exact.stats.max
+    );
+    // Measured (seed 0, the same on every CPU): dF 5.1e-4, dx 3.0e-3 (the sample's mean and
+    // std), Fréchet 3.0e-3. The sample is deterministic, so these allow about 3x that.
+    assert!(
+        df < 2e-3 && dx < 1e-2 && frechet < 1e-2,
         "sampled curve far from exact: dF {df}, dx {dx}, Fréchet {frechet}"
     );
 }
@@ -109,6 +120,7 @@ fn area_weighted_curves_do_not_depend_on_the_sampling_density() {
             eps,
             alpha,
             seed: 0,
+            range: Default::default(),
         },
         weights,
         ..Default::default()
@@ -157,9 +169,9 @@ fn area_weighted_curves_do_not_depend_on_the_sampling_density() {
         "even vs uneven torus: sup |F_even - F_uneven| vertex weights {vertex:.4}, area weights \
          {area:.4} (eps {eps}); curves (Fréchet): vertex {cv:.4}, area {ca:.4}"
     );
-    // Measured (seed 0, the same on every CPU): CDFs 0.0008 against 0.0513; curves 0.0097
-    // against 0.0296, the area curves' distance being mostly the sampled range's (each curve
-    // spans its own sample's extremes, see the test above).
+    // Measured (seed 0, the same on every CPU): CDFs 0.0008 against 0.0513; curves 0.0100
+    // against 0.0295, the area curves' distance being that of the two meshes' farthest pairs
+    // (each curve spans its own mesh's range).
     assert!(
         area <= 3.0 * eps && area < 0.1 * vertex,
         "CDFs: area weights {area}, vertex weights {vertex}"

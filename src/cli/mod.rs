@@ -390,6 +390,7 @@ impl StageArgs {
                 eps: self.eps,
                 alpha: self.alpha,
                 seed: self.seed,
+                range: Default::default(),
             };
         }
         cfg.validate().context("invalid parameters")?;

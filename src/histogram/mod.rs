@@ -100,7 +100,23 @@ pub enum PairMode {
         alpha: f64,
         /// Seed of the pair sampler.
         seed: u64,
+        /// What the bins span (always written, so that sampled keys and parameter hashes of
+        /// the versions before it, which spanned the sample only, differ from today's).
+        #[serde(default)]
+        range: SampleRange,
     },
+}
+
+/// What the bins of a sampled histogram span.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SampleRange {
+    /// The sample's extremes widened by the exact pass's probes, which look at all pairs near
+    /// the likely extremes (a sample rarely holds the farthest pair).
+    #[default]
+    Probes,
+    /// The sample's own extremes: what wdd did before 2026-12-18 (reproduces its records).
+    Sample,
 }
 
 /// What each pair of vertices weighs in the distribution.
@@ -342,14 +358,19 @@ pub fn histogram_with_mass(
             let kernel = params.kernel.resolve()?;
             exact(emb, params, true, kernel).map(|(h, _)| h)
         }
-        PairMode::Sampled { eps, alpha, seed } => {
+        PairMode::Sampled {
+            eps,
+            alpha,
+            seed,
+            range,
+        } => {
             if !(*eps > 0.0 && *eps < 1.0 && *alpha > 0.0 && *alpha < 1.0) {
                 return Err(HistogramError::BadParameter(format!(
                     "sampled mode needs 0 < eps < 1 and 0 < alpha < 1 (eps = {eps}, alpha = {alpha})"
                 )));
             }
             let mass = (params.weights == PairWeights::Area).then_some(mass);
-            sampled(emb, mass, params.bins, *eps, *alpha, *seed)
+            sampled(emb, mass, params.bins, *eps, *alpha, *seed, *range)
         }
     }
 }

@@ -8,9 +8,17 @@
 //! distribution is that of pairs of surface points and does not depend on how densely the
 //! vertices sample each part. Both draws are i.i.d. from their target, so the bound holds for
 //! each.
+//!
+//! The bins span the sample's extremes widened by the exact pass's probes, which look at all
+//! pairs near the likely extremes ([`SampleRange::Probes`]): the farthest pair is rarely among
+//! the drawn ones, and the unit axis and every bin edge follow it.
 
-use super::{dkw_pairs, finish, Binning, HistogramError, PairHistogram, SampleBound, FIXED};
+use super::probe::{closest_pairs_probe, farthest_pairs_probe};
+use super::{
+    dkw_pairs, finish, Binning, HistogramError, PairHistogram, SampleBound, SampleRange, FIXED,
+};
 use crate::embed::Embedding;
+use faer::MatRef;
 use rand::distributions::{Distribution, WeightedIndex};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -23,6 +31,7 @@ pub(super) fn sampled(
     eps: f64,
     alpha: f64,
     seed: u64,
+    range: SampleRange,
 ) -> Result<PairHistogram, HistogramError> {
     let total = dkw_pairs(eps, alpha);
     let d = match mass {
@@ -37,6 +46,10 @@ pub(super) fn sampled(
     if !(min.is_finite() && max.is_finite()) {
         return Err(HistogramError::NonFinite);
     }
+    let (min, max) = match range {
+        SampleRange::Probes => widen_by_probes(emb, min, max),
+        SampleRange::Sample => (min, max),
+    };
     let b = Binning::new(min, max, bins);
     let scale = if max > 0.0 { 1.0 / max } else { 0.0 };
     let mut counts = vec![0u64; bins + 1];
@@ -57,6 +70,39 @@ pub(super) fn sampled(
         max,
         Some(SampleBound { eps, alpha, seed }),
     ))
+}
+
+/// The sample's extremes widened by the exact pass's probes: the closest pairs along the axis
+/// of largest spread and the farthest pairs from the points farthest out, both over all pairs
+/// and not only the drawn ones. A sample of millions of the `N^2 / 2` pairs rarely holds the
+/// farthest one, and the unit axis and the bin edges follow the maximum, so the curve's range
+/// is the largest (smallest) distance known; each probe is a bound on the true extreme that
+/// usually is it, at a cost of `O(N dim)` times at most 1024 + 48 rows.
+fn widen_by_probes(emb: &Embedding, min: f64, max: f64) -> (f64, f64) {
+    let (n, dim) = (emb.n, emb.dim);
+    let norms: Vec<f64> = (0..n)
+        .into_par_iter()
+        .map(|p| emb.row(p).iter().map(|v| v * v).sum())
+        .collect();
+    let near2 = closest_pairs_probe::<f64>(&emb.data, dim, &norms, &emb.data);
+    let x = MatRef::from_row_major_slice(&emb.data, n, dim);
+    let far2 = farthest_pairs_probe::<f64>(x, &norms, 0.0, usize::MAX)
+        .into_iter()
+        .flatten()
+        .fold(f64::NEG_INFINITY, |m, c| m.max(c.0));
+    // A probe's NaN (a NaN row the sample missed) leaves the sample's bracket alone; the
+    // distances drawn are what the curve is made of, and they were checked finite.
+    let lo = if near2.is_finite() {
+        min.min(near2.max(0.0).sqrt())
+    } else {
+        min
+    };
+    let hi = if far2.is_finite() {
+        max.max(far2.max(0.0).sqrt())
+    } else {
+        max
+    };
+    (lo, hi)
 }
 
 /// Distances of `count` vertex pairs drawn uniformly with replacement (`p != q`), in a

@@ -681,6 +681,7 @@ fn area_weights_through_the_parameters() {
             eps: 2e-2,
             alpha: 1e-3,
             seed: 4,
+            range: Default::default(),
         },
         weights: PairWeights::Area,
         ..Default::default()
@@ -720,4 +721,34 @@ fn area_weights_through_the_parameters() {
     one[3] = 1.0;
     assert!(bad(&one, &sampled).contains("nearly all"));
     assert!(bad(&vec![0.0; emb.n], &sampled).contains("nearly all"));
+}
+
+/// The sampled bins span the probes' extremes where the sample falls short of them, and the
+/// sample's alone with `range = "sample"`; the probes' farthest pair is the exact one here.
+#[test]
+fn sampled_ranges_are_widened_by_the_probes() {
+    let emb = random_embedding(2000, 6, 8);
+    let exact = histogram(&emb, &HistogramParams::default()).unwrap();
+    let sampled = |range| {
+        let p = HistogramParams {
+            pairs: PairMode::Sampled {
+                eps: 5e-2,
+                alpha: 1e-2,
+                seed: 3,
+                range,
+            },
+            ..Default::default()
+        };
+        histogram(&emb, &p).unwrap()
+    };
+    let (probes, sample) = (sampled(SampleRange::Probes), sampled(SampleRange::Sample));
+    // About a thousand draws among two million pairs miss the farthest and the closest.
+    assert!(sample.stats.max < exact.stats.max, "{:?}", sample.stats);
+    assert!(sample.stats.min > exact.stats.min, "{:?}", sample.stats);
+    assert!((probes.stats.max - exact.stats.max).abs() <= 1e-12 * exact.stats.max);
+    assert!(probes.stats.min <= sample.stats.min && probes.stats.min >= exact.stats.min);
+    assert_eq!(probes.stats.n_pairs, sample.stats.n_pairs);
+    // The same draws; the moments differ only by the fixed point's scale (`1 / max`).
+    assert!((probes.stats.mean - sample.stats.mean).abs() <= 1e-9 * sample.stats.mean);
+    assert_ne!(probes.counts, sample.counts);
 }
