@@ -2,7 +2,8 @@
 //!
 //! A run is `torus:N` (a jittered torus of N vertices, 2:1 grid), `sphere:S` (a jittered
 //! icosphere of subdivision S: 5 -> 10k, 6 -> 41k, 7 -> 164k vertices), either with
-//! `:sampled` for DKW-sampled pairs (eps = alpha = 1e-3) or `:f32` for the single-precision
+//! `:sampled` for DKW-sampled pairs (eps = alpha = 1e-3; `WDD_BENCH_RANGE=sample` bins them on
+//! the sample's extremes alone, without the probes) or `:f32` for the single-precision
 //! exact pass, and `@KERNEL` to force a build of the exact pass (`@portable`, `@avx2`,
 //! `@avx512`, `@amx`; default `auto`); fixed seeds. The default runs include the 51.2k torus
 //! once per build this processor has, in both precisions, each with its ratio to its own
@@ -121,7 +122,11 @@ fn one(spec: &str, sampled: bool, f32: bool, kernel: KernelChoice) {
             eps: 1e-3,
             alpha: 1e-3,
             seed: 0,
-            range: Default::default(),
+            // WDD_BENCH_RANGE=sample: the bins on the sample's extremes alone (no probes).
+            range: match std::env::var("WDD_BENCH_RANGE").as_deref() {
+                Ok("sample") => wdd::histogram::SampleRange::Sample,
+                _ => wdd::histogram::SampleRange::Probes,
+            },
         };
     }
     // Peak memory is the first run's (later runs start with what the allocator kept).
