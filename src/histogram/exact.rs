@@ -287,12 +287,7 @@ pub(super) fn exact_in<T: Real>(
         kernel
     };
     let near2 = closest_pairs_probe(data, emb.dim, &norms, &emb.data);
-    let plain_far2 = || {
-        farthest_pairs_probe(x, &norms, 0.0, usize::MAX)
-            .into_iter()
-            .flatten()
-            .fold(f64::NEG_INFINITY, |m, c| m.max(c.0))
-    };
+    let plain_far2 = || farthest_pair_d2(x, &norms);
     // The certified pass takes the probe and the guess on `f32` products too: the probe's
     // candidates and the near tiles' pairs that could be extremes recomputed in `f64`.
     #[cfg(target_arch = "x86_64")]

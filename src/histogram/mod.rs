@@ -69,7 +69,7 @@ use avx2::*;
 use avx512::Scratch;
 use exact::*;
 use portable::*;
-use probe::{closest_pairs_probe, farthest_pairs_probe};
+use probe::{closest_pairs_probe, farthest_pair_d2};
 use sampled::sampled;
 pub use sampled::{sample_distances, sample_weighted_distances};
 /// Buffers of the fused pass (none off x86-64).

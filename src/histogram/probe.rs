@@ -214,3 +214,12 @@ pub(super) fn farthest_pairs_probe<T: Real>(
     candidates.retain(|c| c.0 >= best - margin);
     (candidates.len() <= cap).then_some(candidates)
 }
+
+/// The largest squared distance [`farthest_pairs_probe`] finds (its plain use: no margin, no
+/// cap); `-inf` when it found none.
+pub(super) fn farthest_pair_d2<T: Real>(x: MatRef<'_, T>, norms: &[T]) -> f64 {
+    farthest_pairs_probe(x, norms, 0.0, usize::MAX)
+        .into_iter()
+        .flatten()
+        .fold(f64::NEG_INFINITY, |m, c| m.max(c.0))
+}

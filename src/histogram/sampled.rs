@@ -13,7 +13,7 @@
 //! pairs near the likely extremes ([`SampleRange::Probes`]): the farthest pair is rarely among
 //! the drawn ones, and the unit axis and every bin edge follow it.
 
-use super::probe::{closest_pairs_probe, farthest_pairs_probe};
+use super::probe::{closest_pairs_probe, farthest_pair_d2};
 use super::{
     dkw_pairs, finish, Binning, HistogramError, PairHistogram, SampleBound, SampleRange, FIXED,
 };
@@ -86,10 +86,7 @@ fn widen_by_probes(emb: &Embedding, min: f64, max: f64) -> (f64, f64) {
         .collect();
     let near2 = closest_pairs_probe::<f64>(&emb.data, dim, &norms, &emb.data);
     let x = MatRef::from_row_major_slice(&emb.data, n, dim);
-    let far2 = farthest_pairs_probe::<f64>(x, &norms, 0.0, usize::MAX)
-        .into_iter()
-        .flatten()
-        .fold(f64::NEG_INFINITY, |m, c| m.max(c.0));
+    let far2 = farthest_pair_d2::<f64>(x, &norms);
     // A probe's NaN (a NaN row the sample missed) leaves the sample's bracket alone; the
     // distances drawn are what the curve is made of, and they were checked finite.
     let lo = if near2.is_finite() {

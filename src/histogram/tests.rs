@@ -1,6 +1,7 @@
 //! The histogram's tests: every build against the direct pairs and against each other,
 //! the one-pass bracket, cancellation, dispatch.
 
+use super::probe::farthest_pairs_probe;
 use super::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
