@@ -142,11 +142,18 @@ fn aside_f32(acc: &mut Acc, d: &[f32], near: u32) {
 
 /// Bins the pairs of one vector (up to 16 lanes) whose Gram distance cancelled or is in
 /// doubt (lane `l` is the pair `(p0 + l, q)`), in double precision from the embedding, as the
-/// other builds do; counts go to copy 0.
+/// other builds do; counts go to copy 0. Built for AVX2 (its callers' processors have it), so
+/// that the direct distance is vectorised four wide and the rounding of the bin is one
+/// instruction, not a library call; the values are those of the baseline build (no
+/// contraction into FMA, and rounding is exact).
+///
+/// # Safety
+/// The processor has AVX2 and FMA.
 #[cold]
 #[inline(never)]
+#[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
-pub(super) fn cancelled(
+pub(super) unsafe fn cancelled(
     acc: &mut Acc,
     lanes: &mut [u64],
     ex: &Exact<'_>,
@@ -259,7 +266,7 @@ macro_rules! gram {
         #[inline]
         #[target_feature(enable = "avx512f")]
         #[allow(clippy::too_many_arguments)]
-        unsafe fn $name(
+        pub(super) unsafe fn $name(
             ap: *const $t,
             panel: usize,
             bp: *const $t,

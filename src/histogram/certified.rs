@@ -1,15 +1,17 @@
-//! The double-precision exact pass at single-precision speed on AVX2 processors: a
-//! register-blocked `f32` Gram product fused with a certified binning (the method of the AMX
+//! The double-precision exact pass at single-precision speed on AVX2 and AVX-512 processors:
+//! a register-blocked `f32` Gram product fused with a certified binning (the method of the AMX
 //! pass, with `f32` operands instead of a bfloat16 split, and the register blocking of the
-//! AVX-512 pass).
+//! fused AVX-512 pass).
 //!
-//! The embedding is rounded to `f32` once per pass and packed in panels of eight rows,
-//! k-major. A block of 24 rows (three row vectors) by 4 columns is one product of twelve
-//! accumulators that stay in registers (per step: three row loads, four broadcasts, twelve
-//! FMAs; the count increments of the previous block issued one a step beside them), and its
-//! 96 squared distances are binned before they leave the registers: no product tile is
-//! written to memory and read back, which is what kept the faer-product build of this pass at
-//! 1.6x its `f32` floor.
+//! The embedding is rounded to `f32` once per pass and packed in panels of eight rows ([`tile`],
+//! AVX2) or sixteen ([`tile512`], AVX-512), k-major. On AVX2 a block of 24 rows (three row
+//! vectors) by 4 columns is one product of twelve accumulators that stay in registers (per
+//! step: three row loads, four broadcasts, twelve FMAs; the count increments of the previous
+//! block issued one a step beside them); on AVX-512 a block of 48 rows by 8 columns, 24
+//! accumulators (the product of the fused `f32` pass, `avx512::gram_f32`). Its squared
+//! distances are binned before they leave the registers: no product tile is written to memory
+//! and read back, which is what kept the faer-product build of this pass at 1.6x its `f32`
+//! floor. Both builds bin by the same test, lane for lane.
 //!
 //! For a pair, `d2 = (r_p + r_q) - 2 g` in `f32` (with `r` the squared norms rounded to `f32`
 //! and `g` the `f32` product) is within `eps (|x_p|^2 + |x_q|^2)` of the `f64` distance
@@ -17,10 +19,12 @@
 //! order, `gamma_dim`, and the `f32` roundings of the norms, their sum and `d2`, `4.02 u`;
 //! 6.3e-6 at `dim = 99`). So the bin of a pair is known unless its distance is within that
 //! error (or the `f32` rounding of `t = (d - min) / delta`) of a bin edge, could be an extreme
-//! (below `lo` or above `hi`, [`Thresholds`]): those pairs, well under one per cent, are
-//! recomputed directly in `f64` and binned as the `f64` pass bins them. (Close pairs, whose
-//! Gram distance cancels, need no test of their own: the bound is absolute, so their bin is in
-//! doubt, and they are recomputed, only when it is.) Counts and extremes are therefore those of `f64` distances; the caller
+//! (below `lo` or above `hi`, [`Thresholds`]): those pairs, about 0.1 % on the 51.2k torus,
+//! are recomputed directly in `f64` and binned as the `f64` pass bins them. The distance's
+//! error is the squared one's over `d`, and over `1.7 d` once `d2 >= 2 eps` ([`ROOT_ERROR`];
+//! this cut the recomputed pairs by a third). (Close pairs, whose Gram distance cancels, need
+//! no test of their own: the bound is absolute, so their bin is in doubt, and they are
+//! recomputed, only when it is.) Counts and extremes are therefore those of `f64` distances; the caller
 //! checks that a recomputed pair lies at or beyond each threshold (the certificate) and
 //! otherwise runs the plain `f64` pass. The bracket's guess takes the same route: the
 //! farthest-pairs probe on `f32` products with its candidates recomputed in `f64`
@@ -28,7 +32,7 @@
 //! thresholds, so that every pair that could be an extreme is recomputed.
 //!
 //! Moments: each block's `f32` distances of the sure pairs and their squares are summed in
-//! `f32` (at most twelve terms a lane), the blocks and the recomputed pairs in `f64`. These are
+//! `f32` (at most twelve terms a lane, 24 on AVX-512), the blocks and the recomputed pairs in `f64`. These are
 //! the moments of the `f32` distances: the mean within about 5e-9 of the `f64` pass's on the
 //! test clouds, the standard deviation within about 7e-8 (the roundings of a pair's distance
 //! and of its square are correlated, and mostly cancel in the variance). A per-pair `f64`
@@ -36,13 +40,20 @@
 //! them as accurate as the `f64` pass's, at about a fifth of the pass more on the EPYC (its
 //! binning took 0.83 of the product's time in the profile, against 0.54 without it).
 
-use super::avx512::{cancelled as recompute, drain, finish_tile, first, merge_lanes, pack};
+use super::avx512::{self, cancelled as recompute, drain, finish_tile, first, merge_lanes, pack};
 use super::probe::farthest_pairs_probe;
 use super::{Acc, Block, Exact, Pass, Thresholds};
 use std::arch::x86_64::*;
 
 /// Absolute part of the bound (coordinates and products below `2^-126` lose relative accuracy).
 const TINY: f32 = 1e-30;
+
+/// The error of a root from that of its square, away from zero: for `a >= 2 e` and
+/// `|a - b| <= e` (`b >= 0`), `|sqrt a - sqrt b| = |a - b| / (sqrt a + sqrt b) <= e / ((1 +
+/// sqrt(1/2)) sqrt a) < 0.586 e / sqrt a`, as `sqrt b >= sqrt(a - e) >= sqrt(a / 2)`. Below
+/// `2 e` the bound `e / sqrt a` (`sqrt b >= 0`) serves. Rounded up to leave room for the `f32`
+/// product by it.
+pub(super) const ROOT_ERROR: f32 = 0.5858 * (1.0 + 1e-3);
 
 /// Lanes per vector.
 const L: usize = 8;
@@ -53,26 +64,35 @@ const NR: usize = 4;
 /// Rows per register block.
 const MR: usize = V * L;
 
+/// Rows per register block of the AVX-512 build ([`tile512`]: three row vectors of sixteen).
+const MR512: usize = avx512::V * 16;
+
 /// The embedding in single precision, packed for the fused product, with what the
 /// certificate needs.
 pub(super) struct Single {
     /// Row-major `n x dim`, each value rounded to nearest `f32` (for the probes).
     data: Vec<f32>,
-    /// The same in panels of eight rows, k-major ([`pack`]).
+    /// The same in panels of `width` rows, k-major ([`pack`]), then the zero panels a
+    /// register block's loads past the last row read.
     packed: Vec<f32>,
+    /// Rows per panel: eight for the AVX2 build, sixteen for the AVX-512 one.
+    width: usize,
+    n: usize,
     dim: usize,
-    /// `|x_p|^2` (of the `f64` rows) rounded to `f32`, then `MR` zeros (a block's loads past
-    /// the last row stay inside).
+    /// `|x_p|^2` (of the `f64` rows) rounded to `f32`, then zeros (a block's loads past the
+    /// last row stay inside).
     norms: Vec<f32>,
     /// The bound of [`eps`].
     eps: f32,
 }
 
 impl Single {
-    /// `x` (`dim` values a row, squared row norms `norms`) in single precision, or `None` when
-    /// its scale lies outside the range where the bound holds without overflow or underflow
-    /// (squared norms between `1e-20` and `1e20`; the embedding's are near 1).
-    pub(super) fn new(x: &[f64], dim: usize, norms: &[f64]) -> Option<Single> {
+    /// `x` (`dim` values a row, squared row norms `norms`) in single precision, packed in
+    /// panels of `width` rows (8 for [`tile`], 16 for [`tile512`]), or `None` when its scale
+    /// lies outside the range where the bound holds without overflow or underflow (squared
+    /// norms between `1e-20` and `1e20`; the embedding's are near 1).
+    pub(super) fn new(x: &[f64], dim: usize, norms: &[f64], width: usize) -> Option<Single> {
+        assert!(width == L || width == 16, "panels of 8 or 16 rows");
         let (lo, hi) = norms
             .iter()
             .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
@@ -80,10 +100,13 @@ impl Single {
             return None;
         }
         let x32: Vec<f32> = x.iter().map(|&v| v as f32).collect();
-        let pad = std::iter::repeat_n(0.0, MR);
+        let pad = std::iter::repeat_n(0.0, MR.max(MR512));
         Some(Single {
-            packed: pack(&x32, dim, L, V - 1),
+            // Both builds block three row vectors (`V == avx512::V`).
+            packed: pack(&x32, dim, width, V - 1),
             data: x32,
+            width,
+            n: norms.len(),
             dim,
             norms: norms.iter().map(|&v| v as f32).chain(pad).collect(),
             eps: eps(dim),
@@ -92,7 +115,7 @@ impl Single {
 
     /// Rows of the embedding.
     fn n(&self) -> usize {
-        self.norms.len() - MR
+        self.n
     }
 
     /// The farthest-pairs probe ([`farthest_pairs_probe`]) on `f32` products, its largest
@@ -244,6 +267,7 @@ pub(super) unsafe fn tile(
             && blk.nj >= 1
             && blk.i0 + blk.ni <= n
             && blk.j0 + blk.nj <= n
+            && s.width == L
             && s.packed.len() == (n.div_ceil(L) + V - 1) * dim * L
             && ex.data.len() == n * dim,
         "tile outside the embedding"
@@ -274,6 +298,7 @@ pub(super) unsafe fn tile(
         );
         let sign = _mm256_set1_ps(-0.0);
         let (vlo, vhi) = (_mm256_set1_ps(th.lo), _mm256_set1_ps(th.hi));
+        let root = _mm256_set1_ps(ROOT_ERROR);
         let bits = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
         let vskip = _mm256_set1_epi32((bn.bins + 1) as i32);
         let offs = _mm256_mullo_epi32(
@@ -345,16 +370,19 @@ pub(super) unsafe fn tile(
                         let r =
                             _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
                         let off = _mm256_andnot_ps(sign, _mm256_sub_ps(t, r));
-                        // Sure: (|off| - g0) d >= (err / d + 8 u d) inv d, multiplied out by
-                        // d >= 0 (the error of d from that of d2, at most err / d as
-                        // |sqrt a - sqrt b| <= |a - b| / sqrt a, and the f32 roundings of the
-                        // root, of min and 1 / delta, of d - min and of t: 5 u d inv at most,
-                        // as d inv >= t), not a possible extreme, and a pair of this block.
+                        // Sure: (|off| - g0) d >= (err_d / d + 8 u d) inv d, multiplied out
+                        // by d >= 0 (the error of d from that of d2, at most err / d as
+                        // |sqrt a - sqrt b| <= |a - b| / sqrt a, and 0.586 err / d once
+                        // d2 >= 2 err, [`ROOT_ERROR`]; the f32 roundings of the root, of min
+                        // and 1 / delta, of d - min and of t: 5 u d inv at most, as
+                        // d inv >= t), not a possible extreme, and a pair of this block.
                         // A cancelled pair needs no test of its own: the bound is absolute,
                         // so a close pair is only in doubt when its bin is. Ordered
                         // comparisons: a NaN is never sure.
+                        let far = _mm256_cmp_ps::<_CMP_GE_OQ>(d2, _mm256_add_ps(err, err));
+                        let err_d = _mm256_blendv_ps(err, _mm256_mul_ps(err, root), far);
                         let slack = _mm256_mul_ps(_mm256_sub_ps(off, g0), d);
-                        let bound = _mm256_mul_ps(_mm256_fmadd_ps(d2c, ulps, err), vinv);
+                        let bound = _mm256_mul_ps(_mm256_fmadd_ps(d2c, ulps, err_d), vinv);
                         let floor = _mm256_add_ps(vlo, err);
                         let mut sure = _mm256_and_ps(
                             _mm256_and_ps(
@@ -416,5 +444,194 @@ pub(super) unsafe fn tile(
         _mm256_storeu_pd(out.as_mut_ptr(), vs2);
         let s2: f64 = out.iter().sum();
         finish_tile(acc, lohi.0, lohi.1, sums.0 + s1, sums.1 + s2, p);
+    }
+}
+
+/// [`tile`] on AVX-512: sixteen lanes, the register block of the fused `f32` pass
+/// ([`avx512::gram_f32`]: 48 rows by 8 columns, 24 accumulators, the columns broadcast from
+/// memory) and the same certificate, the sure test in mask registers. `s` is packed in panels
+/// of sixteen rows.
+///
+/// # Safety
+/// The processor must have AVX-512 F/DQ/VL, AVX2 and FMA; `s` is the embedding of `ex` in
+/// single precision.
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+pub(super) unsafe fn tile512(
+    acc: &mut Acc,
+    ex: &Exact<'_>,
+    s: &Single,
+    blk: &Block,
+    diagonal: bool,
+    p: Pass,
+    th: Thresholds,
+    lanes: &mut Vec<u64>,
+) {
+    const L: usize = 16;
+    const V: usize = avx512::V;
+    const NR: usize = 8;
+    const MR: usize = MR512;
+    let (n, dim) = (s.n(), s.dim);
+    assert!(
+        s.width == L
+            && blk.i0.is_multiple_of(L)
+            && blk.j0.is_multiple_of(NR)
+            && blk.ni >= 1
+            && blk.nj >= 1
+            && blk.i0 + blk.ni <= n
+            && blk.j0 + blk.nj <= n
+            && s.packed.len() == (n.div_ceil(L) + V - 1) * dim * L
+            && s.norms.len() >= n + MR
+            && ex.data.len() == n * dim,
+        "tile outside the embedding"
+    );
+    let bn = p.bin;
+    let stride = bn.bins + 2;
+    lanes.clear();
+    lanes.resize(L * stride, 0);
+    // SAFETY (the whole body): as in `tile`, with panels of sixteen rows: a row block's loads
+    // read panels `(i0 + r0) / L + v`, `v < V`, with `i0 + r0 < n`, inside the `V - 1` zero
+    // panels past the last; a column's, lane `(j0 + c0) % L + c < L` of panel `(j0 + c0) / L`
+    // (`j0 + c0` a multiple of `NR = L / 2`); norms at most `MR - 1` past row `n - 1`, inside
+    // their padding; count increments index `l * stride + i` with `l < L` and
+    // `i <= bins + 1 < stride`.
+    unsafe {
+        let (offs, vskip, _) = avx512::lanes16(stride, bn.bins);
+        let (two, zero) = (_mm512_set1_ps(2.0), _mm512_setzero_ps());
+        let (eps, tiny, ulps) = (
+            _mm512_set1_ps(s.eps),
+            _mm512_set1_ps(TINY),
+            _mm512_set1_ps(8.0 * f32::EPSILON / 2.0),
+        );
+        let g0 = _mm512_set1_ps(p.guard.max(<f32 as super::Real>::GUARD_BINS) as f32);
+        let (vmin, vinv) = (
+            _mm512_set1_ps(bn.min as f32),
+            _mm512_set1_ps(bn.inv_delta as f32),
+        );
+        let (vlo, vhi) = (_mm512_set1_ps(th.lo), _mm512_set1_ps(th.hi));
+        let root = _mm512_set1_ps(ROOT_ERROR);
+        // A block's sums (at most 24 terms a lane) widened to f64.
+        let wide = |v: __m512| {
+            _mm512_add_pd(
+                _mm512_cvtps_pd(_mm512_castps512_ps256(v)),
+                _mm512_cvtps_pd(_mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(
+                    _mm512_castps_pd(v),
+                ))),
+            )
+        };
+        let (mut vs, mut vs2) = (_mm512_setzero_pd(), _mm512_setzero_pd());
+        let mut lohi = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut sums = (0.0f64, 0.0f64);
+        let mut pend = [0u32; MR * NR];
+        let mut npend = 0usize;
+        let panel = dim * L * std::mem::size_of::<f32>();
+        for ib in 0..blk.ni.div_ceil(MR) {
+            let r0 = ib * MR;
+            let ap = s.packed.as_ptr().add((blk.i0 + r0) * dim);
+            let mut rows = [0u32; V];
+            let mut rp = [zero; V];
+            for v in 0..V {
+                rows[v] = first(blk.ni as isize - (r0 + v * L) as isize, L as u32);
+                rp[v] = _mm512_loadu_ps(s.norms.as_ptr().add(blk.i0 + r0 + v * L));
+            }
+            for jb in 0..blk.nj.div_ceil(NR) {
+                let c0 = jb * NR;
+                if diagonal && r0 + 1 >= c0 + NR {
+                    continue; // every row at or below every column: no pair p < q
+                }
+                let q0 = blk.j0 + c0;
+                let bp = s.packed.as_ptr().add(q0 / L * L * dim + q0 % L);
+                let mut g = [zero; V * NR];
+                avx512::gram_f32(
+                    ap,
+                    panel,
+                    bp,
+                    dim,
+                    &mut g,
+                    lanes.as_mut_ptr(),
+                    pend.as_ptr(),
+                    &mut npend,
+                );
+                drain(lanes, &pend, &mut npend, MR * NR);
+                let (mut cs, mut cs2) = (zero, zero);
+                for c in 0..NR {
+                    let q = c0 + c;
+                    if q >= blk.nj {
+                        break;
+                    }
+                    let qq = blk.j0 + q;
+                    let vrq = _mm512_set1_ps(*s.norms.get_unchecked(qq));
+                    for v in 0..V {
+                        let mut valid = rows[v];
+                        if diagonal {
+                            valid &= first(q as isize - (r0 + v * L) as isize, L as u32);
+                        }
+                        if valid == 0 {
+                            continue;
+                        }
+                        let valid = valid as u16;
+                        // The arithmetic and the sure test of `tile`, lane for lane.
+                        let sum = _mm512_add_ps(rp[v], vrq);
+                        let d2 = _mm512_fnmadd_ps(two, g[c * V + v], sum);
+                        let err = _mm512_fmadd_ps(sum, eps, tiny);
+                        let d2c = _mm512_max_ps(d2, zero);
+                        let d = _mm512_sqrt_ps(d2c);
+                        let t = _mm512_mul_ps(_mm512_sub_ps(d, vmin), vinv);
+                        // |t - round(t)|, exactly.
+                        let off = _mm512_abs_ps(_mm512_reduce_ps::<
+                            { _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC },
+                        >(t));
+                        // Away from zero (d2 >= 2 err) the root's error is below
+                        // 0.586 err / d ([`ROOT_ERROR`]), as in `tile`.
+                        let far = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(d2, _mm512_add_ps(err, err));
+                        let err_d = _mm512_mask_mul_ps(err, far, err, root);
+                        let slack = _mm512_mul_ps(_mm512_sub_ps(off, g0), d);
+                        let bound = _mm512_mul_ps(_mm512_fmadd_ps(d2c, ulps, err_d), vinv);
+                        let floor = _mm512_add_ps(vlo, err);
+                        let sure = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(valid, slack, bound)
+                            & _mm512_cmp_ps_mask::<_CMP_GT_OQ>(d2, floor)
+                            & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(_mm512_add_ps(d2, err), vhi);
+                        // A sure pair's bin is certain and lies in 1..=bins; the others go to
+                        // the dropped slot (the minimum keeps any conversion inside).
+                        let bin = _mm512_cvt_roundps_epi32::<
+                            { _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC },
+                        >(t);
+                        let bin = _mm512_mask_mov_epi32(vskip, sure, _mm512_min_epu32(bin, vskip));
+                        _mm512_storeu_si512(
+                            pend.as_mut_ptr().add(npend).cast(),
+                            _mm512_add_epi32(bin, offs),
+                        );
+                        npend += L;
+                        cs = _mm512_mask_add_ps(cs, sure, cs, d);
+                        cs2 = _mm512_mask3_fmadd_ps(d, d, cs2, sure);
+                        let unsure = valid & !sure;
+                        if unsure != 0 {
+                            recompute(
+                                acc,
+                                lanes,
+                                ex,
+                                p,
+                                (blk.i0 + r0 + v * L, qq),
+                                u32::from(unsure),
+                                &mut lohi,
+                                &mut sums,
+                            );
+                        }
+                    }
+                }
+                vs = _mm512_add_pd(vs, wide(cs));
+                vs2 = _mm512_add_pd(vs2, wide(cs2));
+            }
+        }
+        drain(lanes, &pend, &mut npend, MR * NR);
+        merge_lanes(acc, lanes, stride, L);
+        finish_tile(
+            acc,
+            lohi.0,
+            lohi.1,
+            sums.0 + _mm512_reduce_add_pd(vs),
+            sums.1 + _mm512_reduce_add_pd(vs2),
+            p,
+        );
     }
 }

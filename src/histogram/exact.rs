@@ -150,15 +150,18 @@ pub(super) fn exact_in<T: Real>(
     #[cfg(target_arch = "x86_64")]
     let tiles_bf16 = (kernel == Kernel::Amx)
         .then(|| amx::Packed::new(&emb.data, emb.dim, norms.iter().map(|v| v.wide()).collect()));
-    // The AVX2 build of the f64 pass: f32 products with a certificate.
+    // The AVX2 and AVX-512 builds of the f64 pass: f32 products with a certificate.
     #[cfg(target_arch = "x86_64")]
-    let operands32 =
-        if kernel == Kernel::Avx2 && std::any::TypeId::of::<T>() == std::any::TypeId::of::<f64>() {
+    let operands32 = match kernel {
+        Kernel::Avx2 | Kernel::Avx512
+            if std::any::TypeId::of::<T>() == std::any::TypeId::of::<f64>() =>
+        {
             let wide: Vec<f64> = norms.iter().map(|v| v.wide()).collect();
-            certified::Single::new(&emb.data, emb.dim, &wide)
-        } else {
-            None
-        };
+            let width = if kernel == Kernel::Avx512 { 16 } else { 8 };
+            certified::Single::new(&emb.data, emb.dim, &wide, width)
+        }
+        _ => None,
+    };
     let block = |i0: usize, j0: usize| Block {
         i0,
         ni: t.min(n - i0),
@@ -181,7 +184,7 @@ pub(super) fn exact_in<T: Real>(
         .collect();
     let bins = params.bins;
     #[cfg_attr(not(target_arch = "x86_64"), allow(unused_variables))]
-    // `certify`: the f64 AVX2 pass runs on f32 products with a certificate.
+    // `certify`: the f64 AVX2 and AVX-512 passes run on f32 products with a certificate.
     let run = |tiles: &[Block],
                pass: Option<Pass>,
                kernel: Kernel,
@@ -220,21 +223,18 @@ pub(super) fn exact_in<T: Real>(
                         return (acc, g, scratch);
                     }
                     #[cfg(target_arch = "x86_64")]
-                    if let (Kernel::Avx2, true, Some(p), Some(sg)) =
+                    if let (Kernel::Avx2 | Kernel::Avx512, true, Some(p), Some(sg)) =
                         (kernel, certify, pass, &operands32)
                     {
-                        // SAFETY: `Kernel::Avx2` passed `check()`; `sg` is this embedding.
+                        let (diagonal, lanes) = (b.i0 == b.j0, &mut scratch.2);
+                        // SAFETY: the kernel passed `check()` (AVX-512 implies AVX2 and FMA
+                        // there); `sg` is this embedding, packed for this kernel.
                         unsafe {
-                            certified::tile(
-                                &mut acc,
-                                &ex,
-                                sg,
-                                b,
-                                b.i0 == b.j0,
-                                p,
-                                th,
-                                &mut scratch.2,
-                            )
+                            if kernel == Kernel::Avx512 {
+                                certified::tile512(&mut acc, &ex, sg, b, diagonal, p, th, lanes)
+                            } else {
+                                certified::tile(&mut acc, &ex, sg, b, diagonal, p, th, lanes)
+                            }
                         };
                         return (acc, g, scratch);
                     }
@@ -354,8 +354,9 @@ pub(super) fn exact_in<T: Real>(
     if crate::cancel::requested() {
         return Err(HistogramError::Interrupted);
     }
-    // The certificate of the AMX and certified AVX2 passes: a recomputed pair at or beyond
-    // each threshold (every other pair lies strictly between them).
+    // The certificate of the AMX pass and of the certified AVX2 and AVX-512 passes: a
+    // recomputed pair at or beyond each threshold (every other pair lies strictly between
+    // them).
     if (kernel == Kernel::Amx || certify) && !(acc.min2 <= th.lo as f64 && acc.max2 >= th.hi as f64)
     {
         tracing::debug!(
@@ -474,6 +475,7 @@ pub(super) struct Exact<'a> {
 
 impl Exact<'_> {
     /// `|x_p - x_q|^2`, directly (eight partial sums, so that it vectorises).
+    #[inline]
     pub(super) fn d2(&self, p: usize, q: usize) -> f64 {
         let (a, b) = (
             &self.data[p * self.dim..(p + 1) * self.dim],

@@ -18,16 +18,18 @@
 //! The pass has four builds with the same counts ([`Kernel`]; `histogram.kernel` picks one,
 //! `auto` the fastest the processor has, and one it lacks is refused with the missing
 //! feature named): portable Rust (faer's product, then the tile binned column by column), AVX2
-//! (`src/histogram/certified.rs` for f64: a register-blocked `f32` product fused with the
-//! binning, a rigorous bound on its error, and the pairs it leaves in doubt recomputed directly
-//! in `f64`; for f32 faer's product and the columns binned in AVX2), on AVX-512 processors a
-//! fused kernel (`src/histogram/avx512.rs`) that bins each register block of the product
-//! before it leaves the registers, and for `f64` on processors with AMX-BF16 a pass on the
-//! tile unit (`src/histogram/amx.rs`): products of a six-part bfloat16 split, a rigorous bound
-//! on their error, and the pairs it leaves in doubt (under one per cent) recomputed directly
-//! in `f64`. The certified builds' counts and extremes are those of `f64` distances; their
-//! mean and standard deviation are those of their low-precision distances (AMX within about
-//! 1e-11 and 1e-9 of the `f64` ones, AVX2 5e-9 and 7e-8 on the test clouds).
+//! and AVX-512 (`src/histogram/certified.rs` for f64: a register-blocked `f32` product fused
+//! with the binning, a rigorous bound on its error, and the pairs it leaves in doubt
+//! recomputed directly in `f64`; for f32 on AVX2 faer's product and the columns binned in
+//! AVX2, on AVX-512 a fused kernel, `src/histogram/avx512.rs`, that bins each register block of
+//! the product before it leaves the registers, which is also the f64 fallback there), and for
+//! `f64` on processors with AMX-BF16 a pass on the tile unit (`src/histogram/amx.rs`, only
+//! when asked for: the certified AVX-512 pass is faster): products of a six-part bfloat16
+//! split, a rigorous bound on their error, and the pairs it leaves in doubt (under one per
+//! cent) recomputed directly in `f64`. The certified builds' counts and extremes are those of
+//! `f64` distances; their mean and standard deviation are those of their low-precision
+//! distances (AMX within about 1e-11 and 1e-9 of the `f64` ones, AVX2 and AVX-512 5e-9 and
+//! 7e-8 on the test clouds).
 //!
 //! Sampled mode draws `ceil(ln(2/alpha) / (2 eps^2))` pairs uniformly with replacement; by the
 //! Dvoretzky–Kiefer–Wolfowitz–Massart inequality the empirical CDF of their distances is then
@@ -38,7 +40,7 @@
 //! Where each part lives: this file holds the parameters, the result, the builds' dispatch
 //! ([`Kernel`]) and the entry point; `exact.rs` the pass (tiles, bracket, certificate, the
 //! shared arithmetic), `probe.rs` the bracket's probes, `sampled.rs` sampled mode; the builds
-//! of the binning in `portable.rs`, `avx2.rs`, `certified.rs` (f64 on AVX2), `avx512.rs` and
+//! of the binning in `portable.rs`, `avx2.rs`, `certified.rs` (f64 on AVX2 and AVX-512), `avx512.rs` and
 //! `amx.rs`; `tests.rs` checks them against each other and against the direct pairs.
 
 use crate::embed::Embedding;
@@ -389,7 +391,9 @@ pub enum Kernel {
     /// x86-64 AVX2 and FMA: for `f64` a certified `f32` product fused with the binning
     /// (`certified.rs`); for `f32` faer's product, then the tile binned column by column.
     Avx2,
-    /// x86-64 AVX-512 F/DQ/VL: the product and the binning fused, a tile per call.
+    /// x86-64 AVX-512 F/DQ/VL: for `f64` the certified `f32` product of the AVX2 build in
+    /// sixteen lanes (`certified.rs`), with the product and the binning fused in `f64` as its
+    /// fallback; for `f32` that fused pass in single precision.
     Avx512,
     /// x86-64 AMX-BF16 (with AVX-512): double precision from bf16 products on the tile unit,
     /// with a certificate (the counts and extremes of `f64` distances). Single-precision
@@ -456,9 +460,11 @@ impl Kernel {
         }
     }
 
-    /// The fastest build this processor runs.
+    /// The fastest build this processor runs. Not the AMX one: on the one AMX processor
+    /// measured (docs/benchmarks.md) the certified AVX-512 pass was 4-19 % faster at 51.2k
+    /// vertices, with a third less peak memory; `amx` stays available when asked for.
     pub fn best() -> Kernel {
-        [Kernel::Amx, Kernel::Avx512, Kernel::Avx2]
+        [Kernel::Avx512, Kernel::Avx2]
             .into_iter()
             .find(|k| k.available())
             .unwrap_or(Kernel::Portable)

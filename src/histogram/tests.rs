@@ -72,7 +72,8 @@ fn runnable_kernels() -> Vec<Kernel> {
 }
 
 /// What this processor runs is consistent (each build's features imply the slower
-/// builds'; `auto` is the fastest), and, where CI runs the tests as another processor
+/// builds'; `auto` is the fastest, which is AVX-512's certified pass where AMX is there too),
+/// and, where CI runs the tests as another processor
 /// (`qemu-x86_64 -cpu MODEL`), is what that model must run: `WDD_EXPECT_KERNELS`.
 #[test]
 fn dispatch_matches_the_processor() {
@@ -82,10 +83,8 @@ fn dispatch_matches_the_processor() {
         ran, prefix,
         "a build ran without the slower builds' features"
     );
-    assert_eq!(
-        KernelChoice::Auto.resolve().unwrap().name(),
-        *ran.last().unwrap()
-    );
+    let fastest = ran.iter().rev().find(|k| **k != "amx").unwrap();
+    assert_eq!(KernelChoice::Auto.resolve().unwrap().name(), *fastest);
     let emb = random_embedding(120, 4, 2);
     let h = histogram(&emb, &HistogramParams::default()).unwrap();
     assert_eq!(h.kernel, Some(Kernel::best()));
@@ -114,7 +113,7 @@ fn exact_tiles_agree_with_direct_pairs() {
     let std = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / d.len() as f64).sqrt();
     // Within 1e-9 for the f64 Gram builds; the certified AVX2 build's moments are those of
     // the embedding rounded to f32 (2.5e-9 off for the mean here, 8.4e-9 for the std).
-    let rel = if h.kernel == Some(Kernel::Avx2) {
+    let rel = if matches!(h.kernel, Some(Kernel::Avx2 | Kernel::Avx512)) {
         1e-8
     } else {
         1e-9
@@ -429,12 +428,12 @@ fn every_kernel_gives_the_same_histogram() {
                     // off on these clouds of 157 to 1000 points (the rounding of each
                     // point's coordinates averages out over more points).
                     (Kernel::Amx, Precision::F64) => (&direct, 1e-9),
-                    (Kernel::Avx2, Precision::F64) => (&direct, 1e-8),
+                    (Kernel::Avx2 | Kernel::Avx512, Precision::F64) => (&direct, 1e-8),
                     (_, Precision::F64) => (&reference, 1e-12),
                     (_, Precision::F32) => (&reference, 1e-6),
                 };
                 let std_rel = match (kernel, precision) {
-                    (Kernel::Avx2, Precision::F64) => 2.0 * rel,
+                    (Kernel::Avx2 | Kernel::Avx512, Precision::F64) => 2.0 * rel,
                     _ => 10.0 * rel,
                 };
                 // Extremes from the Gram form in f64 or directly: equal to 1e-12 of the
@@ -474,7 +473,7 @@ fn every_kernel_gives_the_same_histogram() {
                     // `rel` (`certified.rs`): its std is off by about that times
                     // (mean / std)^2, which leaves it unchecked on the simplex.
                     let unit = match (kernel, precision) {
-                        (Kernel::Avx2, Precision::F64) => rel,
+                        (Kernel::Avx2 | Kernel::Avx512, Precision::F64) => rel,
                         (_, Precision::F64) => 1e-14,
                         (_, Precision::F32) => 1e-6,
                     };
@@ -752,4 +751,31 @@ fn sampled_ranges_are_widened_by_the_probes() {
     // The same draws; the moments differ only by the fixed point's scale (`1 / max`).
     assert!((probes.stats.mean - sample.stats.mean).abs() <= 1e-9 * sample.stats.mean);
     assert_ne!(probes.counts, sample.counts);
+}
+
+/// The certified passes' bound on a root's error away from zero: for `a >= 2 e` and any
+/// `b >= 0` within `e` of `a`, `|sqrt a - sqrt b| <= ROOT_ERROR e / sqrt a`, down to the worst
+/// case `b = a - e` at `a = 2 e`, where it is nearly tight.
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn the_root_error_bound_holds_away_from_zero() {
+    let bound = f64::from(super::certified::ROOT_ERROR);
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut worst = 0.0f64;
+    for i in 0..200_000 {
+        let e: f64 = 10f64.powf(rng.gen_range(-12.0..0.0));
+        let a = if i % 2 == 0 {
+            2.0 * e
+        } else {
+            e * rng.gen_range(2.0..1e6)
+        };
+        let b = (a + e * rng.gen_range(-1.0..=1.0f64)).max(0.0);
+        let ratio = (a.sqrt() - b.sqrt()).abs() * a.sqrt() / e;
+        worst = worst.max(ratio);
+        assert!(ratio <= bound, "a {a} b {b} e {e}: {ratio}");
+    }
+    // The worst case, b = a - e at a = 2 e: 1 / (1 + sqrt(1/2)).
+    let tight = (2f64.sqrt() - 1.0) * 2f64.sqrt();
+    assert!(tight <= bound && bound < tight * 1.002, "{tight} {bound}");
+    assert!(worst > 0.5, "{worst}");
 }
