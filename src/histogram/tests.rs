@@ -779,3 +779,38 @@ fn the_root_error_bound_holds_away_from_zero() {
     assert!(tight <= bound && bound < tight * 1.002, "{tight} {bound}");
     assert!(worst > 0.5, "{worst}");
 }
+
+/// Where the embedding's scale leaves the range the single-precision bound holds in (squared
+/// norms above `1e20` or below `1e-20`), the certified builds run their plain `f64` passes (on
+/// AVX-512 the fused one): the counts are those of the unscaled cloud on every build, since a
+/// power-of-two scale changes no rounding, and the extremes scale exactly.
+#[test]
+fn out_of_range_scales_take_the_plain_passes() {
+    let base = random_embedding(700, 9, 5);
+    let params = HistogramParams {
+        tile: 64,
+        ..Default::default()
+    };
+    let (reference, _) = exact(&base, &params, true, Kernel::Portable).unwrap();
+    let kernels = runnable_kernels();
+    for e in [40, -40] {
+        let s = 2f64.powi(e);
+        let mut emb = base.clone();
+        emb.data = base.data.iter().map(|v| v * s).collect::<Vec<_>>().into();
+        let top = (0..emb.n)
+            .map(|p| emb.row(p).iter().map(|v| v * v).sum::<f64>())
+            .fold(0.0f64, f64::max);
+        assert!(!(1e-20..=1e20).contains(&top), "{top}");
+        for &kernel in &kernels {
+            for one_pass in [true, false] {
+                let (h, _) = exact(&emb, &params, one_pass, kernel).unwrap();
+                let what = format!("{kernel:?} scale 2^{e} one_pass {one_pass}");
+                assert_eq!(h.kernel, Some(kernel), "{what}");
+                assert_eq!(h.counts, reference.counts, "{what}");
+                let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b;
+                assert!(close(h.stats.min, reference.stats.min * s), "{what}");
+                assert!(close(h.stats.max, reference.stats.max * s), "{what}");
+            }
+        }
+    }
+}
