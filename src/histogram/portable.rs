@@ -42,10 +42,12 @@ pub(super) fn edge_distance32(t: f32) -> f32 {
 }
 
 /// Bins one column of a tile (pairs `(p, q)` for the rows `p` of `ni`/`col` and one `q`),
-/// returning the sums of `d` and `d^2` and updating the extremes of `d^2`. Written as chunks of
-/// eight independent lanes so that it vectorises; a chunk with a pair near an edge is redone
-/// pair by pair to set those pairs aside. A Gram distance below [`CLOSE`] of `rp + rq` lost
-/// its digits to cancellation and is recomputed directly (rows `ex.i0 + k`, column `q`).
+/// returning the sums of `d` and `d^2` and updating the extremes of `d^2`. The column goes in
+/// chunks of [`CHUNK`] pairs through a buffer, one simple loop per step (squared distances;
+/// extremes, roots and sums; bins), so that each step vectorises with few live registers
+/// (SSE2 has sixteen; one fused loop over eight lanes spilled its accumulators). A chunk with
+/// a pair near an edge sets those pairs aside. A Gram distance below [`CLOSE`] of `rp + rq`
+/// lost its digits to cancellation and is recomputed directly (rows `ex.i0 + k`, column `q`).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(super) fn bin_column(
@@ -61,24 +63,58 @@ pub(super) fn bin_column(
     ex: &Exact<'_>,
     q: usize,
 ) -> (f64, f64) {
-    const L: usize = 8;
+    const L: usize = 4;
     let b = p.bin;
     let top = b.bins as f64;
     let skip = (b.bins + 1) as u32;
     let (mut cs, mut cs2) = ([0.0f64; L], [0.0f64; L]);
-    let (mut lo8, mut hi8) = ([*lo; L], [*hi; L]);
-    let mut idx = [0u32; L];
-    let mut dv = [0.0f64; L];
-    let near_edge = |d: f64| {
-        let t = (d - b.min) * b.inv_delta;
-        edge_distance(t) < p.guard
-    };
-    let mut count = |acc: &mut Acc, idx: &mut [u32], dv: &[f64], near: bool| {
+    let (mut lo4, mut hi4) = ([*lo; L], [*hi; L]);
+    let mut nan = lo.is_nan() || hi.is_nan();
+    let mut d = [0.0f64; CHUNK];
+    let mut idx = [0u32; CHUNK];
+    for (k0, (ni, col)) in ni.chunks(CHUNK).zip(col.chunks(CHUNK)).enumerate() {
+        let m = ni.len();
+        let (d, idx) = (&mut d[..m], &mut idx[..m]);
+        // Squared distances, branch-free; cancelled pairs fixed up after (the values of
+        // `d2_checked`).
+        let mut cancel = false;
+        for ((v, &rp), &g) in d.iter_mut().zip(ni).zip(col) {
+            let sum = rp + rq;
+            *v = sum - 2.0 * g;
+            cancel |= *v < CLOSE as f64 * sum;
+        }
+        if cancel {
+            for (l, v) in d.iter_mut().enumerate() {
+                if *v < CLOSE as f64 * (ni[l] + rq) {
+                    *v = ex.d2(ex.i0 + k0 * CHUNK + l, q);
+                }
+            }
+        }
+        // Extremes of d^2 (NaN tracked by `nan`: plain comparisons vectorise where `f64::min`
+        // does not), then the roots and their sums, lane `l % L` by lane.
+        for (l, v) in d.iter_mut().enumerate() {
+            let x = *v;
+            let j = l % L;
+            nan |= x.is_nan();
+            lo4[j] = if x < lo4[j] { x } else { lo4[j] };
+            hi4[j] = if x > hi4[j] { x } else { hi4[j] };
+            let r = (if x > 0.0 { x } else { 0.0 }).sqrt();
+            cs[j] += r;
+            cs2[j] += r * r;
+            *v = r;
+        }
+        // Bins, and whether a pair lies near an edge.
+        let mut near = false;
+        for (i, &r) in idx.iter_mut().zip(d.iter()) {
+            let t = (r - b.min) * b.inv_delta;
+            near |= edge_distance(t) < p.guard;
+            *i = ceil_bin(t, top) as u32;
+        }
         if near {
-            for (i, &d) in idx.iter_mut().zip(dv) {
-                if near_edge(d) {
+            for (i, &r) in idx.iter_mut().zip(d.iter()) {
+                if edge_distance((r - b.min) * b.inv_delta) < p.guard {
                     if acc.side.len() < SIDE_CAP {
-                        acc.side.push(d);
+                        acc.side.push(r);
                     } else {
                         acc.side_full = true;
                     }
@@ -90,63 +126,17 @@ pub(super) fn bin_column(
             // SAFETY: i <= bins + 1 < stride, and (l % 4) * stride + i < 4 * stride.
             unsafe { *lanes.get_unchecked_mut((l & 3) * stride + i as usize) += 1 };
         }
-    };
-    let rows = ni.len();
-    let full = rows / L * L;
-    let mut nan = lo.is_nan() || hi.is_nan();
-    for k in (0..full).step_by(L) {
-        // Branch-free lanes (so that they vectorise even on SSE2), cancelled pairs fixed up
-        // after: the same values as `d2_checked`.
-        let mut d2 = [0.0f64; L];
-        let mut cancel = false;
-        for l in 0..L {
-            let sum = ni[k + l] + rq;
-            d2[l] = sum - 2.0 * col[k + l];
-            cancel |= d2[l] < CLOSE as f64 * sum;
-        }
-        if cancel {
-            for (l, v) in d2.iter_mut().enumerate() {
-                if *v < CLOSE as f64 * (ni[k + l] + rq) {
-                    *v = ex.d2(ex.i0 + k + l, q);
-                }
-            }
-        }
-        let mut near = false;
-        for l in 0..L {
-            let v = d2[l];
-            nan |= v.is_nan();
-            // NaN is tracked by `nan`; plain comparisons vectorise where `f64::min` does not.
-            lo8[l] = if v < lo8[l] { v } else { lo8[l] };
-            hi8[l] = if v > hi8[l] { v } else { hi8[l] };
-            let d = (if v > 0.0 { v } else { 0.0 }).sqrt();
-            cs[l] += d;
-            cs2[l] += d * d;
-            let t = (d - b.min) * b.inv_delta;
-            near |= edge_distance(t) < p.guard;
-            idx[l] = ceil_bin(t, top) as u32;
-            dv[l] = d;
-        }
-        count(acc, &mut idx, &dv, near);
     }
-    for k in full..rows {
-        let d2 = <f64 as Real>::d2_checked(ni[k], rq, col[k], ex, ex.i0 + k, q);
-        nan |= d2.is_nan();
-        lo8[0] = lo8[0].min(d2);
-        hi8[0] = hi8[0].max(d2);
-        let d = d2.max(0.0).sqrt();
-        cs[0] += d;
-        cs2[0] += d * d;
-        let t = (d - b.min) * b.inv_delta;
-        let mut i = [ceil_bin(t, top) as u32];
-        count(acc, &mut i, &[d], near_edge(d));
-    }
-    *lo = lo8.iter().fold(*lo, |a, &b| a.min(b));
-    *hi = hi8.iter().fold(*hi, |a, &b| a.max(b));
+    *lo = lo4.iter().fold(*lo, |a, &b| a.min(b));
+    *hi = hi4.iter().fold(*hi, |a, &b| a.max(b));
     if nan {
         (*lo, *hi) = (f64::NAN, f64::NAN);
     }
     (cs.iter().sum(), cs2.iter().sum())
 }
+
+/// Pairs a step of [`bin_column`] handles at a time (a buffer on the stack).
+const CHUNK: usize = 64;
 
 /// [`bin_column`] in `f32` arithmetic (distances, bins and guard tests in single precision;
 /// sums in double), pair by pair.
