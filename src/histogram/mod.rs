@@ -40,8 +40,9 @@
 //! Where each part lives: this file holds the parameters, the result, the builds' dispatch
 //! ([`Kernel`]) and the entry point; `exact.rs` the pass (tiles, bracket, certificate, the
 //! shared arithmetic), `probe.rs` the bracket's probes, `sampled.rs` sampled mode; the builds
-//! of the binning in `portable.rs`, `avx2.rs`, `certified.rs` (f64 on AVX2 and AVX-512), `avx512.rs` and
-//! `amx.rs`; `tests.rs` checks them against each other and against the direct pairs.
+//! of the binning in `portable.rs`, `avx2.rs`, `certified.rs` (f64 on AVX2 and AVX-512),
+//! `avx512.rs` and `amx.rs`; `tests.rs` checks them against each other and against the direct
+//! pairs.
 
 use crate::embed::Embedding;
 use faer::linalg::matmul::matmul;
