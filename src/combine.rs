@@ -40,10 +40,10 @@ pub struct Combination {
 }
 
 impl Combination {
-    /// The combination the selection protocol picks (docs/retrieval.md): both curves and a
-    /// quarter of D2.
+    /// The combination the selection protocol picks (docs/retrieval.md): both curves,
+    /// ShapeDNA and a quarter of D2.
     pub const PICKED: Combination = Combination {
-        weights: [1.0, 1.0, 0.0, 0.25],
+        weights: [1.0, 1.0, 1.0, 0.25],
     };
 
     /// Parses `heat+wave+0.25d2` (parts in any order, each at most once).
@@ -510,7 +510,7 @@ mod tests {
             let c = Combination::parse(s).unwrap();
             assert_eq!(Combination::parse(&c.to_string()).unwrap(), c, "{s}");
         }
-        assert_eq!(Combination::PICKED.to_string(), "heat+wave+0.25d2");
+        assert_eq!(Combination::PICKED.to_string(), "heat+wave+dna+0.25d2");
         assert_eq!(
             Combination::parse("0.25dna+heat").unwrap().weights,
             [1.0, 0.0, 0.25, 0.0]

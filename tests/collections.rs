@@ -254,28 +254,94 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
         48 + 55,
         "curves and combinations are candidates"
     );
-    assert!(settings.contains(&"combined heat+wave+0.25d2"));
+    assert!(settings.contains(&"combined heat+wave+dna+0.25d2"));
     assert!(settings.contains(&v["picked"].as_str().unwrap()));
     assert_eq!(v["leave_one_out"].as_array().unwrap().len(), 2);
     assert_eq!(run(), first, "seeded and cached: the same report");
 }
 
-/// `demo --hard` writes a third collection, *objects*: six classes of seven solids, each mesh
-/// one piece, closed unless the scan simulation punched holes in it (about three in ten).
-/// Surface nets can join two sheets at an ambiguous grid cell, so a rare non-manifold edge is
-/// allowed, as in real scans.
+/// `demo --hard` writes two collections of solids, *objects* and *uneven*: six classes of seven
+/// solids each, each mesh one piece, closed unless the scan simulation punched holes in it
+/// (about three in ten). Surface nets can join two sheets at an ambiguous grid cell, so a rare
+/// non-manifold edge is allowed, as in real scans. *uneven* holds other objects, each with one
+/// side refined: its vertex density differs across the mesh.
 #[test]
-fn the_objects_collection_is_one_piece_meshes_of_six_classes() {
+fn the_objects_collections_are_one_piece_meshes_of_six_classes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("d");
     ok(&["demo", "--hard", "--out", out.to_str().unwrap()]);
-    let objects = out.join("hard/objects");
-    let (inputs, _) = wdd::inputs::list(&objects).unwrap();
+    let mut first = Vec::new();
+    for name in ["objects", "uneven"] {
+        let meshes = one_piece_solids(&out.join("hard").join(name));
+        first.push(meshes[0].vertices[0]);
+        let spread: Vec<f64> = meshes.iter().map(density_spread).collect();
+        if name == "objects" {
+            // A surface-nets mesh of a uniform grid is evenly sampled.
+            assert!(spread.iter().all(|&s| s < 1.25), "{name}: {spread:.2?}");
+        } else {
+            // Vertices per area on the two sides of a plane through the centroid: at least
+            // one mesh in two has a side half as dense again as the other.
+            let uneven = spread.iter().filter(|&&s| s > 1.5).count();
+            assert!(uneven * 2 >= meshes.len(), "{name}: {spread:.2?}");
+        }
+    }
+    assert_ne!(first[0], first[1], "uneven draws objects of its own");
+}
+
+/// The largest ratio of vertex densities (vertices per area) between the two halves of the
+/// mesh cut by a plane through its centroid, over the three coordinate axes and their
+/// diagonals: near 1 for an evenly sampled mesh.
+fn density_spread(m: &wdd::mesh::Mesh) -> f64 {
+    let n = m.n_vertices() as f64;
+    let c: [f64; 3] = std::array::from_fn(|k| m.vertices.iter().map(|v| v[k]).sum::<f64>() / n);
+    let dirs = [
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [1.0, 1.0, 0.0],
+        [1.0, 0.0, 1.0],
+        [0.0, 1.0, 1.0],
+        [1.0, 1.0, 1.0],
+        [1.0, -1.0, 0.0],
+        [1.0, 0.0, -1.0],
+        [0.0, 1.0, -1.0],
+        [1.0, -1.0, 1.0],
+        [1.0, 1.0, -1.0],
+        [-1.0, 1.0, 1.0],
+    ];
+    let side = |p: &[f64; 3], d: &[f64; 3]| (0..3).map(|k| (p[k] - c[k]) * d[k]).sum::<f64>() > 0.0;
+    dirs.iter()
+        .map(|d| {
+            let (mut v, mut a) = ([0.0f64; 2], [0.0f64; 2]);
+            for p in &m.vertices {
+                v[usize::from(side(p, d))] += 1.0;
+            }
+            for f in 0..m.faces.len() {
+                let g: [f64; 3] = std::array::from_fn(|k| {
+                    m.faces[f]
+                        .iter()
+                        .map(|&i| m.vertices[i as usize][k])
+                        .sum::<f64>()
+                        / 3.0
+                });
+                a[usize::from(side(&g, d))] += m.triangle_area(f);
+            }
+            let (d0, d1) = (v[0] / a[0], v[1] / a[1]);
+            d0.max(d1) / d0.min(d1)
+        })
+        .fold(1.0, f64::max)
+}
+
+/// The meshes of one collection of solids, checked: 42 in six classes, one piece each, few
+/// boundary and non-manifold edges, some but not all closed.
+fn one_piece_solids(objects: &std::path::Path) -> Vec<wdd::mesh::Mesh> {
+    let (inputs, _) = wdd::inputs::list(objects).unwrap();
     assert_eq!(inputs.len(), 42);
     let classes: std::collections::BTreeSet<_> =
         inputs.iter().map(|i| i.class.clone().unwrap()).collect();
     assert_eq!(classes.len(), 6, "{classes:?}");
     let mut closed = 0;
+    let mut meshes = Vec::new();
     for i in &inputs {
         let (m, report) = wdd::mesh::load(&i.file).unwrap();
         let (boundary, non_manifold) = m.edge_counts();
@@ -298,11 +364,13 @@ fn the_objects_collection_is_one_piece_meshes_of_six_classes() {
             i.name,
             m.n_vertices()
         );
+        meshes.push(m);
     }
     assert!(
         (21..42).contains(&closed),
         "{closed} of 42 closed: some, not all, have holes"
     );
+    meshes
 }
 
 /// `wdd retrieve`: the combination's matrix is its parts' matrices, each over its median, with
@@ -325,28 +393,31 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
         res.to_str().unwrap(),
     ];
     let printed = ok(&args);
-    assert!(printed.contains("| heat+wave+0.25d2 |"), "{printed}");
-    for part in ["| heat |", "| wave |", "| d2 |"] {
+    assert!(printed.contains("| heat+wave+dna+0.25d2 |"), "{printed}");
+    for part in ["| heat |", "| wave |", "| dna |", "| d2 |"] {
         assert!(printed.contains(part), "{part}: {printed}");
     }
     let read = |name: &str| retrieval::read_matrix(&res.join(name)).unwrap();
-    let (c, h, w, d2) = (
+    let (c, h, w, dna, d2) = (
         read("combined.csv"),
         read("heat.csv"),
         read("wave.csv"),
+        read("dna.csv"),
         read("d2.csv"),
     );
     assert_eq!(c.n(), 24);
     assert_eq!(read("combined.npy").values, c.values);
-    let (sh, sw, sd) = (
+    let (sh, sw, ss, sd) = (
         wdd::combine::typical(&h).unwrap(),
         wdd::combine::typical(&w).unwrap(),
+        wdd::combine::typical(&dna).unwrap(),
         wdd::combine::typical(&d2).unwrap(),
     );
     for i in 0..c.n() {
         assert_eq!(c.get(i, i), 0.0);
         for j in 0..c.n() {
-            let want = h.get(i, j) / sh + w.get(i, j) / sw + 0.25 * d2.get(i, j) / sd;
+            let want =
+                h.get(i, j) / sh + w.get(i, j) / sw + dna.get(i, j) / ss + 0.25 * d2.get(i, j) / sd;
             assert!(
                 (c.get(i, j) - want).abs() <= 1e-9 * want.max(1.0),
                 "{i} {j}"
@@ -356,7 +427,7 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
     }
     let scores: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(res.join("scores.json")).unwrap()).unwrap();
-    assert!(scores["heat+wave+0.25d2"]["nn"].as_f64().unwrap() >= 0.9);
+    assert!(scores["heat+wave+dna+0.25d2"]["nn"].as_f64().unwrap() >= 0.9);
     // The default chain gives the same matrix: `wdd ingest` records carry the parts and
     // `wdd matrix` combines them; with `--descriptor curve` the records carry none and the
     // matrix is their curves' (the heat part here).

@@ -1,9 +1,9 @@
 //! `wdd demo`: a built-in labelled collection of synthetic shapes (isometric bends, remeshings
 //! and jitter of four base surfaces) written to disk and ingested through the cached pipeline,
 //! then the distance table of the default collection descriptor and the retrieval scores, with
-//! no input data at all. `wdd demo --hard` writes instead the three hard collections the
+//! no input data at all. `wdd demo --hard` writes instead the four hard collections the
 //! selection protocol of `wdd bench-retrieval` is run on (near proportions; different objects
-//! of one kind, as tubes and as solids).
+//! of one kind, as tubes and as solids, the solids once evenly and once unevenly meshed).
 
 use super::StageArgs;
 use anyhow::{Context, Result};
@@ -22,8 +22,9 @@ pub struct DemoArgs {
     /// Folder for the generated meshes and their curves.
     #[arg(long, short, default_value = "wdd-demo")]
     pub out: PathBuf,
-    /// Writes the two hard collections instead (`OUT/hard/proportions`, `OUT/hard/kinds`,
-    /// each with classes.csv) for `wdd bench-retrieval`, and computes nothing.
+    /// Writes the four hard collections instead (`OUT/hard/proportions`, `OUT/hard/kinds`,
+    /// `OUT/hard/objects`, `OUT/hard/uneven`, each with classes.csv) for
+    /// `wdd bench-retrieval`, and computes nothing.
     #[arg(long)]
     pub hard: bool,
     #[command(flatten)]
@@ -171,17 +172,46 @@ pub fn kinds() -> Vec<(String, String, Mesh)> {
 /// scans are: the structure of class-level benchmarks, with near kinds (cups and bottles,
 /// chairs and tables, animals and figures).
 pub fn objects() -> Vec<(String, String, Mesh)> {
+    objects_drawn(43, 3000, false)
+}
+
+/// Hard collection 4, *uneven*: other objects of the same six kinds (a draw of their own), each
+/// meshed more coarsely and then refined on one side of a random plane through it
+/// ([`synth::refine_side`]: four times the vertices per area there), then scanned as the
+/// others. Meshes of one shape from different sources are sampled unevenly, and a descriptor
+/// that counts vertex pairs sees the sampling as well as the shape; this collection makes that
+/// visible to the protocol.
+pub fn uneven() -> Vec<(String, String, Mesh)> {
+    objects_drawn(47, 5000, true)
+}
+
+/// The objects of [`objects`] drawn from the stream `draw`, with mesh seeds from `base`; with
+/// `uneven`, each meshed at a coarser grid and refined on one side of a random plane.
+fn objects_drawn(draw: u64, base: u64, uneven: bool) -> Vec<(String, String, Mesh)> {
     use wdd::mesh::implicit::{
         capsule, cylinder_z, round_box, smooth_difference, smooth_union, torus_y,
     };
-    let mut d = Draw::new(43);
+    let mut d = Draw::new(draw);
     let mut out = Vec::new();
     let u = |a: f64, b: f64, k: f64| smooth_union(a, b, k);
     for i in 0..7 {
-        let seed = 3000 + 10 * i as u64;
+        let seed = base + 10 * i as u64;
         // Grid cells across the object's largest side.
-        let res = d.pick(&[48.0, 60.0, 72.0]);
+        let res = if uneven {
+            d.pick(&[32.0, 40.0, 48.0])
+        } else {
+            d.pick(&[48.0, 60.0, 72.0])
+        };
         let mut push = |class: &str, m: Mesh, size: f64, d: &mut Draw, s: u64| {
+            let m = if uneven {
+                // The plane has a stream of its own, as the holes do.
+                let mut p = Draw::new(s ^ 0x756e_6576);
+                let dir = [p.in_(-1.0, 1.0), p.in_(-1.0, 1.0), p.in_(-1.0, 1.0)];
+                let l = dir.iter().map(|c| c * c).sum::<f64>().sqrt().max(1e-9);
+                synth::refine_side(&m, dir.map(|c| c / l), p.in_(-0.3, 0.3))
+            } else {
+                m
+            };
             out.push((
                 class.into(),
                 format!("{class}_{i}"),
@@ -567,25 +597,29 @@ pub fn collection() -> Vec<(&'static str, String, Mesh)> {
 pub fn run(a: DemoArgs) -> Result<ExitCode> {
     if a.hard {
         let root = a.out.join("hard");
-        let (p, k, o) = (
+        let (p, k, o, u) = (
             root.join("proportions"),
             root.join("kinds"),
             root.join("objects"),
+            root.join("uneven"),
         );
         write_collection(&p, &proportions())?;
         write_collection(&k, &kinds())?;
         write_collection(&o, &objects())?;
+        write_collection(&u, &uneven())?;
         outln!(
-            "hard collections: {}, {} and {}",
+            "hard collections: {}, {}, {} and {}",
             p.display(),
             k.display(),
-            o.display()
+            o.display(),
+            u.display()
         );
         outln!(
-            "score every setting on them: wdd bench-retrieval {} {} {}",
+            "score every setting on them: wdd bench-retrieval {} {} {} {}",
             p.display(),
             k.display(),
-            o.display()
+            o.display(),
+            u.display()
         );
         return Ok(ExitCode::SUCCESS);
     }

@@ -23,7 +23,7 @@ pub struct RetrieveArgs {
     /// The combination, as weighted parts joined by `+` (parts: heat = the heat curve on the
     /// unit axis, wave = the wave curve on the z-scored axis, both by Fréchet; dna = ShapeDNA;
     /// d2 = D2), each part divided by its median distance in this collection. Default:
-    /// `collection.descriptor` (`heat+wave+0.25d2`), or that when it is `curve`.
+    /// `collection.descriptor` (`heat+wave+dna+0.25d2`), or that when it is `curve`.
     #[arg(long)]
     pub combine: Option<String>,
     /// `path,class` CSV (default: the collection's own classes, when it has them).

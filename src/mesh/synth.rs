@@ -380,6 +380,76 @@ pub fn punch_holes(mesh: &Mesh, holes: usize, radius: f64, seed: u64) -> Mesh {
     Mesh { vertices, faces }
 }
 
+/// Uneven sampling, as meshes from different sources have: every face whose centroid `c` has
+/// `dot(c - centroid, dir) > offset` (`dir` a unit vector, `offset` in units of the bounding
+/// box's half diagonal) is split into four at its edges' midpoints, and the faces beside them
+/// into two or three so the mesh stays conforming (red-green refinement: an edge is split when a
+/// face on either side is refined). The surface, its area and its topology do not change; the
+/// vertex density on that side becomes four times the other's.
+pub fn refine_side(mesh: &Mesh, dir: [f64; 3], offset: f64) -> Mesh {
+    let n = mesh.vertices.len();
+    let mut centre = [0.0; 3];
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for v in &mesh.vertices {
+        for k in 0..3 {
+            centre[k] += v[k] / n as f64;
+            lo[k] = lo[k].min(v[k]);
+            hi[k] = hi[k].max(v[k]);
+        }
+    }
+    let half = 0.5 * (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt();
+    let refined = |f: &[u32; 3]| {
+        let s: f64 = (0..3)
+            .map(|k| {
+                let c = f.iter().map(|&i| mesh.vertices[i as usize][k]).sum::<f64>() / 3.0;
+                (c - centre[k]) * dir[k]
+            })
+            .sum();
+        s > offset * half
+    };
+    let key = |a: u32, b: u32| (a.min(b), a.max(b));
+    let mut vertices = mesh.vertices.clone();
+    let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
+    for f in mesh.faces.iter().filter(|f| refined(f)) {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            mid.entry(key(a, b)).or_insert_with(|| {
+                let (p, q) = (mesh.vertices[a as usize], mesh.vertices[b as usize]);
+                vertices.push(std::array::from_fn(|c| 0.5 * (p[c] + q[c])));
+                (vertices.len() - 1) as u32
+            });
+        }
+    }
+    let mut faces = Vec::with_capacity(mesh.faces.len() * 2);
+    for f in &mesh.faces {
+        let m: [Option<u32>; 3] =
+            std::array::from_fn(|k| mid.get(&key(f[k], f[(k + 1) % 3])).copied());
+        match m.iter().filter(|x| x.is_some()).count() {
+            0 => faces.push(*f),
+            3 => {
+                let [a, b, c] = *f;
+                let [ab, bc, ca] = m.map(Option::unwrap);
+                faces.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
+            }
+            1 => {
+                // Rotate so the split edge is (a, b).
+                let k = m.iter().position(Option::is_some).unwrap();
+                let [a, b, c] = [f[k], f[(k + 1) % 3], f[(k + 2) % 3]];
+                let ab = m[k].unwrap();
+                faces.extend([[a, ab, c], [ab, b, c]]);
+            }
+            _ => {
+                // Rotate so the edge left whole is (c, a).
+                let k = (m.iter().position(Option::is_none).unwrap() + 1) % 3;
+                let [a, b, c] = [f[k], f[(k + 1) % 3], f[(k + 2) % 3]];
+                let (ab, bc) = (m[k].unwrap(), m[(k + 1) % 3].unwrap());
+                faces.extend([[ab, b, bc], [a, ab, bc], [a, bc, c]]);
+            }
+        }
+    }
+    Mesh { vertices, faces }
+}
+
 /// Concatenates meshes into one (several components).
 pub fn union(meshes: &[Mesh]) -> Mesh {
     let mut out = Mesh {
@@ -445,6 +515,46 @@ mod tests {
         let t = torus(2.0, 0.5, 30, 12);
         assert_eq!(t.edge_counts(), (0, 0));
         assert_eq!(t.components().1, 1);
+    }
+
+    /// Refining one side keeps a closed conforming surface (no boundary edge appears, so no
+    /// T-junction), its area and its Euler characteristic, and multiplies the faces there by four.
+    #[test]
+    fn refining_a_side_keeps_the_surface_and_quadruples_its_density() {
+        let t = torus(2.0, 0.6, 40, 16);
+        let r = refine_side(&t, [1.0, 0.0, 0.0], 0.0);
+        assert_eq!(r.edge_counts(), (0, 0));
+        assert_eq!(r.components().1, 1);
+        let euler = |m: &Mesh| {
+            let (v, f) = (m.vertices.len() as i64, m.faces.len() as i64);
+            v - 3 * f / 2 + f
+        };
+        assert_eq!(euler(&r), euler(&t));
+        assert!((r.area() - t.area()).abs() < 1e-12 * t.area());
+        // Vertices per unit area on each side of the plane x = 0.
+        let density = |m: &Mesh, side: f64| {
+            let v = m.vertices.iter().filter(|p| p[0] * side > 0.3).count() as f64;
+            let a: f64 = (0..m.faces.len())
+                .filter(|&f| {
+                    m.faces[f]
+                        .iter()
+                        .all(|&i| m.vertices[i as usize][0] * side > 0.3)
+                })
+                .map(|f| m.triangle_area(f))
+                .sum();
+            v / a
+        };
+        let ratio = density(&r, 1.0) / density(&r, -1.0);
+        assert!((3.5..4.5).contains(&ratio), "{ratio}");
+        // Orientation is kept: every edge is used once in each direction.
+        let mut directed = std::collections::HashSet::new();
+        for f in &r.faces {
+            for k in 0..3 {
+                assert!(directed.insert((f[k], f[(k + 1) % 3])));
+            }
+        }
+        // An offset past the far side refines nothing.
+        assert_eq!(refine_side(&t, [0.0, 0.0, 1.0], 2.0).faces, t.faces);
     }
 
     /// A hole of chord radius r in the unit sphere removes a cap of area pi r^2 (Archimedes),
