@@ -15,6 +15,26 @@ pub fn shape_dna(eigenvalues: &[f64], n_zero: usize, area: f64) -> Vec<f64> {
         .collect()
 }
 
+/// The floor of a ShapeDNA entry under [`log_spectrum_distance`]: a scale-free `lambda * area`
+/// below it can only be a zero mode the eigen stage did not count, not a shape's first
+/// eigenvalue (a tube 100 times longer than wide has about 0.6).
+pub const LOG_FLOOR: f64 = 1e-9;
+
+/// ShapeDNA compared by relative differences: the Euclidean distance between
+/// `ln(lambda_i * area)` of two sequences over their common prefix (entries floored at
+/// [`LOG_FLOOR`]). By Weyl's law `lambda_i * area ~ 4 pi i`, so the plain Euclidean distance
+/// ([`euclidean`]) weighs eigenvalue `i` by about `i` and is decided by the highest ones, the
+/// least stable under remeshing; on the log scale a one per cent change of any eigenvalue
+/// counts the same. A Euclidean distance of a fixed map, so a metric on spectra.
+pub fn log_spectrum_distance(a: &[f64], b: &[f64]) -> f64 {
+    let ln = |x: f64| x.max(LOG_FLOOR).ln();
+    a.iter()
+        .zip(b)
+        .map(|(&x, &y)| (ln(x) - ln(y)).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
 /// Euclidean distance over the common prefix of two sequences.
 pub fn euclidean(a: &[f64], b: &[f64]) -> f64 {
     a.iter()
@@ -135,6 +155,46 @@ mod tests {
             l1(&a, &b),
             l1(&a, &torus)
         );
+    }
+
+    /// On the log scale a one per cent change counts the same for the first eigenvalue as for
+    /// the hundredth; the plain Euclidean distance makes the hundredth about a hundred times
+    /// louder. The log distance is a metric, and a floored zero mode stays finite.
+    #[test]
+    fn the_log_spectrum_distance_weighs_every_eigenvalue_alike() {
+        let weyl: Vec<f64> = (1..=100)
+            .map(|i| 4.0 * std::f64::consts::PI * i as f64)
+            .collect();
+        let bumped = |k: usize| {
+            let mut v = weyl.clone();
+            v[k] *= 1.01;
+            v
+        };
+        let (first, last) = (bumped(0), bumped(99));
+        let (lf, ll) = (
+            log_spectrum_distance(&weyl, &first),
+            log_spectrum_distance(&weyl, &last),
+        );
+        assert!((lf - 1.01f64.ln()).abs() < 1e-12 && (lf - ll).abs() < 1e-12);
+        let (ef, el) = (euclidean(&weyl, &first), euclidean(&weyl, &last));
+        assert!((el / ef - 100.0).abs() < 1e-9, "{}", el / ef);
+        assert_eq!(log_spectrum_distance(&weyl, &weyl), 0.0);
+        // Symmetric, and the triangle inequality on random spectra.
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let s: Vec<Vec<f64>> = (0..12)
+            .map(|_| weyl.iter().map(|w| w * rng.gen_range(0.8..1.25)).collect())
+            .collect();
+        for a in &s {
+            for b in &s {
+                assert_eq!(log_spectrum_distance(a, b), log_spectrum_distance(b, a));
+                for c in &s {
+                    let (ab, bc) = (log_spectrum_distance(a, b), log_spectrum_distance(b, c));
+                    assert!(log_spectrum_distance(a, c) <= ab + bc + 1e-12);
+                }
+            }
+        }
+        let zero = [0.0, 10.0];
+        assert!(log_spectrum_distance(&zero, &[5.0, 10.0]).is_finite());
     }
 
     #[test]

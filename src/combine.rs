@@ -22,7 +22,9 @@ use std::fmt;
 
 /// The parts a [`Combination`] weighs, in this order: the heat-filter curve on the unit axis
 /// and the wave-filter curve on the z-scored axis (the paper's), each compared by Fréchet;
-/// ShapeDNA (Euclidean); D2 (L1). Every part but D2 comes from the same eigenpairs.
+/// ShapeDNA by the Euclidean distance of its log spectrum
+/// ([`crate::baselines::log_spectrum_distance`]); D2 (L1). Every part but D2 comes from the
+/// same eigenpairs.
 pub const PARTS: [&str; 4] = ["heat", "wave", "dna", "d2"];
 
 /// The curve settings of the curve parts (the first two of [`PARTS`]).
@@ -40,10 +42,10 @@ pub struct Combination {
 }
 
 impl Combination {
-    /// The combination the selection protocol picks (docs/retrieval.md): both curves,
-    /// ShapeDNA and a quarter of D2.
+    /// The combination the selection protocol picks (docs/retrieval.md): the heat curve and
+    /// ShapeDNA (by its log spectrum), equally loud.
     pub const PICKED: Combination = Combination {
-        weights: [1.0, 1.0, 1.0, 0.25],
+        weights: [1.0, 0.0, 1.0, 0.0],
     };
 
     /// Parses `heat+wave+0.25d2` (parts in any order, each at most once).
@@ -283,8 +285,18 @@ pub fn part_matrices(
     Ok(out)
 }
 
-/// The ShapeDNA part: Euclidean distances over the sequences' common length.
+/// The ShapeDNA part: distances of the log spectra
+/// ([`crate::baselines::log_spectrum_distance`]) over the sequences' common length.
 pub fn dna_matrix(labels: &[String], dna: &[&[f64]]) -> DistanceMatrix {
+    let len = dna.iter().map(|v| v.len()).min().unwrap_or(0);
+    pairwise(labels, |i, j| {
+        crate::baselines::log_spectrum_distance(&dna[i][..len], &dna[j][..len])
+    })
+}
+
+/// ShapeDNA as its authors compare it, the baseline beside the part: Euclidean distances over
+/// the sequences' common length.
+pub fn dna_euclidean_matrix(labels: &[String], dna: &[&[f64]]) -> DistanceMatrix {
     let len = dna.iter().map(|v| v.len()).min().unwrap_or(0);
     pairwise(labels, |i, j| {
         crate::baselines::euclidean(&dna[i][..len], &dna[j][..len])
@@ -477,7 +489,8 @@ mod tests {
         // heat: the own curves (F0 0, 0.5, 0.25); Fréchet on equal x is the largest F gap.
         assert_eq!((m[0].get(0, 1), m[0].get(0, 2)), (0.5, 0.25));
         assert!((m[1].get(0, 2) - 0.2).abs() < 1e-12, "wave from the parts");
-        assert_eq!(m[2].get(0, 2), 2.0);
+        // dna: [1, 2] against [1, 4] on the log scale, ln 2 (the Euclidean distance is 2).
+        assert!((m[2].get(0, 2) - 2f64.ln()).abs() < 1e-12, "dna by its log spectrum");
         assert!((m[3].get(0, 1) - 0.1).abs() < 1e-12);
         // Records of another setting: their curve is no part, and heat is missing.
         let other: Vec<Member<'_>> = members
@@ -510,7 +523,7 @@ mod tests {
             let c = Combination::parse(s).unwrap();
             assert_eq!(Combination::parse(&c.to_string()).unwrap(), c, "{s}");
         }
-        assert_eq!(Combination::PICKED.to_string(), "heat+wave+dna+0.25d2");
+        assert_eq!(Combination::PICKED.to_string(), "heat+dna");
         assert_eq!(
             Combination::parse("0.25dna+heat").unwrap().weights,
             [1.0, 0.0, 0.25, 0.0]

@@ -125,7 +125,7 @@ pub struct Config {
 #[serde(deny_unknown_fields, default)]
 pub struct CollectionParams {
     /// `"curve"` (each mesh's curve, by `curve.distance`) or a combination of parts
-    /// ([`crate::combine::Combination`], e.g. `"heat+wave+dna+0.25d2"`, the default the
+    /// ([`crate::combine::Combination`], e.g. `"heat+dna"`, the default the
     /// selection protocol picks). With a combination, `wdd ingest` records also carry the
     /// parts (the other curve, ShapeDNA, D2) and `wdd matrix` combines them.
     pub descriptor: String,

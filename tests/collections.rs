@@ -228,8 +228,8 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
         let rows = c["rows"].as_array().unwrap();
         assert_eq!(
             rows.len(),
-            105,
-            "48 curve settings, two baselines and 55 combinations"
+            106,
+            "48 curve settings, three baselines and 55 combinations"
         );
         for r in rows {
             for m in ["nn", "ft", "st"] {
@@ -254,7 +254,7 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
         48 + 55,
         "curves and combinations are candidates"
     );
-    assert!(settings.contains(&"combined heat+wave+dna+0.25d2"));
+    assert!(settings.contains(&"combined heat+dna"));
     assert!(settings.contains(&v["picked"].as_str().unwrap()));
     assert_eq!(v["leave_one_out"].as_array().unwrap().len(), 2);
     assert_eq!(run(), first, "seeded and cached: the same report");
@@ -393,31 +393,24 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
         res.to_str().unwrap(),
     ];
     let printed = ok(&args);
-    assert!(printed.contains("| heat+wave+dna+0.25d2 |"), "{printed}");
-    for part in ["| heat |", "| wave |", "| dna |", "| d2 |"] {
+    assert!(printed.contains("| heat+dna |"), "{printed}");
+    for part in ["| heat |", "| dna |"] {
         assert!(printed.contains(part), "{part}: {printed}");
     }
+    // Only the weighted parts are written.
+    assert!(!res.join("wave.csv").exists() && !res.join("d2.csv").exists());
     let read = |name: &str| retrieval::read_matrix(&res.join(name)).unwrap();
-    let (c, h, w, dna, d2) = (
-        read("combined.csv"),
-        read("heat.csv"),
-        read("wave.csv"),
-        read("dna.csv"),
-        read("d2.csv"),
-    );
+    let (c, h, dna) = (read("combined.csv"), read("heat.csv"), read("dna.csv"));
     assert_eq!(c.n(), 24);
     assert_eq!(read("combined.npy").values, c.values);
-    let (sh, sw, ss, sd) = (
+    let (sh, ss) = (
         wdd::combine::typical(&h).unwrap(),
-        wdd::combine::typical(&w).unwrap(),
         wdd::combine::typical(&dna).unwrap(),
-        wdd::combine::typical(&d2).unwrap(),
     );
     for i in 0..c.n() {
         assert_eq!(c.get(i, i), 0.0);
         for j in 0..c.n() {
-            let want =
-                h.get(i, j) / sh + w.get(i, j) / sw + dna.get(i, j) / ss + 0.25 * d2.get(i, j) / sd;
+            let want = h.get(i, j) / sh + dna.get(i, j) / ss;
             assert!(
                 (c.get(i, j) - want).abs() <= 1e-9 * want.max(1.0),
                 "{i} {j}"
@@ -427,7 +420,7 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
     }
     let scores: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(res.join("scores.json")).unwrap()).unwrap();
-    assert!(scores["heat+wave+dna+0.25d2"]["nn"].as_f64().unwrap() >= 0.9);
+    assert!(scores["heat+dna"]["nn"].as_f64().unwrap() >= 0.9);
     // The default chain gives the same matrix: `wdd ingest` records carry the parts and
     // `wdd matrix` combines them; with `--descriptor curve` the records carry none and the
     // matrix is their curves' (the heat part here).

@@ -355,7 +355,7 @@ fn collection(
             });
         }
     }
-    let (dna, d2) = baseline_matrices(&labels, &inputs, cfg, cache)?;
+    let b = baseline_matrices(&labels, &inputs, cfg, cache)?;
     let baseline = |descriptor: &str, distance: &str, matrix| Setting {
         descriptor: descriptor.into(),
         axis: "-".into(),
@@ -363,8 +363,9 @@ fn collection(
         matrix,
         candidate: false,
     };
-    settings.push(baseline("shapedna", "euclidean", dna));
-    settings.push(baseline("d2", "l1", d2));
+    settings.push(baseline("shapedna", "euclidean", b.dna_euclidean));
+    settings.push(baseline("shapedna", "log", b.dna));
+    settings.push(baseline("d2", "l1", b.d2));
     // Combinations of curves and baselines, each part over its median on this collection.
     let part = |(d, x, k): (&str, &str, &str)| {
         &settings
@@ -376,7 +377,7 @@ fn collection(
     let parts = [
         part(("heat", "unit", "frechet")),
         part(("wave", "zscore", "frechet")),
-        part(("shapedna", "-", "euclidean")),
+        part(("shapedna", "-", "log")),
         part(("d2", "-", "l1")),
     ];
     let mut combined = Vec::new();
@@ -480,14 +481,24 @@ pub(super) fn curves_for(
     Ok(Some(curves))
 }
 
-/// The ShapeDNA (Euclidean) and D2 (L1) matrices of the meshes `labels`, from the cached
-/// meshes and spectra.
+/// The baselines' matrices of the meshes `labels`, from the cached meshes and spectra.
+pub(super) struct Baselines {
+    /// ShapeDNA by its log spectrum: the combinations' `dna` part.
+    pub dna: DistanceMatrix,
+    /// ShapeDNA by the Euclidean distance, as its authors compare it.
+    pub dna_euclidean: DistanceMatrix,
+    /// D2 by L1.
+    pub d2: DistanceMatrix,
+}
+
+/// The ShapeDNA (log spectrum and Euclidean) and D2 (L1) matrices of the meshes `labels`,
+/// from the cached meshes and spectra.
 pub(super) fn baseline_matrices(
     labels: &[String],
     inputs: &[wdd::inputs::Input],
     cfg: &wdd::config::Config,
     cache: &wdd::cache::Cache,
-) -> Result<(DistanceMatrix, DistanceMatrix)> {
+) -> Result<Baselines> {
     let by_name: HashMap<&str, &wdd::inputs::Input> =
         inputs.iter().map(|i| (i.name.as_str(), i)).collect();
     let arts: Vec<pipeline::ShapeArtifacts> = labels
@@ -507,8 +518,9 @@ pub(super) fn baseline_matrices(
         .collect();
     let dna: Vec<&[f64]> = dna.iter().map(Vec::as_slice).collect();
     let d2: Vec<&[f64]> = d2.iter().map(Vec::as_slice).collect();
-    Ok((
-        wdd::combine::dna_matrix(labels, &dna),
-        wdd::combine::d2_matrix(labels, &d2),
-    ))
+    Ok(Baselines {
+        dna: wdd::combine::dna_matrix(labels, &dna),
+        dna_euclidean: wdd::combine::dna_euclidean_matrix(labels, &dna),
+        d2: wdd::combine::d2_matrix(labels, &d2),
+    })
 }

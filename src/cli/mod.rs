@@ -279,7 +279,7 @@ pub struct StageArgs {
     #[arg(long)]
     pub preset: Option<String>,
     /// What a collection is compared by: `curve`, or a combination such as
-    /// `heat+wave+dna+0.25d2` (the default; `wdd ingest` records then carry its parts).
+    /// `heat+dna` (the default; `wdd ingest` records then carry its parts).
     #[arg(long)]
     pub descriptor: Option<String>,
     /// Spectral filter: wave, commute, biharmonic, heat.

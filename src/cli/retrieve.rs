@@ -21,9 +21,9 @@ pub struct RetrieveArgs {
     /// A collection: a folder, a manifest CSV or one file, as for `wdd ingest`.
     pub input: PathBuf,
     /// The combination, as weighted parts joined by `+` (parts: heat = the heat curve on the
-    /// unit axis, wave = the wave curve on the z-scored axis, both by Fréchet; dna = ShapeDNA;
+    /// unit axis, wave = the wave curve on the z-scored axis, both by Fréchet; dna = ShapeDNA by its log spectrum;
     /// d2 = D2), each part divided by its median distance in this collection. Default:
-    /// `collection.descriptor` (`heat+wave+dna+0.25d2`), or that when it is `curve`.
+    /// `collection.descriptor` (`heat+dna`), or that when it is `curve`.
     #[arg(long)]
     pub combine: Option<String>,
     /// `path,class` CSV (default: the collection's own classes, when it has them).
@@ -94,8 +94,8 @@ pub fn run(a: RetrieveArgs) -> Result<ExitCode> {
         parts[*k] = retrieval::matrix(labels.clone(), &cs, DistanceKind::Frechet, cfg.curve.ground);
     }
     if weighted.iter().any(|&k| k >= 2) {
-        let (dna, d2) = baseline_matrices(&labels, &inputs, &cfg, &cache)?;
-        (parts[2], parts[3]) = (dna, d2);
+        let b = baseline_matrices(&labels, &inputs, &cfg, &cache)?;
+        (parts[2], parts[3]) = (b.dna, b.d2);
     }
     let combined = combination
         .apply([&parts[0], &parts[1], &parts[2], &parts[3]])
