@@ -490,7 +490,10 @@ mod tests {
         assert_eq!((m[0].get(0, 1), m[0].get(0, 2)), (0.5, 0.25));
         assert!((m[1].get(0, 2) - 0.2).abs() < 1e-12, "wave from the parts");
         // dna: [1, 2] against [1, 4] on the log scale, ln 2 (the Euclidean distance is 2).
-        assert!((m[2].get(0, 2) - 2f64.ln()).abs() < 1e-12, "dna by its log spectrum");
+        assert!(
+            (m[2].get(0, 2) - 2f64.ln()).abs() < 1e-12,
+            "dna by its log spectrum"
+        );
         assert!((m[3].get(0, 1) - 0.1).abs() < 1e-12);
         // Records of another setting: their curve is no part, and heat is missing.
         let other: Vec<Member<'_>> = members
