@@ -288,19 +288,23 @@ pub fn part_matrices(
 /// The ShapeDNA part: distances of the log spectra
 /// ([`crate::baselines::log_spectrum_distance`]) over the sequences' common length.
 pub fn dna_matrix(labels: &[String], dna: &[&[f64]]) -> DistanceMatrix {
-    let len = dna.iter().map(|v| v.len()).min().unwrap_or(0);
-    pairwise(labels, |i, j| {
-        crate::baselines::log_spectrum_distance(&dna[i][..len], &dna[j][..len])
-    })
+    spectra_matrix(labels, dna, crate::baselines::log_spectrum_distance)
 }
 
 /// ShapeDNA as its authors compare it, the baseline beside the part: Euclidean distances over
 /// the sequences' common length.
 pub fn dna_euclidean_matrix(labels: &[String], dna: &[&[f64]]) -> DistanceMatrix {
+    spectra_matrix(labels, dna, crate::baselines::euclidean)
+}
+
+/// The matrix of `d` over the sequences' common length.
+fn spectra_matrix(
+    labels: &[String],
+    dna: &[&[f64]],
+    d: fn(&[f64], &[f64]) -> f64,
+) -> DistanceMatrix {
     let len = dna.iter().map(|v| v.len()).min().unwrap_or(0);
-    pairwise(labels, |i, j| {
-        crate::baselines::euclidean(&dna[i][..len], &dna[j][..len])
-    })
+    pairwise(labels, |i, j| d(&dna[i][..len], &dna[j][..len]))
 }
 
 /// The D2 part: L1 distances between the histograms.

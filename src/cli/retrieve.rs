@@ -21,9 +21,9 @@ pub struct RetrieveArgs {
     /// A collection: a folder, a manifest CSV or one file, as for `wdd ingest`.
     pub input: PathBuf,
     /// The combination, as weighted parts joined by `+` (parts: heat = the heat curve on the
-    /// unit axis, wave = the wave curve on the z-scored axis, both by Fréchet; dna = ShapeDNA by its log spectrum;
-    /// d2 = D2), each part divided by its median distance in this collection. Default:
-    /// `collection.descriptor` (`heat+dna`), or that when it is `curve`.
+    /// unit axis, wave = the wave curve on the z-scored axis, both by Fréchet; dna = ShapeDNA
+    /// by its log spectrum; d2 = D2), each part divided by its median distance in this
+    /// collection. Default: `collection.descriptor` (`heat+dna`), or that when it is `curve`.
     #[arg(long)]
     pub combine: Option<String>,
     /// `path,class` CSV (default: the collection's own classes, when it has them).
