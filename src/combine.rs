@@ -189,7 +189,8 @@ pub struct Parts {
     /// The combination the records were ingested for (`collection.descriptor`), what
     /// `wdd matrix` combines by default.
     pub descriptor: String,
-    /// The curve parts ([`PARTS`] names) that are not the record's own curve.
+    /// The curve parts ([`PARTS`] names) the combination weighs, other than the record's own
+    /// curve.
     #[serde(default)]
     pub curves: BTreeMap<String, PartCurve>,
     /// ShapeDNA: `lambda_i * area` of the non-zero eigenvalues, ascending.

@@ -441,6 +441,28 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
         chain.to_str().unwrap(),
     ]);
     assert_eq!(retrieval::read_csv(&chain).unwrap(), c);
+    // The records carry the curve parts the default weighs and no other (the wave curve would
+    // cost a second all-pairs pass), besides ShapeDNA and D2; a combination that needs the
+    // wave curve is refused, naming it.
+    let first: serde_json::Value = serde_json::from_str(
+        std::fs::read_to_string(&records)
+            .unwrap()
+            .lines()
+            .next()
+            .unwrap(),
+    )
+    .unwrap();
+    let parts = &first["parts"];
+    assert!(parts["curves"].as_object().unwrap().is_empty(), "{parts}");
+    assert!(parts["dna"].as_array().unwrap().len() > 10 && parts["d2"].is_array());
+    let r = common::TestCommand::new([
+        "matrix",
+        records.to_str().unwrap(),
+        "--descriptor",
+        "heat+wave",
+    ])
+    .expect(2);
+    assert!(r.stderr.contains("no wave part"), "{}", r.stderr);
     let plain = dir.path().join("plain.jsonl");
     ok(&[
         "ingest",

@@ -300,3 +300,45 @@ fn copies_in_flight_at_once_compute_one_eigenbasis_and_records_keep_order() {
     let first = &curves(&run)[0];
     assert!(curves(&run).iter().all(|c| c.2 == first.2));
 }
+
+/// Without a cache the default descriptor's parts (ShapeDNA and D2) take the eigenvalues the
+/// spectrum stage solved: one eigen solve per mesh, not two, and the records of a cached run.
+#[test]
+fn without_a_cache_each_eigenbasis_is_solved_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = collection(dir.path());
+    let cached = ingest(
+        &input,
+        &dir.path().join("cache"),
+        &dir.path().join("c.jsonl"),
+        &[],
+    );
+    assert!(cached.ok, "{}", cached.stderr);
+    let out = dir.path().join("n.jsonl");
+    let r = common::TestCommand::new([
+        "ingest",
+        common::arg(&input),
+        "--no-cache",
+        "--out",
+        common::arg(&out),
+        "-v",
+    ])
+    .run();
+    // Each mesh's line lists the stages it computed, in order, a stage again each time it
+    // was computed again.
+    let lines: Vec<&str> = r.stderr.lines().filter(|l| l.contains(" ok ")).collect();
+    assert_eq!(lines.len(), 6, "{}", r.stderr);
+    for l in &lines {
+        assert_eq!(l.matches("eigen").count(), 1, "{l}");
+        assert!(l.contains("parts"), "{l}");
+    }
+    let records: Vec<Value> = std::fs::read_to_string(&out)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(curves_of(&records), curves(&cached));
+    for (a, b) in records.iter().zip(&cached.records) {
+        assert_eq!(a["parts"], b["parts"], "{}", a["path"]);
+    }
+}

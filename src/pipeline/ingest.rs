@@ -121,7 +121,10 @@ pub fn ingest(
                                 }
                             };
                             match result {
-                                Ok(b) => w.basis = Some(b),
+                                Ok(b) => {
+                                    w.spectrum = Some((b.eigenvalues.clone(), b.n_zero));
+                                    w.basis = Some(b);
+                                }
                                 Err(e) => Ctx::fail(&mut w, e),
                             }
                         }

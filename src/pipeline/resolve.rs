@@ -99,6 +99,11 @@ pub(super) struct Work {
     /// cannot be read again to rebuild its operators).
     pub(super) mass: Option<Vec<f64>>,
     pub(super) basis: Option<Eigenbasis>,
+    /// The eigenvalues and zero modes of the basis the spectrum stage solved, and the surface
+    /// area of the operators, kept for the parts' ShapeDNA: without a cache the basis is gone
+    /// by then, and solving it again would double the mesh's cost.
+    pub(super) spectrum: Option<(Vec<f64>, usize)>,
+    pub(super) area: Option<f64>,
     pub(super) curve: Option<Curve>,
     /// What a combined descriptor needs besides the curve ([`Ctx::parts`]).
     pub(super) parts: Option<crate::combine::Parts>,
@@ -122,6 +127,8 @@ impl Work {
             ops: None,
             mass: None,
             basis: None,
+            spectrum: None,
+            area: None,
             curve: None,
             parts: None,
             computed: Vec::new(),
@@ -324,16 +331,20 @@ impl<'a> Ctx<'a> {
     }
 
     pub(super) fn operators(&self, w: &mut Work) -> Result<Operators, WddError> {
-        if let Some(o) = w.ops.take() {
-            return Ok(o);
-        }
-        let k = Self::keys(w);
-        self.resolve(&k.operators, || {
-            let m = self.mesh(w)?;
-            self.timed(w, Stage::Operators, || {
-                operators::build(&m, &self.cfg.operators)
-            })
-        })
+        let o = match w.ops.take() {
+            Some(o) => o,
+            None => {
+                let k = Self::keys(w);
+                self.resolve(&k.operators, || {
+                    let m = self.mesh(w)?;
+                    self.timed(w, Stage::Operators, || {
+                        operators::build(&m, &self.cfg.operators)
+                    })
+                })?
+            }
+        };
+        w.area = Some(o.area);
+        Ok(o)
     }
 
     pub(super) fn eigen(&self, w: &mut Work) -> Result<Eigenbasis, WddError> {
@@ -406,12 +417,20 @@ impl<'a> Ctx<'a> {
         use crate::combine::{PartCurve, Parts, CURVE_PARTS, PARTS};
         let k = Self::keys(w);
         let own = (self.cfg.embedding.filter, self.cfg.curve.axis);
-        // The curve parts other than this configuration's own, each with its configuration.
+        // The curve parts the combination weighs, other than this configuration's own, each
+        // with its configuration: an unweighted curve part would cost an all-pairs pass for
+        // nothing (ShapeDNA and D2 are cheap, and always carried).
+        let weights = self
+            .cfg
+            .collection
+            .combination()
+            .map_or([1.0; 4], |c| c.weights);
         let others: Vec<(&str, Config)> = PARTS
             .iter()
             .zip(&CURVE_PARTS)
-            .filter(|(_, &setting)| setting != own)
-            .map(|(name, &(filter, axis))| {
+            .enumerate()
+            .filter(|&(k, (_, &setting))| setting != own && weights[k] > 0.0)
+            .map(|(_, (name, &(filter, axis)))| {
                 let mut pc = self.cfg.clone();
                 pc.embedding.filter = filter;
                 pc.curve.axis = axis;
@@ -435,18 +454,33 @@ impl<'a> Ctx<'a> {
             }),
         );
         self.resolve(&key, || {
-            let basis = self.eigen(w)?;
-            let area = self.operators(w)?.area;
+            // The basis only when a curve part needs it; ShapeDNA needs its eigenvalues, which
+            // the spectrum stage kept when it solved them.
+            let mut basis = match others.is_empty() {
+                true => None,
+                false => Some(self.eigen(w)?),
+            };
+            let (values, n_zero) = match (&basis, w.spectrum.take()) {
+                (Some(b), _) => (b.eigenvalues.clone(), b.n_zero),
+                (None, Some(s)) => s,
+                (None, None) => {
+                    let b = self.eigen(w)?;
+                    (b.eigenvalues, b.n_zero)
+                }
+            };
+            let area = match w.area {
+                Some(a) => a,
+                None => self.operators(w)?.area,
+            };
             let mesh = self.mesh(w)?;
             let (dna, d2) = self.timed(w, Stage::Parts, || {
                 Ok::<_, WddError>((
-                    crate::baselines::shape_dna(&basis.eigenvalues, basis.n_zero, area),
+                    crate::baselines::shape_dna(&values, n_zero, area),
                     crate::baselines::d2(&mesh, &crate::baselines::D2Params::default()),
                 ))
             })?;
             drop(mesh);
             let mut curves = BTreeMap::new();
-            let mut basis = Some(basis);
             for (name, pc) in &others {
                 let sub = Ctx::new(self.cache, pc);
                 let mut pw = Work::new(w.index, w.input.clone());
