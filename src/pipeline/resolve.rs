@@ -456,9 +456,10 @@ impl<'a> Ctx<'a> {
         self.resolve(&key, || {
             // The basis only when a curve part needs it; ShapeDNA needs its eigenvalues, which
             // the spectrum stage kept when it solved them.
-            let mut basis = match others.is_empty() {
-                true => None,
-                false => Some(self.eigen(w)?),
+            let mut basis = if others.is_empty() {
+                None
+            } else {
+                Some(self.eigen(w)?)
             };
             let (values, n_zero) = match (&basis, w.spectrum.take()) {
                 (Some(b), _) => (b.eigenvalues.clone(), b.n_zero),
