@@ -19,27 +19,27 @@
 //! order, `gamma_dim`, and the `f32` roundings of the norms, their sum and `d2`, `4.02 u`;
 //! 6.3e-6 at `dim = 99`). So the bin of a pair is known unless its distance is within that
 //! error (or the `f32` rounding of `t = (d - min) / delta`) of a bin edge, could be an extreme
-//! (below `lo` or above `hi`, [`Thresholds`]): those pairs, about 0.1 % on the 51.2k torus,
-//! are recomputed directly in `f64` and binned as the `f64` pass bins them. The distance's
-//! error is the squared distance's bound `e` over `d`, and over `1.7 d` once `d2 >= 2 e`
+//! (below `lo` or above `hi`, [`Thresholds`]): those pairs, about 0.1 % on the 51.2k torus, are
+//! recomputed directly in `f64` and binned as the `f64` pass bins them. The distance's error is
+//! the squared distance's bound `e` over `d`, and over `1.7 d` once `d2 >= 2 e`
 //! ([`ROOT_ERROR`]; this cut the recomputed pairs by a third). (Close pairs, whose Gram
 //! distance cancels, need no test of their own: the bound is absolute, so their bin is in
-//! doubt, and they are recomputed, only when it is.) Counts and extremes are therefore those
-//! of `f64` distances; the caller
-//! checks that a recomputed pair lies at or beyond each threshold (the certificate) and
-//! otherwise runs the plain `f64` pass. The bracket's guess takes the same route: the
-//! farthest-pairs probe on `f32` products with its candidates recomputed in `f64`
-//! ([`Single::farthest`]), then this kernel over the near tiles with the probes' values as
-//! thresholds, so that every pair that could be an extreme is recomputed.
+//! doubt, and they are recomputed, only when it is.) Counts and extremes are therefore those of
+//! `f64` distances; the caller checks that a recomputed pair lies at or beyond each threshold
+//! (the certificate) and otherwise runs the plain `f64` pass. The bracket's guess takes the
+//! same route: the farthest-pairs probe on `f32` products with its candidates recomputed in
+//! `f64` ([`Single::farthest`]), then this kernel over the near tiles with the probes' values
+//! as thresholds, so that every pair that could be an extreme is recomputed.
 //!
 //! Moments: each block's `f32` distances of the sure pairs and their squares are summed in
 //! `f32` (at most twelve terms a lane, 24 on AVX-512), the blocks and the recomputed pairs in
-//! `f64`. These are the moments of the `f32` distances: the mean within about 5e-9 of the `f64` pass's on the
-//! test clouds, the standard deviation within about 7e-8 (the roundings of a pair's distance
-//! and of its square are correlated, and mostly cancel in the variance). A per-pair `f64`
-//! Newton step on the root (`d + (e2 - d^2) / 2d` with `e2` from the `f64` norms) would make
-//! them as accurate as the `f64` pass's, at about a fifth of the pass more on the EPYC (its
-//! binning took 0.83 of the product's time in the profile, against 0.54 without it).
+//! `f64`. These are the moments of the `f32` distances: the mean within about 5e-9 of the `f64`
+//! pass's on the test clouds, the standard deviation within about 7e-8 (the roundings of a
+//! pair's distance and of its square are correlated, and mostly cancel in the variance). A
+//! per-pair `f64` Newton step on the root (`d + (e2 - d^2) / 2d` with `e2` from the `f64`
+//! norms) would make them as accurate as the `f64` pass's, at about a fifth of the pass more on
+//! the EPYC (its binning took 0.83 of the product's time in the profile, against 0.54 without
+//! it).
 
 use super::avx512::{self, cancelled as recompute, drain, finish_tile, first, merge_lanes, pack};
 use super::probe::farthest_pairs_probe;
