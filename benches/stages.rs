@@ -13,10 +13,12 @@
 //! stage, peak memory, pairs per second, the histogram's effective GFLOP/s (`N^2/2 * 2 * dim`
 //! flops: one pass over all pairs, the cost floor; a second pass, when the provisional bracket
 //! misses, shows as half the rate), the histogram's time over that floor at the rate faer's
-//! tile products reach on this machine in the same precision (measured right after the run),
-//! the same over the single-precision floor (the certified `f64` builds' aim), and for the tori the speed-up over the SciPy/NumPy reference
-//! timings of the speed issue (ARPACK shift-invert with CHOLMOD, 2 threads, same machine
-//! kind): eigenpairs and end to end.
+//! tile products reach on this machine in the same precision (measured right after the run;
+//! for an `avx2` run, faer's x86 kernels held to 256 bits, so that the ratio is the one an
+//! AVX2-only processor would show), the same over the single-precision floor (the certified
+//! `f64` builds' aim), and for the tori the speed-up over the SciPy/NumPy reference timings
+//! of the speed issue (ARPACK shift-invert with CHOLMOD, 2 threads, same machine kind):
+//! eigenpairs and end to end.
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
@@ -38,12 +40,81 @@ fn peak_rss_mib() -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
-/// This machine's rate (GFLOP/s) for the histogram's products done the plain way: faer tile
-/// products (512 x 512, inner dimension `dim`), one per task on all cores, for about half a
-/// second. `N^2/2 * 2 * dim` flops at this rate is the histogram's one-pass floor.
-fn matmul_rate<T: faer::traits::ComplexField + Copy + Send + Sync>(
+/// How a floor's tile products are done: by faer, which picks AVX-512 where the processor
+/// has it, or by faer's x86 product kernels held to 256-bit AVX2 + FMA, the width the `avx2`
+/// build runs at, so that an `avx2` run on an AVX-512 machine is measured against the floor
+/// an AVX2-only machine would have.
+#[derive(Clone, Copy, PartialEq)]
+enum Width {
+    Faer,
+    Avx2,
+}
+
+/// `dst = lhs * rhs^T` by faer's x86 product kernel at 256 bits (what faer itself calls on
+/// an AVX2 + FMA processor), one thread. `T` is `f32` or `f64`.
+#[cfg(target_arch = "x86_64")]
+fn avx2_product<T: 'static + Copy>(
+    dst: faer::MatMut<'_, T>,
+    lhs: faer::MatRef<'_, T>,
+    rhs: faer::MatRef<'_, T>,
+    one: T,
+) {
+    use private_gemm_x86::{Accum, DType, DstKind, IType, InstrSet};
+    use std::any::TypeId;
+    let dtype = if TypeId::of::<T>() == TypeId::of::<f32>() {
+        DType::F32
+    } else {
+        assert!(TypeId::of::<T>() == TypeId::of::<f64>(), "f32 or f64");
+        DType::F64
+    };
+    assert!(
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    );
+    let rhs = rhs.transpose();
+    let (m, n, k) = (dst.nrows(), dst.ncols(), lhs.ncols());
+    assert!(lhs.nrows() == m && rhs.ncols() == n && rhs.nrows() == k);
+    // SAFETY: the three views are valid for their shapes and strides (checked above), `dst`
+    // is borrowed mutably and does not alias them, `dtype` is `T`'s, and the processor has
+    // AVX2 and FMA (asserted); the arguments are those faer's own `matmul` passes.
+    unsafe {
+        private_gemm_x86::gemm(
+            dtype,
+            IType::U64,
+            InstrSet::Avx256,
+            m,
+            n,
+            k,
+            dst.as_ptr_mut() as *mut (),
+            dst.row_stride(),
+            dst.col_stride(),
+            std::ptr::null(),
+            std::ptr::null(),
+            DstKind::Full,
+            Accum::Replace,
+            lhs.as_ptr() as *const (),
+            lhs.row_stride(),
+            lhs.col_stride(),
+            false,
+            std::ptr::null(),
+            0,
+            rhs.as_ptr() as *const (),
+            rhs.row_stride(),
+            rhs.col_stride(),
+            false,
+            &raw const one as *const (),
+            1,
+        );
+    }
+}
+
+/// This machine's rate (GFLOP/s) for the histogram's products done the plain way: tile
+/// products (512 x 512, inner dimension `dim`) at `width`, one per task on all cores, the
+/// best of four quarter-second windows. `N^2/2 * 2 * dim` flops at this rate is the
+/// histogram's one-pass floor.
+fn matmul_rate<T: faer::traits::ComplexField + Copy + Send + Sync + Into<f64> + 'static>(
     dim: usize,
     of: impl Fn(f64) -> T,
+    width: Width,
 ) -> f64 {
     let t = 512;
     let one = of(1.0);
@@ -56,25 +127,53 @@ fn matmul_rate<T: faer::traits::ComplexField + Copy + Send + Sync>(
             || Mat::<T>::zeros(t, t),
             |g, i| {
                 let (a, b) = (i % 2 * t, (i + 1) % 2 * t);
-                matmul(
-                    g.as_mut(),
-                    Accum::Replace,
-                    x.as_ref().subrows(a, t),
-                    x.as_ref().subrows(b, t).transpose(),
-                    one,
-                    Par::Seq,
-                );
+                let (lhs, rhs) = (x.as_ref().subrows(a, t), x.as_ref().subrows(b, t));
+                match width {
+                    #[cfg(target_arch = "x86_64")]
+                    Width::Avx2 => avx2_product(g.as_mut(), lhs, rhs, one),
+                    _ => matmul(
+                        g.as_mut(),
+                        Accum::Replace,
+                        lhs,
+                        rhs.transpose(),
+                        one,
+                        Par::Seq,
+                    ),
+                }
             },
         )
     };
-    round();
-    let clock = Instant::now();
-    let mut rounds = 0;
-    while clock.elapsed().as_secs_f64() < 0.5 {
-        round();
-        rounds += 1;
+    // The AVX2 product is checked against faer's before it is timed.
+    if width == Width::Avx2 {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let (lhs, rhs) = (x.as_ref().subrows(0, t), x.as_ref().subrows(t, t));
+            let mut ours = Mat::<T>::zeros(t, t);
+            avx2_product(ours.as_mut(), lhs, rhs, one);
+            let faers = lhs * rhs.transpose();
+            let worst = (0..t * t)
+                .map(|e| (ours[(e / t, e % t)].into() - faers[(e / t, e % t)].into()).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                worst <= 1e-4 * dim as f64,
+                "the AVX2 product is off by {worst}"
+            );
+        }
     }
-    (rounds * tiles) as f64 * (t * t * dim * 2) as f64 / clock.elapsed().as_secs_f64() / 1e9
+    round();
+    // The best of four quarter-second windows: a slow spell of the VM in one window would
+    // otherwise lower the floor's rate and flatter the ratio to it.
+    (0..4)
+        .map(|_| {
+            let clock = Instant::now();
+            let mut rounds = 0;
+            while clock.elapsed().as_secs_f64() < 0.25 {
+                round();
+                rounds += 1;
+            }
+            (rounds * tiles) as f64 * (t * t * dim * 2) as f64 / clock.elapsed().as_secs_f64() / 1e9
+        })
+        .fold(0.0, f64::max)
 }
 
 /// SciPy reference (vertices, eigen s, end-to-end s) from the speed issue.
@@ -159,11 +258,17 @@ fn one(spec: &str, sampled: bool, f32: bool, kernel: KernelChoice) {
     let (gflops, floor, floor32) = if sampled {
         ("-".to_string(), "-".to_string(), "-".to_string())
     } else {
-        let rate32 = matmul_rate(dims, |v| v as f32);
+        // An `avx2` run's floor is at AVX2's width even where faer would use AVX-512.
+        let width = if ran == "avx2" {
+            Width::Avx2
+        } else {
+            Width::Faer
+        };
+        let rate32 = matmul_rate(dims, |v| v as f32, width);
         let rate = if f32 {
             rate32
         } else {
-            matmul_rate(dims, |v| v)
+            matmul_rate(dims, |v| v, width)
         };
         let over = |rate: f64| format!("{:.2}x", tm.histogram * rate * 1e9 / (pairs * 2.0 * dim));
         (

@@ -14,13 +14,23 @@
 //! floor. Both builds bin by the same test, lane for lane.
 //!
 //! For a pair, `d2 = (r_p + r_q) - 2 g` in `f32` (with `r` the squared norms rounded to `f32`
-//! and `g` the `f32` product) is within `eps (|x_p|^2 + |x_q|^2)` of the `f64` distance
-//! ([`eps`]: the rounding of the coordinates, `2 u`, the summation of `dim` products in any
-//! order, `gamma_dim`, and the `f32` roundings of the norms, their sum and `d2`, `4.02 u`;
-//! 6.3e-6 at `dim = 99`). So the bin of a pair is known unless its distance is within that
-//! error (or the `f32` rounding of `t = (d - min) / delta`) of a bin edge, could be an extreme
-//! (below `lo` or above `hi`, [`Thresholds`]): those pairs, about 0.1 % on the 51.2k torus, are
-//! recomputed directly in `f64` and binned as the `f64` pass bins them. The distance's error is
+//! and `g` the `f32` product) is within `eps_rounding (|x_p|^2 + |x_q|^2) + rho_p + rho_q` of
+//! the `f64` distance: the rounding of the coordinates, `2 u`, and the `f32` roundings of the
+//! norms, their sum and `d2`, `4.02 u` ([`eps_rounding`]), plus the error of the FMA chain,
+//! bounded per row ([`summation_error`]: `rho_p = u (1 + gamma_dim) sum_k m_k x_pk^2`, with
+//! `m_k` the partial sums that hold term `k`). The coordinates are summed in ascending order
+//! of their energy, so that the large ones, the first modes of a heat-filtered embedding,
+//! have small `m_k` (against the order-free bound `gamma_dim (|x_p|^2 + |x_q|^2)`, [`eps`],
+//! which the probes' faer products keep). And the smallest coordinates, as long as their
+//! energies add up to at most `eps_rounding` of the total, are left out of the product: the
+//! norms stay whole, so leaving out `t_p` and `t_q` moves `d2` by `2 <t_p, t_q>`, at most
+//! `|t_p|^2 + |t_q|^2`, which each row's `rho` takes in. So the bin of a pair is known unless
+//! its distance is within that error (or the `f32` rounding of `t = (d - min) / delta`) of a
+//! bin edge, or could be an extreme (below `lo` or above `hi`, [`Thresholds`]): those pairs
+//! are recomputed directly in `f64` and binned as the `f64` pass bins them. On the 51.2k
+//! torus (heat filter, 99 coordinates) the product keeps 78 coordinates, and 0.046 % of the
+//! 1.31 G pairs are recomputed (0.60 M; 1.40 M, 0.107 %, with the order-free bound and all
+//! 99 coordinates): the pass takes about 12 % less time. The distance's error is
 //! the squared distance's bound `e` over `d`, and over `1.7 d` once `d2 >= 2 e`
 //! ([`ROOT_ERROR`]; this cut the recomputed pairs by a third). (Close pairs, whose Gram
 //! distance cancels, need no test of their own: the bound is absolute, so their bin is in
@@ -33,9 +43,11 @@
 //!
 //! Moments: each block's `f32` distances of the sure pairs and their squares are summed in
 //! `f32` (at most twelve terms a lane, 24 on AVX-512), the blocks and the recomputed pairs in
-//! `f64`. These are the moments of the `f32` distances: the mean within about 5e-9 of the `f64`
-//! pass's on the test clouds, the standard deviation within about 7e-8 (the roundings of a
-//! pair's distance and of its square are correlated, and mostly cancel in the variance). A
+//! `f64`. These are the moments of the `f32` distances: on 30 random clouds (dimension 7 to 87)
+//! the mean was within 1.6e-8 of the `f64` pass's and the standard deviation within 1.6e-6
+//! (a block's `f32` sum of squares is off by up to about `12 u`, and the variance,
+//! `E d^2 - mean^2`, multiplies that by `E d^2 / var`; the earlier bound and order of the
+//! sums gave the same). A
 //! per-pair `f64` Newton step on the root (`d + (e2 - d^2) / 2d` with `e2` from the `f64`
 //! norms) would make them as accurate as the `f64` pass's, at about a fifth of the pass more on
 //! the EPYC (its binning took 0.83 of the product's time in the profile, against 0.54 without
@@ -71,20 +83,28 @@ const MR512: usize = avx512::V * 16;
 /// The embedding in single precision, packed for the fused product, with what the
 /// certificate needs.
 pub(super) struct Single {
-    /// Row-major `n x dim`, each value rounded to nearest `f32` (for the probes).
+    /// Row-major `n x dim`, each value rounded to nearest `f32`, the coordinates in ascending
+    /// order of energy (for the probes).
     data: Vec<f32>,
-    /// The same in panels of `width` rows, k-major ([`pack`]), then the zero panels a
-    /// register block's loads past the last row read.
+    /// The last `kept` coordinates of each row in panels of `width` rows, k-major ([`pack`]),
+    /// then the zero panels a register block's loads past the last row read.
     packed: Vec<f32>,
     /// Rows per panel: eight for the AVX2 build, sixteen for the AVX-512 one.
     width: usize,
     n: usize,
     dim: usize,
+    /// Coordinates in the fused product (the largest `kept` of the `dim`).
+    kept: usize,
     /// `|x_p|^2` (of the `f64` rows) rounded to `f32`, then zeros (a block's loads past the
     /// last row stay inside).
     norms: Vec<f32>,
-    /// The bound of [`eps`].
+    /// The bound of [`eps`], for products summed in any order (the probes').
     eps: f32,
+    /// The bound of [`eps_rounding`]: what [`tile`] and [`tile512`] add to `rho_p + rho_q`.
+    eps_rounding: f32,
+    /// `rho_p` of [`summation_error`] for each row (the fused products' summation error, the
+    /// coordinates in the packed order), then zeros as for `norms`.
+    rho: Vec<f32>,
 }
 
 impl Single {
@@ -100,17 +120,62 @@ impl Single {
         if dim == 0 || !(hi <= 1e20 && (lo >= 1e-20 || lo == 0.0) && hi >= 1e-20) {
             return None;
         }
-        let x32: Vec<f32> = x.iter().map(|&v| v as f32).collect();
-        let pad = std::iter::repeat_n(0.0, MR.max(MR512));
+        // The coordinates in ascending order of their energy (`sum_p x_pk^2`), so that the
+        // fused products add the largest last and their rounding errors stay small
+        // ([`summation_error`]); distances do not depend on the order.
+        let mut energy = vec![0.0f64; dim];
+        for row in x.chunks_exact(dim) {
+            for (e, &v) in energy.iter_mut().zip(row) {
+                *e += v * v;
+            }
+        }
+        let mut order: Vec<usize> = (0..dim).collect();
+        order.sort_by(|&a, &b| energy[a].total_cmp(&energy[b]).then(a.cmp(&b)));
+        // The smallest coordinates, while their energies add up to at most `eps_rounding` of
+        // the total, are left out of the product: a row's left-out part `t_p` changes the
+        // product by `<t_p, t_q>`, which its bound takes in ([`summation_error`]). On
+        // heat-filtered embeddings that is about a fifth of the coordinates (the last modes'
+        // weights are below 1e-8 of the first's); on flat ones, none.
+        let budget = eps_rounding_f64() * energy.iter().sum::<f64>();
+        let (mut dropped, mut spent) = (0, 0.0);
+        while dropped + 1 < dim && spent + energy[order[dropped]] <= budget {
+            spent += energy[order[dropped]];
+            dropped += 1;
+        }
+        let kept = dim - dropped;
+        let x32: Vec<f32> = x
+            .chunks_exact(dim)
+            .flat_map(|row| order.iter().map(move |&k| row[k] as f32))
+            .collect();
+        let product: Vec<f32> = x32
+            .chunks_exact(dim)
+            .flat_map(|row| row[dropped..].iter().copied())
+            .collect();
+        let pad = MR.max(MR512);
+        let rho = x32
+            .chunks_exact(dim)
+            .zip(x.chunks_exact(dim))
+            .map(|(row32, row)| {
+                let tail: f64 = order[..dropped].iter().map(|&k| row[k] * row[k]).sum();
+                summation_error(&row32[dropped..], tail)
+            })
+            .chain(std::iter::repeat_n(0.0, pad));
         Some(Single {
             // Both builds block three row vectors (`V == avx512::V`).
-            packed: pack(&x32, dim, width, V - 1),
+            packed: pack(&product, kept, width, V - 1),
+            rho: rho.collect(),
             data: x32,
             width,
             n: norms.len(),
             dim,
-            norms: norms.iter().map(|&v| v as f32).chain(pad).collect(),
+            kept,
+            norms: norms
+                .iter()
+                .map(|&v| v as f32)
+                .chain(std::iter::repeat_n(0.0, pad))
+                .collect(),
             eps: eps(dim),
+            eps_rounding: eps_rounding(),
         })
     }
 
@@ -140,11 +205,12 @@ impl Single {
 }
 
 /// The bound `|d2 - |x_p - x_q|^2| <= eps (|x_p|^2 + |x_q|^2)` for `dim` coordinates,
-/// `u = 2^-24`.
+/// `u = 2^-24`, whatever the order in which the products are summed (the probes' faer
+/// products).
 ///
 /// Rounding the coordinates to `f32` changes each product by at most `(2 u + u^2) |a b|`;
-/// summing `dim` products in any order, rounded one by one or fused (here one FMA chain per
-/// lane) adds at most `gamma_dim (1 + u)^2 sum |a b|`; with `sum |a_k b_k| <= |x_p| |x_q|` (Cauchy–Schwarz)
+/// summing `dim` products in any order, rounded one by one or fused, adds at most
+/// `gamma_dim (1 + u)^2 sum |a b|`; with `sum |a_k b_k| <= |x_p| |x_q|` (Cauchy–Schwarz)
 /// and `2 |x_p| |x_q| <= |x_p|^2 + |x_q|^2`, `2 g` is off by at most
 /// `(2.0001 u + 1.0001 gamma_dim)` of the norms. The `f32` roundings of the norms, their sum
 /// and `d2` (`|d2| <= 2 (|x_p|^2 + |x_q|^2)`) add `4.02 u`.
@@ -152,7 +218,44 @@ pub(super) fn eps(dim: usize) -> f32 {
     let u = f64::from(f32::EPSILON) / 2.0;
     let m = dim as f64;
     let gamma = m * u / (1.0 - m * u);
-    (((2.0001 + 4.02) * u + 1.0001 * gamma) * (1.0 + 1e-6)) as f32
+    (eps_rounding_f64() + 1.0001 * gamma * (1.0 + 1e-6)) as f32
+}
+
+/// The part of [`eps`] that does not depend on the summation: the coordinates' rounding and
+/// the `f32` arithmetic of the norms and of `d2`, `(2.0001 + 4.02) u`. The fused kernels'
+/// bound is `eps_rounding (|x_p|^2 + |x_q|^2) + rho_p + rho_q` ([`summation_error`]).
+fn eps_rounding() -> f32 {
+    eps_rounding_f64() as f32
+}
+
+fn eps_rounding_f64() -> f64 {
+    let u = f64::from(f32::EPSILON) / 2.0;
+    (2.0001 + 4.02) * u * (1.0 + 1e-6)
+}
+
+/// `rho_p` for row `a` (the `f32` coordinates of the product, in the order the fused kernels
+/// sum them) whose left-out coordinates have squared norm `tail`. With one FMA chain per
+/// pair, `s_k = fl(s_(k-1) + a_k b_k)` is off by at most `u |s_k|` and `|s_k| <= (1 + u)^k
+/// sum_(j <= k) |a_j b_j|`, so the product is off by at most `u (1 + gamma_m) sum_j m_j
+/// |a_j b_j|` over its `m` terms, with `m_j = m - j` (0-based: the partial sums that hold term
+/// `j`); by `|a_j b_j| <= (a_j^2 + b_j^2) / 2` twice the product is off by at most `rho_a +
+/// rho_b` with `rho_a = u (1 + gamma_m) sum_j m_j a_j^2`. Leaving out coordinates `t_a` and
+/// `t_b` changes twice the product by `2 <t_a, t_b>`, at most `|t_a|^2 + |t_b|^2`: `tail` is
+/// added. With the coordinates in ascending order of energy the large ones have small `m_j`:
+/// on heat-filtered embeddings, whose weights fall by orders of magnitude, `rho` is a small
+/// fraction of `gamma_dim |a|^2`, the bound of a summation in any order, and fewer pairs are
+/// recomputed. Rounded up (the factor `1 + 1e-6` covers the `f64` sums and the rounding to
+/// `f32`), plus half of [`TINY`] (the products below `2^-126`).
+fn summation_error(a: &[f32], tail: f64) -> f32 {
+    let u = f64::from(f32::EPSILON) / 2.0;
+    let m = a.len() as f64;
+    let gamma = m * u / (1.0 - m * u);
+    let r: f64 = a
+        .iter()
+        .enumerate()
+        .map(|(j, &v)| (a.len() - j) as f64 * f64::from(v) * f64::from(v))
+        .sum();
+    ((u * (1.0 + gamma) * r + tail) * (1.0 + 1e-6) + f64::from(TINY) / 2.0) as f32
 }
 
 /// `g[c * V + v] = sum_k a_v[k] b_c[k]` over `dim >= 1` steps, for the three row vectors
@@ -259,7 +362,7 @@ pub(super) unsafe fn tile(
     th: Thresholds,
     lanes: &mut Vec<u64>,
 ) {
-    let (n, dim) = (s.n(), s.dim);
+    let (n, dim) = (s.n(), s.kept);
     // Blocks start on panels, and their columns lie in one panel.
     assert!(
         blk.i0.is_multiple_of(L)
@@ -270,7 +373,9 @@ pub(super) unsafe fn tile(
             && blk.j0 + blk.nj <= n
             && s.width == L
             && s.packed.len() == (n.div_ceil(L) + V - 1) * dim * L
-            && ex.data.len() == n * dim,
+            && s.norms.len() >= n + MR
+            && s.rho.len() >= n + MR
+            && ex.data.len() == n * s.dim,
         "tile outside the embedding"
     );
     let bn = p.bin;
@@ -280,14 +385,13 @@ pub(super) unsafe fn tile(
     let skip = (bn.bins + 1) as f32;
     // SAFETY (the whole body): a row block's loads read panels `(i0 + r0) / L + v`, `v < V`,
     // with `i0 + r0 < n`, inside the `V - 1` zero panels past the last (asserted above); a
-    // column's, lane `(j0 + c0) % L + c < L` of panel `(j0 + c0) / L`; norms at most `MR - 1`
-    // past row `n - 1`, inside their padding; count increments index `l * stride + i` with
-    // `l < L` and `i <= bins + 1 < stride`.
+    // column's, lane `(j0 + c0) % L + c < L` of panel `(j0 + c0) / L`; norms and `rho` at
+    // most `MR - 1` past row `n - 1`, inside their padding; count increments index
+    // `l * stride + i` with `l < L` and `i <= bins + 1 < stride`.
     unsafe {
         let (two, zero) = (_mm256_set1_ps(2.0), _mm256_setzero_ps());
-        let (eps, tiny, ulps) = (
-            _mm256_set1_ps(s.eps),
-            _mm256_set1_ps(TINY),
+        let (eps, ulps) = (
+            _mm256_set1_ps(s.eps_rounding),
             _mm256_set1_ps(8.0 * f32::EPSILON / 2.0),
         );
         // Below one bin in 1e4 the f32 arithmetic of t itself is not trusted; the
@@ -323,10 +427,11 @@ pub(super) unsafe fn tile(
             let r0 = ib * MR;
             let ap = s.packed.as_ptr().add((blk.i0 + r0) * dim);
             let mut rows = [0u32; V];
-            let mut rp = [zero; V];
+            let (mut rp, mut rhop) = ([zero; V], [zero; V]);
             for v in 0..V {
                 rows[v] = first(blk.ni as isize - (r0 + v * L) as isize, L as u32);
                 rp[v] = _mm256_loadu_ps(s.norms.as_ptr().add(blk.i0 + r0 + v * L));
+                rhop[v] = _mm256_loadu_ps(s.rho.as_ptr().add(blk.i0 + r0 + v * L));
             }
             for jb in 0..blk.nj.div_ceil(NR) {
                 let c0 = jb * NR;
@@ -353,6 +458,7 @@ pub(super) unsafe fn tile(
                     }
                     let qq = blk.j0 + q;
                     let vrq = _mm256_set1_ps(*s.norms.get_unchecked(qq));
+                    let vrhoq = _mm256_set1_ps(*s.rho.get_unchecked(qq));
                     for v in 0..V {
                         let mut valid = rows[v];
                         if diagonal {
@@ -364,7 +470,7 @@ pub(super) unsafe fn tile(
                         let gv = g[c * V + v];
                         let sum = _mm256_add_ps(rp[v], vrq);
                         let d2 = _mm256_fnmadd_ps(two, gv, sum);
-                        let err = _mm256_fmadd_ps(sum, eps, tiny);
+                        let err = _mm256_fmadd_ps(sum, eps, _mm256_add_ps(rhop[v], vrhoq));
                         let d2c = _mm256_max_ps(d2, zero);
                         let d = _mm256_sqrt_ps(d2c);
                         let t = _mm256_mul_ps(_mm256_sub_ps(d, vmin), vinv);
@@ -472,7 +578,7 @@ pub(super) unsafe fn tile512(
     const V: usize = avx512::V;
     const NR: usize = 8;
     const MR: usize = MR512;
-    let (n, dim) = (s.n(), s.dim);
+    let (n, dim) = (s.n(), s.kept);
     assert!(
         s.width == L
             && blk.i0.is_multiple_of(L)
@@ -483,7 +589,8 @@ pub(super) unsafe fn tile512(
             && blk.j0 + blk.nj <= n
             && s.packed.len() == (n.div_ceil(L) + V - 1) * dim * L
             && s.norms.len() >= n + MR
-            && ex.data.len() == n * dim,
+            && s.rho.len() >= n + MR
+            && ex.data.len() == n * s.dim,
         "tile outside the embedding"
     );
     let bn = p.bin;
@@ -493,15 +600,14 @@ pub(super) unsafe fn tile512(
     // SAFETY (the whole body): as in `tile`, with panels of sixteen rows: a row block's loads
     // read panels `(i0 + r0) / L + v`, `v < V`, with `i0 + r0 < n`, inside the `V - 1` zero
     // panels past the last; a column's, lane `(j0 + c0) % L + c < L` of panel `(j0 + c0) / L`
-    // (`j0 + c0` a multiple of `NR = L / 2`); norms at most `MR - 1` past row `n - 1`, inside
-    // their padding; count increments index `l * stride + i` with `l < L` and
+    // (`j0 + c0` a multiple of `NR = L / 2`); norms and `rho` at most `MR - 1` past row `n - 1`,
+    // inside their padding; count increments index `l * stride + i` with `l < L` and
     // `i <= bins + 1 < stride`.
     unsafe {
         let (offs, vskip, _) = avx512::lanes16(stride, bn.bins);
         let (two, zero) = (_mm512_set1_ps(2.0), _mm512_setzero_ps());
-        let (eps, tiny, ulps) = (
-            _mm512_set1_ps(s.eps),
-            _mm512_set1_ps(TINY),
+        let (eps, ulps) = (
+            _mm512_set1_ps(s.eps_rounding),
             _mm512_set1_ps(8.0 * f32::EPSILON / 2.0),
         );
         let g0 = _mm512_set1_ps(p.guard.max(<f32 as super::Real>::GUARD_BINS) as f32);
@@ -530,10 +636,11 @@ pub(super) unsafe fn tile512(
             let r0 = ib * MR;
             let ap = s.packed.as_ptr().add((blk.i0 + r0) * dim);
             let mut rows = [0u32; V];
-            let mut rp = [zero; V];
+            let (mut rp, mut rhop) = ([zero; V], [zero; V]);
             for v in 0..V {
                 rows[v] = first(blk.ni as isize - (r0 + v * L) as isize, L as u32);
                 rp[v] = _mm512_loadu_ps(s.norms.as_ptr().add(blk.i0 + r0 + v * L));
+                rhop[v] = _mm512_loadu_ps(s.rho.as_ptr().add(blk.i0 + r0 + v * L));
             }
             for jb in 0..blk.nj.div_ceil(NR) {
                 let c0 = jb * NR;
@@ -562,6 +669,7 @@ pub(super) unsafe fn tile512(
                     }
                     let qq = blk.j0 + q;
                     let vrq = _mm512_set1_ps(*s.norms.get_unchecked(qq));
+                    let vrhoq = _mm512_set1_ps(*s.rho.get_unchecked(qq));
                     for v in 0..V {
                         let mut valid = rows[v];
                         if diagonal {
@@ -574,7 +682,7 @@ pub(super) unsafe fn tile512(
                         // The arithmetic and the sure test of `tile`, lane for lane.
                         let sum = _mm512_add_ps(rp[v], vrq);
                         let d2 = _mm512_fnmadd_ps(two, g[c * V + v], sum);
-                        let err = _mm512_fmadd_ps(sum, eps, tiny);
+                        let err = _mm512_fmadd_ps(sum, eps, _mm512_add_ps(rhop[v], vrhoq));
                         let d2c = _mm512_max_ps(d2, zero);
                         let d = _mm512_sqrt_ps(d2c);
                         let t = _mm512_mul_ps(_mm512_sub_ps(d, vmin), vinv);
@@ -634,5 +742,108 @@ pub(super) unsafe fn tile512(
             sums.1 + _mm512_reduce_add_pd(vs2),
             p,
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// `n` rows of `dim` coordinates, coordinate `k` scaled by `w(k)` and, when `positive`,
+    /// all of one sign (the partial sums then only grow, the summation's worst case).
+    fn rows(n: usize, dim: usize, w: impl Fn(usize) -> f64, positive: bool) -> Vec<f64> {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        (0..n * dim)
+            .map(|i| {
+                let v: f64 = rng.gen_range(-1.0..1.0);
+                w(i % dim) * if positive { v.abs() + 0.5 } else { v }
+            })
+            .collect()
+    }
+
+    /// The fused kernels' arithmetic for one pair, in scalar: the FMA chain over the kept
+    /// coordinates in the packed order, `d2 = (r_p + r_q) - 2 g` and its bound, all in `f32`; and the running error of
+    /// the chain, `u sum_k |s_k|` (what the proof of [`summation_error`] bounds).
+    fn pair(s: &Single, p: usize, q: usize) -> (f32, f32, f64) {
+        let u = f64::from(f32::EPSILON) / 2.0;
+        let skip = s.dim - s.kept;
+        let (a, b) = (
+            &s.data[p * s.dim + skip..(p + 1) * s.dim],
+            &s.data[q * s.dim + skip..(q + 1) * s.dim],
+        );
+        let (mut g, mut running) = (0.0f32, 0.0f64);
+        for (x, y) in a.iter().zip(b) {
+            g = x.mul_add(*y, g);
+            running += u * f64::from(g.abs());
+        }
+        let sum = s.norms[p] + s.norms[q];
+        let d2 = (-2.0f32).mul_add(g, sum);
+        let err = sum.mul_add(s.eps_rounding, s.rho[p] + s.rho[q]);
+        (d2, err, running)
+    }
+
+    /// Every pair's `f32` distance is within the fused kernels' bound of the `f64` one, the
+    /// chain's running error within `(rho_p + rho_q) / 2`, on embeddings whose coordinates fall
+    /// off as heat-filtered ones do, listed largest first (the order is the kernels' to
+    /// choose), and on flat all-positive ones; on the first the bound is a small fraction
+    /// of the order-free one.
+    #[test]
+    fn the_fused_bound_holds_and_is_tighter_for_falling_weights() {
+        let (n, dim) = (240, 99);
+        for (name, w, positive, gain, dropped) in [
+            (
+                "falling",
+                &(|k: usize| (-(k as f64) / 8.0).exp()) as &dyn Fn(usize) -> f64,
+                false,
+                4.0,
+                20..60,
+            ),
+            (
+                "falling, positive",
+                &|k: usize| (-(k as f64) / 8.0).exp(),
+                true,
+                4.0,
+                20..60,
+            ),
+            ("flat, positive", &|_: usize| 1.0, true, 1.8, 0..1),
+        ] {
+            let x = rows(n, dim, w, positive);
+            let norms: Vec<f64> = x
+                .chunks_exact(dim)
+                .map(|r| r.iter().map(|v| v * v).sum())
+                .collect();
+            let s = Single::new(&x, dim, &norms, L).expect("in range");
+            assert!(
+                dropped.contains(&(dim - s.kept)),
+                "{name}: {} left out",
+                dim - s.kept
+            );
+            let (mut worst, mut ratio) = (0.0f64, 0.0f64);
+            for p in 0..n {
+                for q in p + 1..n {
+                    let (d2, err, running) = pair(&s, p, q);
+                    let exact: f64 = x[p * dim..(p + 1) * dim]
+                        .iter()
+                        .zip(&x[q * dim..(q + 1) * dim])
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum();
+                    let off = (f64::from(d2) - exact).abs();
+                    assert!(off <= f64::from(err), "{name} ({p}, {q}): {off} > {err}");
+                    let half = f64::from(s.rho[p] + s.rho[q]) / 2.0;
+                    assert!(
+                        running <= half,
+                        "{name} ({p}, {q}): running {running} > {half}"
+                    );
+                    worst = worst.max(off / f64::from(err));
+                    let order_free = f64::from(s.eps) * (norms[p] + norms[q]);
+                    ratio += order_free / f64::from(err);
+                }
+            }
+            let ratio = ratio / (n * (n - 1) / 2) as f64;
+            assert!(ratio >= gain, "{name}: the bound only {ratio}x tighter");
+            assert!(worst > 1e-3, "{name}: the errors are {worst} of the bound");
+        }
     }
 }

@@ -111,12 +111,14 @@ fn exact_tiles_agree_with_direct_pairs() {
     assert!((h.stats.min - min).abs() < 1e-7 && (h.stats.max - max).abs() < 1e-9);
     let mean = d.iter().sum::<f64>() / d.len() as f64;
     let std = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / d.len() as f64).sqrt();
-    // Within 1e-9 for the f64 Gram builds; the certified AVX2 build's moments are those of
-    // the embedding rounded to f32 (2.5e-9 off for the mean here, 8.4e-9 for the std).
-    let rel = if matches!(h.kernel, Some(Kernel::Avx2 | Kernel::Avx512)) {
-        1e-8
+    // Within 1e-9 for the f64 Gram builds. The certified builds' moments are those of the
+    // embedding rounded to f32, summed a block at a time in f32 (`certified.rs`): over 30
+    // random clouds (dimension 7 to 87) the mean was within 1.6e-8 and the std within 1.6e-6,
+    // as `s2 / n - mean^2` cancels (here 2e-9 and 3e-8).
+    let (rel, rel_std) = if matches!(h.kernel, Some(Kernel::Avx2 | Kernel::Avx512)) {
+        (3e-8, 3e-6)
     } else {
-        1e-9
+        (1e-9, 2e-9)
     };
     assert!(
         (h.stats.mean - mean).abs() < rel * mean,
@@ -124,7 +126,7 @@ fn exact_tiles_agree_with_direct_pairs() {
         h.stats.mean
     );
     assert!(
-        (h.stats.std - std).abs() < 2.0 * rel * std,
+        (h.stats.std - std).abs() < rel_std * std,
         "{} vs {std}",
         h.stats.std
     );
@@ -179,6 +181,44 @@ fn close_pair_across_tiles() -> Embedding {
     }
     emb.data = data.into();
     emb
+}
+
+/// A random cloud whose coordinate `k` is scaled by `exp(-k / 6)`, as heat-filtered
+/// embeddings fall off: the certified builds leave the smallest coordinates out of their
+/// product and bound what that changes.
+fn falling(n: usize, dim: usize, seed: u64) -> Embedding {
+    let mut emb = random_embedding(n, dim, seed);
+    let data: Vec<f64> = emb
+        .data
+        .iter()
+        .enumerate()
+        .map(|(i, v)| (v - 0.5) * (-((i % dim) as f64) / 6.0).exp())
+        .collect();
+    emb.data = data.into();
+    emb
+}
+
+/// [`lattice`] in its first coordinate, with row 100 moved to 100.5 and rows 100 and 102
+/// given the same second coordinate, whose energy is 0.8 of what the certified builds may
+/// leave out of their product (`6.02 u` of the total; a third coordinate is zero). Their
+/// Gram distance without it is `sqrt(2.25 + 2 s^2)` = 2.2, a bin beyond the true 1.5, so the
+/// bound must send that pair to be recomputed.
+fn lattice_with_tails(n: usize) -> Embedding {
+    let total: f64 = (0..n).map(|i| (i * i) as f64).sum();
+    let s2 = 0.4 * 6.02 * f64::from(f32::EPSILON) / 2.0 * total;
+    let mut data = vec![0.0; n * 3];
+    for i in 0..n {
+        data[i * 3] = i as f64;
+    }
+    data[100 * 3] = 100.5;
+    data[100 * 3 + 1] = s2.sqrt();
+    data[102 * 3 + 1] = s2.sqrt();
+    Embedding {
+        n,
+        dim: 3,
+        data: data.into(),
+        weights: vec![1.0; 3],
+    }
 }
 
 fn lattice(n: usize) -> Embedding {
@@ -386,7 +426,9 @@ fn f32_curves_are_within_1e4_of_f64() {
 /// Every build of the pass (portable, AVX2, fused AVX-512, as far as this processor runs
 /// them) gives the same counts, in both precisions, in one pass or two: clouds of several
 /// sizes and dimensions (the default's 99 too), tiles that are not multiples of the fused
-/// kernels' blocks, a lattice whose pairs all sit on edges, near-duplicate rows (cancelled
+/// kernels' blocks, a lattice whose pairs all sit on edges (and one with a pair that the
+/// certified builds' products see only in part), a cloud whose
+/// coordinates fall off as heat-filtered ones do, near-duplicate rows (cancelled
 /// single-precision Gram distances), a cloud whose provisional bracket misses, and one whose
 /// distances all lie within 1e-4 of each other.
 #[test]
@@ -399,6 +441,8 @@ fn every_kernel_gives_the_same_histogram() {
         (random_embedding(517, 99, 8), 512, 99),
         (random_embedding(1000, 9, 11), 512, 99),
         (lattice(300), 32, 298),
+        (lattice_with_tails(300), 32, 298),
+        (falling(700, 99, 12), 64, 99),
         (close, 64, 99),
         (missed, 64, 99),
         (simplex(200, 4), 64, 99),
