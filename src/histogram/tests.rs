@@ -427,10 +427,10 @@ fn f32_curves_are_within_1e4_of_f64() {
 /// them) gives the same counts, in both precisions, in one pass or two: clouds of several
 /// sizes and dimensions (the default's 99 too), tiles that are not multiples of the fused
 /// kernels' blocks, a lattice whose pairs all sit on edges (and one with a pair that the
-/// certified builds' products see only in part), a cloud whose
-/// coordinates fall off as heat-filtered ones do, near-duplicate rows (cancelled
-/// single-precision Gram distances), a cloud whose provisional bracket misses, and one whose
-/// distances all lie within 1e-4 of each other.
+/// certified builds' products see only in part), a cloud whose coordinates fall off as
+/// heat-filtered ones do, near-duplicate rows (cancelled single-precision Gram distances), a
+/// cloud whose provisional bracket misses, and one whose distances all lie within 1e-4 of
+/// each other.
 #[test]
 fn every_kernel_gives_the_same_histogram() {
     let (close, missed) = (near_duplicates(702, 20, 5), close_pair_across_tiles());
