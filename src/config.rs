@@ -336,7 +336,7 @@ impl Config {
         let h = &self.histogram;
         range(
             "histogram.bins",
-            (1..=100_000).contains(&h.bins),
+            (1..=crate::histogram::MAX_BINS).contains(&h.bins),
             "must be in 1..=100000",
         )?;
         range(

@@ -338,6 +338,9 @@ pub fn histogram(
     histogram_with_mass(emb, &[], params)
 }
 
+/// The most bins a histogram may have (the kernels truncate bin positions to `i32`).
+pub const MAX_BINS: usize = 100_000;
+
 /// Computes the pair histogram of an embedding whose vertices have lumped masses `mass` (read
 /// only when `params.weights` is [`PairWeights::Area`]).
 pub fn histogram_with_mass(
@@ -348,10 +351,11 @@ pub fn histogram_with_mass(
     if emb.n < 2 {
         return Err(HistogramError::TooFewVertices(emb.n));
     }
-    if params.bins == 0 {
-        return Err(HistogramError::BadParameter(
-            "bins must be at least 1".into(),
-        ));
+    if !(1..=MAX_BINS).contains(&params.bins) {
+        return Err(HistogramError::BadParameter(format!(
+            "bins must be in 1..={MAX_BINS} (got {})",
+            params.bins
+        )));
     }
     match &params.pairs {
         PairMode::Exact if params.weights == PairWeights::Area => {

@@ -8,11 +8,31 @@ use super::*;
 /// build 6x slower than the AVX2 one.
 #[inline(always)]
 pub(super) fn ceil_bin(t: f64, top: f64) -> usize {
-    // `bins` is at most 100000 (config), so `i32` holds every bin; its conversion is one
+    // `bins` is at most [`MAX_BINS`](super::MAX_BINS), so `i32` holds every bin; its conversion is one
     // instruction (and a vector one), where `usize`'s is a branchy sequence.
     let c = t.clamp(0.0, top);
     let i = c as i32;
     (i + ((i as f64) < c) as i32) as usize
+}
+
+/// [`ceil_bin`] of `t` and whether `t` is within `guard` of a whole number ([`edge_distance`]),
+/// by one truncation: for `c = t` in `[0, top]` and `f = c - trunc c`, `ceil c = trunc c + (f >
+/// 0)` and the distance to the nearest whole number is `min(f, 1 - f)`, both exact. Outside
+/// `[0, top]` (by rounding, or when a provisional bracket missed, which a second pass then
+/// corrects), `t` is near only within `guard` of the ends, so that a miss does not fill the
+/// pairs set aside; NaN gives bin 0, not near, as the two functions do.
+#[inline(always)]
+pub(super) fn bin_near(t: f64, top: f64, guard: f64) -> (u32, bool) {
+    // Comparisons, not `f64::clamp`/`min`, so that the loop vectorises (NaN goes to 0).
+    let c = if t > 0.0 { t } else { 0.0 };
+    let c = if c < top { c } else { top };
+    // SAFETY: 0 <= c <= top, and `bins` (`top`) is at most [`MAX_BINS`](super::MAX_BINS), so `c` truncates
+    // to an `i32` (one vector instruction, where `as i32` adds the saturation's checks).
+    let i = unsafe { c.to_int_unchecked::<i32>() };
+    let f = c - i as f64;
+    let e = if f < 1.0 - f { f } else { 1.0 - f };
+    let inside = t > -guard && t < top + guard;
+    ((i + (f > 0.0) as i32) as u32, e < guard && inside)
 }
 
 /// [`ceil_bin`] in single precision.
@@ -91,10 +111,10 @@ pub(super) fn bin_column(
             }
         }
         // Extremes of d^2 (NaN tracked by `nan`: plain comparisons vectorise where `f64::min`
-        // does not), then the roots and their sums, lane `l % L` by lane.
-        for (l, v) in d.iter_mut().enumerate() {
+        // does not), then the roots and their sums, lane `l % L` by lane: in groups of `L`
+        // (the chunks start on multiples of `L`), so that each lane's sums stay in a register.
+        let mut roots = |j: usize, v: &mut f64| {
             let x = *v;
-            let j = l % L;
             nan |= x.is_nan();
             lo4[j] = if x < lo4[j] { x } else { lo4[j] };
             hi4[j] = if x > hi4[j] { x } else { hi4[j] };
@@ -102,17 +122,26 @@ pub(super) fn bin_column(
             cs[j] += r;
             cs2[j] += r * r;
             *v = r;
+        };
+        let mut groups = d.chunks_exact_mut(L);
+        for g in &mut groups {
+            for (j, v) in g.iter_mut().enumerate() {
+                roots(j, v);
+            }
         }
-        // Bins, and whether a pair lies near an edge.
+        for (j, v) in groups.into_remainder().iter_mut().enumerate() {
+            roots(j, v);
+        }
+        // Bins, and whether a pair lies near an edge (one truncation for both).
         let mut near = false;
         for (i, &r) in idx.iter_mut().zip(d.iter()) {
-            let t = (r - b.min) * b.inv_delta;
-            near |= edge_distance(t) < p.guard;
-            *i = ceil_bin(t, top) as u32;
+            let (bin, close) = bin_near((r - b.min) * b.inv_delta, top, p.guard);
+            near |= close;
+            *i = bin;
         }
         if near {
             for (i, &r) in idx.iter_mut().zip(d.iter()) {
-                if edge_distance((r - b.min) * b.inv_delta) < p.guard {
+                if bin_near((r - b.min) * b.inv_delta, top, p.guard).1 {
                     if acc.side.len() < SIDE_CAP {
                         acc.side.push(r);
                     } else {

@@ -623,6 +623,12 @@ fn truncation_bins_equal_ceil_and_round() {
             got == e || (t.abs() > 1e9 && got >= 0.5) || (e.is_nan() && got.is_nan()),
             "{t}: {got} vs {e}"
         );
+        // The fused bin and edge test of the portable pass: the same bin, and near exactly
+        // when within the guard of a whole number and of `[0, top]`.
+        for guard in [0.0, 1e-9, 1e-6, 1e-4, 0.3] {
+            let near = e < guard && t > -guard && t < 99.0 + guard;
+            assert_eq!(bin_near(t, 99.0, guard), (want as u32, near), "{t} {guard}");
+        }
         let t32 = t as f32;
         let want = if t32.is_nan() {
             0
@@ -765,6 +771,16 @@ fn area_weights_through_the_parameters() {
     one[3] = 1.0;
     assert!(bad(&one, &sampled).contains("nearly all"));
     assert!(bad(&vec![0.0; emb.n], &sampled).contains("nearly all"));
+    // Bin counts the kernels' truncation to `i32` cannot hold are refused, as is none.
+    for bins in [0, MAX_BINS + 1, usize::MAX] {
+        let p = HistogramParams {
+            bins,
+            pairs: PairMode::Exact,
+            weights: PairWeights::Vertex,
+            ..Default::default()
+        };
+        assert!(bad(&mass, &p).contains("bins must be in"), "{bins}");
+    }
 }
 
 /// The sampled bins span the probes' extremes where the sample falls short of them, and the
