@@ -11,7 +11,8 @@
 //! accumulators (the product of the fused `f32` pass, `avx512::gram_f32`). Its squared
 //! distances are binned before they leave the registers: no product tile is written to memory
 //! and read back, which is what kept the faer-product build of this pass at 1.6x its `f32`
-//! floor. Both builds bin by the same test, lane for lane.
+//! floor. Both builds decide each pair by one test, [`certify`], written once over the two
+//! builds' intrinsics ([`Lanes`]).
 //!
 //! For a pair, `d2 = (r_p + r_q) - 2 g` in `f32` (with `r` the squared norms rounded to `f32`
 //! and `g` the `f32` product) is within `eps_rounding (|x_p|^2 + |x_q|^2) + rho_p + rho_q` of
@@ -258,6 +259,280 @@ fn summation_error(a: &[f32], tail: f64) -> f32 {
     ((u * (1.0 + gamma) * r + tail) * (1.0 + 1e-6) + f64::from(TINY) / 2.0) as f32
 }
 
+/// One register of `f32` pairs as the certificate sees it, in the two builds' intrinsics:
+/// AVX2's `__m256` (eight lanes, a mask is a vector of all-ones lanes) and AVX-512's `__m512`
+/// (sixteen, a mask is a `k` register). The test itself, [`certify`], is written once over
+/// these, so both builds decide every pair by the same arithmetic, lane for lane.
+///
+/// # Safety
+/// Every method is an intrinsic of its build: it may run only where the processor has that
+/// build's features (AVX2 and FMA; AVX-512 F/DQ/VL), as in [`tile`] and [`tile512`], which
+/// inline them.
+trait Lanes: Copy {
+    type Mask: Copy;
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn splat(v: f32) -> Self;
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn add(self, o: Self) -> Self;
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn sub(self, o: Self) -> Self;
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn mul(self, o: Self) -> Self;
+    /// `self * a + b`, fused.
+    ///
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn mul_add(self, a: Self, b: Self) -> Self;
+    /// `b - self * a`, fused.
+    ///
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn neg_mul_add(self, a: Self, b: Self) -> Self;
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn max(self, o: Self) -> Self;
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn sqrt(self) -> Self;
+    /// `|t - round(t)|` (ties to even), exactly.
+    ///
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn edge_distance(self) -> Self;
+    /// Ordered `>=` (false with a NaN).
+    ///
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn ge(self, o: Self) -> Self::Mask;
+    /// Ordered `>`.
+    ///
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn gt(self, o: Self) -> Self::Mask;
+    /// Ordered `<`.
+    ///
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn lt(self, o: Self) -> Self::Mask;
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    /// `if m { a } else { b }` lane by lane.
+    ///
+    /// # Safety
+    /// The build's features (trait doc).
+    unsafe fn select(m: Self::Mask, a: Self, b: Self) -> Self;
+}
+
+impl Lanes for __m256 {
+    type Mask = __m256;
+    #[inline(always)]
+    unsafe fn splat(v: f32) -> Self {
+        unsafe { _mm256_set1_ps(v) }
+    }
+    #[inline(always)]
+    unsafe fn add(self, o: Self) -> Self {
+        unsafe { _mm256_add_ps(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn sub(self, o: Self) -> Self {
+        unsafe { _mm256_sub_ps(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn mul(self, o: Self) -> Self {
+        unsafe { _mm256_mul_ps(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn mul_add(self, a: Self, b: Self) -> Self {
+        unsafe { _mm256_fmadd_ps(self, a, b) }
+    }
+    #[inline(always)]
+    unsafe fn neg_mul_add(self, a: Self, b: Self) -> Self {
+        unsafe { _mm256_fnmadd_ps(self, a, b) }
+    }
+    #[inline(always)]
+    unsafe fn max(self, o: Self) -> Self {
+        unsafe { _mm256_max_ps(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn sqrt(self) -> Self {
+        unsafe { _mm256_sqrt_ps(self) }
+    }
+    #[inline(always)]
+    unsafe fn edge_distance(self) -> Self {
+        unsafe {
+            let r = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(self);
+            _mm256_andnot_ps(_mm256_set1_ps(-0.0), _mm256_sub_ps(self, r))
+        }
+    }
+    #[inline(always)]
+    unsafe fn ge(self, o: Self) -> Self::Mask {
+        unsafe { _mm256_cmp_ps::<_CMP_GE_OQ>(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn gt(self, o: Self) -> Self::Mask {
+        unsafe { _mm256_cmp_ps::<_CMP_GT_OQ>(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn lt(self, o: Self) -> Self::Mask {
+        unsafe { _mm256_cmp_ps::<_CMP_LT_OQ>(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask {
+        unsafe { _mm256_and_ps(a, b) }
+    }
+    #[inline(always)]
+    unsafe fn select(m: Self::Mask, a: Self, b: Self) -> Self {
+        unsafe { _mm256_blendv_ps(b, a, m) }
+    }
+}
+
+impl Lanes for __m512 {
+    type Mask = __mmask16;
+    #[inline(always)]
+    unsafe fn splat(v: f32) -> Self {
+        unsafe { _mm512_set1_ps(v) }
+    }
+    #[inline(always)]
+    unsafe fn add(self, o: Self) -> Self {
+        unsafe { _mm512_add_ps(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn sub(self, o: Self) -> Self {
+        unsafe { _mm512_sub_ps(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn mul(self, o: Self) -> Self {
+        unsafe { _mm512_mul_ps(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn mul_add(self, a: Self, b: Self) -> Self {
+        unsafe { _mm512_fmadd_ps(self, a, b) }
+    }
+    #[inline(always)]
+    unsafe fn neg_mul_add(self, a: Self, b: Self) -> Self {
+        unsafe { _mm512_fnmadd_ps(self, a, b) }
+    }
+    #[inline(always)]
+    unsafe fn max(self, o: Self) -> Self {
+        unsafe { _mm512_max_ps(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn sqrt(self) -> Self {
+        unsafe { _mm512_sqrt_ps(self) }
+    }
+    #[inline(always)]
+    unsafe fn edge_distance(self) -> Self {
+        // `vreduceps` gives `t - round(t)` in one instruction (AVX-512 DQ).
+        unsafe {
+            _mm512_abs_ps(_mm512_reduce_ps::<
+                { _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC },
+            >(self))
+        }
+    }
+    #[inline(always)]
+    unsafe fn ge(self, o: Self) -> Self::Mask {
+        unsafe { _mm512_cmp_ps_mask::<_CMP_GE_OQ>(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn gt(self, o: Self) -> Self::Mask {
+        unsafe { _mm512_cmp_ps_mask::<_CMP_GT_OQ>(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn lt(self, o: Self) -> Self::Mask {
+        unsafe { _mm512_cmp_ps_mask::<_CMP_LT_OQ>(self, o) }
+    }
+    #[inline(always)]
+    unsafe fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask {
+        a & b
+    }
+    #[inline(always)]
+    unsafe fn select(m: Self::Mask, a: Self, b: Self) -> Self {
+        unsafe { _mm512_mask_mov_ps(b, m, a) }
+    }
+}
+
+/// The pass's constants in every lane: the bounds' factors, the bracket and the thresholds.
+#[derive(Clone, Copy)]
+struct Consts<V> {
+    two: V,
+    zero: V,
+    eps: V,
+    ulps: V,
+    g0: V,
+    min: V,
+    inv: V,
+    lo: V,
+    hi: V,
+    root: V,
+}
+
+impl<V: Lanes> Consts<V> {
+    /// # Safety
+    /// The build's features ([`Lanes`]).
+    #[inline(always)]
+    unsafe fn new(s: &Single, p: Pass, th: Thresholds) -> Self {
+        unsafe {
+            Consts {
+                two: V::splat(2.0),
+                zero: V::splat(0.0),
+                eps: V::splat(s.eps_rounding),
+                ulps: V::splat(8.0 * f32::EPSILON / 2.0),
+                // Below one bin in 1e4 the f32 arithmetic of t itself is not trusted; the
+                // provisional edges' guard band is added to it.
+                g0: V::splat(p.guard.max(<f32 as super::Real>::GUARD_BINS) as f32),
+                min: V::splat(p.bin.min as f32),
+                inv: V::splat(p.bin.inv_delta as f32),
+                lo: V::splat(th.lo),
+                hi: V::splat(th.hi),
+                root: V::splat(ROOT_ERROR),
+            }
+        }
+    }
+}
+
+/// The certificate of one register of pairs (module header): from `sum = r_p + r_q`, the
+/// product `g` and `rho = rho_p + rho_q`, the distance `d`, its position `t = (d - min) /
+/// delta` in bins and the lanes that are sure: their bin is certain (they lie farther from
+/// an edge than their error) and they cannot be an extreme (strictly between the
+/// thresholds). The caller masks out lanes that are not pairs of its block; the others are
+/// recomputed in `f64`.
+///
+/// Sure: `(|off| - g0) d >= (err_d + 8 u d^2) inv`, the test `|off| - g0 >= (err_d / d + 8 u
+/// d) inv` multiplied out by `d >= 0`: the error of `d` from that of `d2` is at most `err /
+/// d`, as `|sqrt a - sqrt b| <= |a - b| / sqrt a`, and `0.586 err / d` once `d2 >= 2 err`
+/// ([`ROOT_ERROR`]); the `f32` roundings of the root, of `min` and `1 / delta`, of `d - min`
+/// and of `t` add `5 u d inv` at most, as `d inv >= t`. A cancelled pair needs no test of its
+/// own: the bound is absolute, so a close pair is only in doubt when its bin is. Ordered
+/// comparisons: a NaN is never sure.
+///
+/// # Safety
+/// The build's features ([`Lanes`]).
+#[inline(always)]
+unsafe fn certify<V: Lanes>(k: &Consts<V>, sum: V, g: V, rho: V) -> (V, V, V::Mask) {
+    unsafe {
+        let d2 = k.two.neg_mul_add(g, sum);
+        let err = sum.mul_add(k.eps, rho);
+        let d2c = d2.max(k.zero);
+        let d = d2c.sqrt();
+        let t = d.sub(k.min).mul(k.inv);
+        let off = t.edge_distance();
+        let far = d2.ge(err.add(err));
+        let err_d = V::select(far, err.mul(k.root), err);
+        let slack = off.sub(k.g0).mul(d);
+        let bound = d2c.mul_add(k.ulps, err_d).mul(k.inv);
+        let sure = V::and(
+            V::and(slack.ge(bound), d2.gt(k.lo.add(err))),
+            d2.add(err).lt(k.hi),
+        );
+        (d, t, sure)
+    }
+}
+
 /// `g[c * V + v] = sum_k a_v[k] b_c[k]` over `dim >= 1` steps, for the three row vectors
 /// `a_v` at `ap + v * panel` values and the four columns at `bp` (both advancing eight values
 /// a step), issuing one pending increment of `pend[..npend]` a step. In assembly so that the
@@ -389,21 +664,8 @@ pub(super) unsafe fn tile(
     // most `MR - 1` past row `n - 1`, inside their padding; count increments index
     // `l * stride + i` with `l < L` and `i <= bins + 1 < stride`.
     unsafe {
-        let (two, zero) = (_mm256_set1_ps(2.0), _mm256_setzero_ps());
-        let (eps, ulps) = (
-            _mm256_set1_ps(s.eps_rounding),
-            _mm256_set1_ps(8.0 * f32::EPSILON / 2.0),
-        );
-        // Below one bin in 1e4 the f32 arithmetic of t itself is not trusted; the
-        // provisional edges' guard band is added to it.
-        let g0 = _mm256_set1_ps(p.guard.max(<f32 as super::Real>::GUARD_BINS) as f32);
-        let (vmin, vinv) = (
-            _mm256_set1_ps(bn.min as f32),
-            _mm256_set1_ps(bn.inv_delta as f32),
-        );
-        let sign = _mm256_set1_ps(-0.0);
-        let (vlo, vhi) = (_mm256_set1_ps(th.lo), _mm256_set1_ps(th.hi));
-        let root = _mm256_set1_ps(ROOT_ERROR);
+        let k = Consts::<__m256>::new(s, p, th);
+        let zero = k.zero;
         let bits = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
         let vskip = _mm256_set1_epi32((bn.bins + 1) as i32);
         let offs = _mm256_mullo_epi32(
@@ -467,36 +729,11 @@ pub(super) unsafe fn tile(
                         if valid == 0 {
                             continue;
                         }
-                        let gv = g[c * V + v];
-                        let sum = _mm256_add_ps(rp[v], vrq);
-                        let d2 = _mm256_fnmadd_ps(two, gv, sum);
-                        let err = _mm256_fmadd_ps(sum, eps, _mm256_add_ps(rhop[v], vrhoq));
-                        let d2c = _mm256_max_ps(d2, zero);
-                        let d = _mm256_sqrt_ps(d2c);
-                        let t = _mm256_mul_ps(_mm256_sub_ps(d, vmin), vinv);
-                        let r =
-                            _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
-                        let off = _mm256_andnot_ps(sign, _mm256_sub_ps(t, r));
-                        // Sure: (|off| - g0) d >= (err_d / d + 8 u d) inv d, multiplied out
-                        // by d >= 0 (the error of d from that of d2, at most err / d as
-                        // |sqrt a - sqrt b| <= |a - b| / sqrt a, and 0.586 err / d once
-                        // d2 >= 2 err, [`ROOT_ERROR`]; the f32 roundings of the root, of min
-                        // and 1 / delta, of d - min and of t: 5 u d inv at most, as
-                        // d inv >= t), not a possible extreme, and a pair of this block.
-                        // A cancelled pair needs no test of its own: the bound is absolute,
-                        // so a close pair is only in doubt when its bin is. Ordered
-                        // comparisons: a NaN is never sure.
-                        let far = _mm256_cmp_ps::<_CMP_GE_OQ>(d2, _mm256_add_ps(err, err));
-                        let err_d = _mm256_blendv_ps(err, _mm256_mul_ps(err, root), far);
-                        let slack = _mm256_mul_ps(_mm256_sub_ps(off, g0), d);
-                        let bound = _mm256_mul_ps(_mm256_fmadd_ps(d2c, ulps, err_d), vinv);
-                        let floor = _mm256_add_ps(vlo, err);
-                        let mut sure = _mm256_and_ps(
-                            _mm256_and_ps(
-                                _mm256_cmp_ps::<_CMP_GE_OQ>(slack, bound),
-                                _mm256_cmp_ps::<_CMP_GT_OQ>(d2, floor),
-                            ),
-                            _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_add_ps(d2, err), vhi),
+                        let (d, t, mut sure) = certify(
+                            &k,
+                            _mm256_add_ps(rp[v], vrq),
+                            g[c * V + v],
+                            _mm256_add_ps(rhop[v], vrhoq),
                         );
                         if valid != 0xff {
                             // Lanes past the block's rows or on or below the diagonal.
@@ -556,7 +793,7 @@ pub(super) unsafe fn tile(
 
 /// [`tile`] on AVX-512: sixteen lanes, the register block of the fused `f32` pass
 /// ([`avx512::gram_f32`]: 48 rows by 8 columns, 24 accumulators, the columns broadcast from
-/// memory) and the same certificate, the sure test in mask registers. `s` is packed in panels
+/// memory) and the same certificate ([`certify`], its masks in `k` registers). `s` is packed in panels
 /// of sixteen rows.
 ///
 /// # Safety
@@ -605,18 +842,8 @@ pub(super) unsafe fn tile512(
     // `i <= bins + 1 < stride`.
     unsafe {
         let (offs, vskip, _) = avx512::lanes16(stride, bn.bins);
-        let (two, zero) = (_mm512_set1_ps(2.0), _mm512_setzero_ps());
-        let (eps, ulps) = (
-            _mm512_set1_ps(s.eps_rounding),
-            _mm512_set1_ps(8.0 * f32::EPSILON / 2.0),
-        );
-        let g0 = _mm512_set1_ps(p.guard.max(<f32 as super::Real>::GUARD_BINS) as f32);
-        let (vmin, vinv) = (
-            _mm512_set1_ps(bn.min as f32),
-            _mm512_set1_ps(bn.inv_delta as f32),
-        );
-        let (vlo, vhi) = (_mm512_set1_ps(th.lo), _mm512_set1_ps(th.hi));
-        let root = _mm512_set1_ps(ROOT_ERROR);
+        let k = Consts::<__m512>::new(s, p, th);
+        let zero = k.zero;
         // A block's sums (at most 24 terms a lane) widened to f64.
         let wide = |v: __m512| {
             _mm512_add_pd(
@@ -679,27 +906,13 @@ pub(super) unsafe fn tile512(
                             continue;
                         }
                         let valid = valid as u16;
-                        // The arithmetic and the sure test of `tile`, lane for lane.
-                        let sum = _mm512_add_ps(rp[v], vrq);
-                        let d2 = _mm512_fnmadd_ps(two, g[c * V + v], sum);
-                        let err = _mm512_fmadd_ps(sum, eps, _mm512_add_ps(rhop[v], vrhoq));
-                        let d2c = _mm512_max_ps(d2, zero);
-                        let d = _mm512_sqrt_ps(d2c);
-                        let t = _mm512_mul_ps(_mm512_sub_ps(d, vmin), vinv);
-                        // |t - round(t)|, exactly.
-                        let off = _mm512_abs_ps(_mm512_reduce_ps::<
-                            { _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC },
-                        >(t));
-                        // Away from zero (d2 >= 2 err) the root's error is below
-                        // 0.586 err / d ([`ROOT_ERROR`]), as in `tile`.
-                        let far = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(d2, _mm512_add_ps(err, err));
-                        let err_d = _mm512_mask_mul_ps(err, far, err, root);
-                        let slack = _mm512_mul_ps(_mm512_sub_ps(off, g0), d);
-                        let bound = _mm512_mul_ps(_mm512_fmadd_ps(d2c, ulps, err_d), vinv);
-                        let floor = _mm512_add_ps(vlo, err);
-                        let sure = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(valid, slack, bound)
-                            & _mm512_cmp_ps_mask::<_CMP_GT_OQ>(d2, floor)
-                            & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(_mm512_add_ps(d2, err), vhi);
+                        let (d, t, sure) = certify(
+                            &k,
+                            _mm512_add_ps(rp[v], vrq),
+                            g[c * V + v],
+                            _mm512_add_ps(rhop[v], vrhoq),
+                        );
+                        let sure = sure & valid;
                         // A sure pair's bin is certain and lies in 1..=bins; the others go to
                         // the dropped slot (the minimum keeps any conversion inside).
                         let bin = _mm512_cvt_roundps_epi32::<
