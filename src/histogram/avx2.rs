@@ -191,10 +191,9 @@ pub(super) unsafe fn bin_column_avx2_f32(
             let d2 = _mm256_fnmadd_ps(two, g, sum);
             if _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(d2, _mm256_mul_ps(close, sum))) != 0 {
                 // A cancelled pair among these eight: do them one by one.
-                let (a, b2) = bin_column_f32(
+                let (a, b2) = pairs_f32(
                     acc,
                     lanes,
-                    stride,
                     &ni[k..k + 8],
                     &col[k..k + 8],
                     rq,
@@ -257,10 +256,9 @@ pub(super) unsafe fn bin_column_avx2_f32(
         if was_nan || _mm256_movemask_ps(vnan) != 0 {
             (*lo, *hi) = (f64::NAN, f64::NAN);
         }
-        let (rs, rs2) = bin_column_f32(
+        let (rs, rs2) = pairs_f32(
             acc,
             lanes,
-            stride,
             &ni[full..],
             &col[full..],
             rq,

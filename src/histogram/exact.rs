@@ -779,7 +779,7 @@ impl Real for f32 {
             };
         }
         let _ = simd;
-        bin_column_f32(acc, lanes, stride, ni, col, rq, p, lo, hi, ex, ex.i0, q)
+        bin_column_f32(acc, lanes, stride, ni, col, rq, p, lo, hi, ex, q)
     }
     /// # Safety
     /// As [`Real::fused_avx512`]: the processor has the features `avx512::available` checks.

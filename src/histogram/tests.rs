@@ -610,38 +610,31 @@ fn truncation_bins_equal_ceil_and_round() {
             ts.push(i as f64 + dt);
         }
     }
+    let guards = [0.0, 1e-9, 1e-6, 1e-4, 0.3];
     for &t in &ts {
+        // The bin is `ceil` clamped (NaN to 0); a pair is near exactly when within the guard
+        // of a whole number and of `[0, top]`.
         let want = if t.is_nan() {
             0
         } else {
-            t.ceil().clamp(0.0, 99.0) as usize
+            t.ceil().clamp(0.0, 99.0) as u32
         };
-        assert_eq!(ceil_bin(t, 99.0), want, "{t}");
         let e = (t - t.round_ties_even()).abs();
-        let got = edge_distance(t);
-        assert!(
-            got == e || (t.abs() > 1e9 && got >= 0.5) || (e.is_nan() && got.is_nan()),
-            "{t}: {got} vs {e}"
-        );
-        // The fused bin and edge test of the portable pass: the same bin, and near exactly
-        // when within the guard of a whole number and of `[0, top]`.
-        for guard in [0.0, 1e-9, 1e-6, 1e-4, 0.3] {
+        for guard in guards {
             let near = e < guard && t > -guard && t < 99.0 + guard;
-            assert_eq!(bin_near(t, 99.0, guard), (want as u32, near), "{t} {guard}");
+            assert_eq!(bin_near(t, 99.0, guard), (want, near), "{t} {guard}");
         }
         let t32 = t as f32;
         let want = if t32.is_nan() {
             0
         } else {
-            t32.ceil().clamp(0.0, 99.0) as usize
+            t32.ceil().clamp(0.0, 99.0) as u32
         };
-        assert_eq!(ceil_bin32(t32, 99.0), want, "{t32}");
         let e = (t32 - t32.round_ties_even()).abs();
-        let got = edge_distance32(t32);
-        assert!(
-            got == e || (t32.abs() > 1e7 && got >= 0.5) || (e.is_nan() && got.is_nan()),
-            "{t32}: {got} vs {e}"
-        );
+        for guard in guards.map(|g| g as f32) {
+            let near = e < guard && t32 > -guard && t32 < 99.0 + guard;
+            assert_eq!(bin_near32(t32, 99.0, guard), (want, near), "{t32} {guard}");
+        }
     }
 }
 
