@@ -15,15 +15,15 @@
 //! builds' intrinsics ([`Lanes`]).
 //!
 //! For a pair, `d2 = (r_p + r_q) - 2 g` in `f32` (with `r` the squared norms rounded to `f32`
-//! and `g` the `f32` product) is within `eps_rounding (|x_p|^2 + |x_q|^2) + rho_p + rho_q` of
+//! and `g` the `f32` product) is within `EPS_ROUNDING (|x_p|^2 + |x_q|^2) + rho_p + rho_q` of
 //! the `f64` distance: the rounding of the coordinates, `2 u`, and the `f32` roundings of the
-//! norms, their sum and `d2`, `4.02 u` ([`eps_rounding`]), plus the error of the FMA chain,
+//! norms, their sum and `d2`, `4.02 u` ([`EPS_ROUNDING`]), plus the error of the FMA chain,
 //! bounded per row ([`summation_error`]: `rho_p = u (1 + gamma_dim) sum_k m_k x_pk^2`, with
 //! `m_k` the partial sums that hold term `k`). The coordinates are summed in ascending order
 //! of their energy, so that the large ones, the first modes of a heat-filtered embedding,
 //! have small `m_k` (against the order-free bound `gamma_dim (|x_p|^2 + |x_q|^2)`, [`eps`],
 //! which the probes' faer products keep). And the smallest coordinates, as long as their
-//! energies add up to at most `eps_rounding` of the total, are left out of the product: the
+//! energies add up to at most `EPS_ROUNDING` of the total, are left out of the product: the
 //! norms stay whole, so leaving out `t_p` and `t_q` moves `d2` by `2 <t_p, t_q>`, at most
 //! `|t_p|^2 + |t_q|^2`, which each row's `rho` takes in. So the bin of a pair is known unless
 //! its distance is within that error (or the `f32` rounding of `t = (d - min) / delta`) of a
@@ -101,8 +101,6 @@ pub(super) struct Single {
     norms: Vec<f32>,
     /// The bound of [`eps`], for products summed in any order (the probes').
     eps: f32,
-    /// The bound of [`eps_rounding`]: what [`tile`] and [`tile512`] add to `rho_p + rho_q`.
-    eps_rounding: f32,
     /// `rho_p` of [`summation_error`] for each row (the fused products' summation error, the
     /// coordinates in the packed order), then zeros as for `norms`.
     rho: Vec<f32>,
@@ -132,12 +130,12 @@ impl Single {
         }
         let mut order: Vec<usize> = (0..dim).collect();
         order.sort_by(|&a, &b| energy[a].total_cmp(&energy[b]).then(a.cmp(&b)));
-        // The smallest coordinates, while their energies add up to at most `eps_rounding` of
+        // The smallest coordinates, while their energies add up to at most `EPS_ROUNDING` of
         // the total, are left out of the product: a row's left-out part `t_p` changes the
         // product by `<t_p, t_q>`, which its bound takes in ([`summation_error`]). On
         // heat-filtered embeddings that is about a fifth of the coordinates (the last modes'
         // weights are below 1e-8 of the first's); on flat ones, none.
-        let budget = eps_rounding_f64() * energy.iter().sum::<f64>();
+        let budget = EPS_ROUNDING * energy.iter().sum::<f64>();
         let (mut dropped, mut spent) = (0, 0.0);
         while dropped + 1 < dim && spent + energy[order[dropped]] <= budget {
             spent += energy[order[dropped]];
@@ -176,7 +174,6 @@ impl Single {
                 .chain(std::iter::repeat_n(0.0, pad))
                 .collect(),
             eps: eps(dim),
-            eps_rounding: eps_rounding(),
         })
     }
 
@@ -219,20 +216,13 @@ pub(super) fn eps(dim: usize) -> f32 {
     let u = f64::from(f32::EPSILON) / 2.0;
     let m = dim as f64;
     let gamma = m * u / (1.0 - m * u);
-    (eps_rounding_f64() + 1.0001 * gamma * (1.0 + 1e-6)) as f32
+    (EPS_ROUNDING + 1.0001 * gamma * (1.0 + 1e-6)) as f32
 }
 
 /// The part of [`eps`] that does not depend on the summation: the coordinates' rounding and
 /// the `f32` arithmetic of the norms and of `d2`, `(2.0001 + 4.02) u`. The fused kernels'
-/// bound is `eps_rounding (|x_p|^2 + |x_q|^2) + rho_p + rho_q` ([`summation_error`]).
-fn eps_rounding() -> f32 {
-    eps_rounding_f64() as f32
-}
-
-fn eps_rounding_f64() -> f64 {
-    let u = f64::from(f32::EPSILON) / 2.0;
-    (2.0001 + 4.02) * u * (1.0 + 1e-6)
-}
+/// bound is `EPS_ROUNDING (|x_p|^2 + |x_q|^2) + rho_p + rho_q` ([`summation_error`]).
+const EPS_ROUNDING: f64 = (2.0001 + 4.02) * (f32::EPSILON as f64 / 2.0) * (1.0 + 1e-6);
 
 /// `rho_p` for row `a` (the `f32` coordinates of the product, in the order the fused kernels
 /// sum them) whose left-out coordinates have squared norm `tail`. With one FMA chain per
@@ -475,12 +465,12 @@ impl<V: Lanes> Consts<V> {
     /// # Safety
     /// The build's features ([`Lanes`]).
     #[inline(always)]
-    unsafe fn new(s: &Single, p: Pass, th: Thresholds) -> Self {
+    unsafe fn new(p: Pass, th: Thresholds) -> Self {
         unsafe {
             Consts {
                 two: V::splat(2.0),
                 zero: V::splat(0.0),
-                eps: V::splat(s.eps_rounding),
+                eps: V::splat(EPS_ROUNDING as f32),
                 ulps: V::splat(8.0 * f32::EPSILON / 2.0),
                 // Below one bin in 1e4 the f32 arithmetic of t itself is not trusted; the
                 // provisional edges' guard band is added to it.
@@ -664,7 +654,7 @@ pub(super) unsafe fn tile(
     // most `MR - 1` past row `n - 1`, inside their padding; count increments index
     // `l * stride + i` with `l < L` and `i <= bins + 1 < stride`.
     unsafe {
-        let k = Consts::<__m256>::new(s, p, th);
+        let k = Consts::<__m256>::new(p, th);
         let zero = k.zero;
         let bits = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
         let vskip = _mm256_set1_epi32((bn.bins + 1) as i32);
@@ -842,7 +832,7 @@ pub(super) unsafe fn tile512(
     // `i <= bins + 1 < stride`.
     unsafe {
         let (offs, vskip, _) = avx512::lanes16(stride, bn.bins);
-        let k = Consts::<__m512>::new(s, p, th);
+        let k = Consts::<__m512>::new(p, th);
         let zero = k.zero;
         // A block's sums (at most 24 terms a lane) widened to f64.
         let wide = |v: __m512| {
@@ -993,7 +983,7 @@ mod tests {
         }
         let sum = s.norms[p] + s.norms[q];
         let d2 = (-2.0f32).mul_add(g, sum);
-        let err = sum.mul_add(s.eps_rounding, s.rho[p] + s.rho[q]);
+        let err = sum.mul_add(EPS_ROUNDING as f32, s.rho[p] + s.rho[q]);
         (d2, err, running)
     }
 
