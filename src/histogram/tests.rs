@@ -458,8 +458,11 @@ fn every_kernel_gives_the_same_histogram() {
                 precision,
                 ..Default::default()
             };
-            let (reference, _) = exact(&emb, &params, false, Kernel::Portable).unwrap();
-            let (_, plain_one_pass) = exact(&emb, &params, true, Kernel::Portable).unwrap();
+            // The portable build's two runs are the reference, and its own rows below (run
+            // once: emulated processors in CI make every pass count).
+            let two_passes = exact(&emb, &params, false, Kernel::Portable).unwrap();
+            let one_pass_run = exact(&emb, &params, true, Kernel::Portable).unwrap();
+            let (reference, plain_one_pass) = (&two_passes.0, one_pass_run.1);
             let close_to = |a: f64, b: f64, rel: f64| (a - b).abs() <= rel * b.abs().max(1e-300);
             for &kernel in &kernels {
                 // The AMX and AVX2 f64 passes certify the counts and extremes of the
@@ -473,8 +476,8 @@ fn every_kernel_gives_the_same_histogram() {
                     // point's coordinates averages out over more points).
                     (Kernel::Amx, Precision::F64) => (&direct, 1e-9),
                     (Kernel::Avx2 | Kernel::Avx512, Precision::F64) => (&direct, 1e-8),
-                    (_, Precision::F64) => (&reference, 1e-12),
-                    (_, Precision::F32) => (&reference, 1e-6),
+                    (_, Precision::F64) => (reference, 1e-12),
+                    (_, Precision::F32) => (reference, 1e-6),
                 };
                 let std_rel = match (kernel, precision) {
                     (Kernel::Avx2 | Kernel::Avx512, Precision::F64) => 2.0 * rel,
@@ -485,7 +488,11 @@ fn every_kernel_gives_the_same_histogram() {
                 let extreme = |a: f64, b: f64| (a - b).abs() <= 1e-12 * reference.stats.max;
                 for one_pass in [true, false] {
                     let failed = super::exact::CERTIFICATE_FAILED.with(|c| c.get());
-                    let (h, single) = exact(&emb, &params, one_pass, kernel).unwrap();
+                    let (h, single) = match (kernel, one_pass) {
+                        (Kernel::Portable, true) => one_pass_run.clone(),
+                        (Kernel::Portable, false) => two_passes.clone(),
+                        _ => exact(&emb, &params, one_pass, kernel).unwrap(),
+                    };
                     // Every build's bracket guess holds where the portable one does (the
                     // certified ones take theirs from f32 products and f64 recomputes).
                     if one_pass {
