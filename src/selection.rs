@@ -10,8 +10,12 @@
 //! percentiles over [`RESAMPLES`] resamples.
 //!
 //! **Not worse, and better.** A candidate is *not worse* than the reference on a collection
-//! when, for each of NN, FT, ST and Dunn, the paired interval of `candidate - reference` (the
-//! same draws for both) reaches zero or above. A candidate is *better across collections*
+//! when, for each of NN, FT and ST, the paired interval of `candidate - reference` (the same
+//! draws for both) reaches zero or above, and its Dunn index on the whole collection is at
+//! least the reference's. The Dunn index is a worst case (the smallest gap between classes over
+//! the largest spread within one), and a resample can only drop the pairs that decide it, so
+//! its paired interval nearly always reaches zero and would let any margin through: the
+//! margin is compared as it is. A candidate is *better across collections*
 //! when the interval of the mean over collections (each weighted equally) of its paired
 //! `(NN + FT + ST) / 3` gain lies above zero. The rule: among the candidates not worse on every
 //! collection and better across them, the one with the largest mean gain; if none is, the
@@ -166,7 +170,7 @@ pub fn paired(a: &Scored, b: &Scored, draws: &[Vec<usize>]) -> Vec<[f64; 5]> {
 /// A candidate's standing against the reference.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Standing {
-    /// Per collection: not worse on every metric.
+    /// Per collection: not worse on NN, FT, ST (by paired intervals) and Dunn (by value).
     pub not_worse: Vec<bool>,
     /// Per collection: the paired gain `(NN + FT + ST) / 3` with its interval.
     pub gain: Vec<Interval>,
@@ -193,12 +197,12 @@ pub fn standing(
     let mut full_sum = 0.0;
     for c in 0..candidate.len() {
         let p = paired(candidate[c], reference[c], &draws[c]);
-        let worse = (0..4).any(|m| {
+        let (x, y) = (candidate[c].full(), reference[c].full());
+        let worse = (0..3).any(|m| {
             let i = interval(0.0, p.iter().map(|x| x[m]).collect());
             i.hi < 0.0
-        });
+        }) || x[3] < y[3];
         not_worse.push(!worse);
-        let (x, y) = (candidate[c].full(), reference[c].full());
         let g = ((x[0] - y[0]) + (x[1] - y[1]) + (x[2] - y[2])) / 3.0;
         full_sum += g;
         for (s, d) in sum.iter_mut().zip(&p) {
@@ -336,5 +340,40 @@ mod tests {
         assert_eq!(choose(&same, 0, &d).0, 0);
         // Leave-one-out on the mixed pair: each side picks what won on the other.
         assert_eq!(leave_one_out(&mixed, 0, &d), [0, 1]);
+    }
+
+    /// Two classes on a line (ten points each, 0..0.9 and 10..10.9), one of class 1 moved to
+    /// `outlier`: NN, FT and ST stay 1 while the margin (Dunn) falls to about 1 from 9.
+    fn with_outlier(outlier: Option<f64>) -> Scored {
+        let mut pos: Vec<f64> = (0..20)
+            .map(|i| if i < 10 { 0.0 } else { 10.0 } + 0.1 * (i % 10) as f64)
+            .collect();
+        if let Some(x) = outlier {
+            pos[19] = x;
+        }
+        let matrix = DistanceMatrix {
+            labels: (0..20).map(|i| i.to_string()).collect(),
+            values: (0..400)
+                .map(|x| (pos[x / 20] - pos[x % 20]).abs())
+                .collect(),
+        };
+        let classes: Vec<String> = (0..20).map(|i| (i / 10).to_string()).collect();
+        Scored::new(&matrix, &classes)
+    }
+
+    /// A margin lost to one outlier is worse, although a third of the resamples drop the
+    /// outlier and so tie with the reference (the paired Dunn interval reaches zero).
+    #[test]
+    fn a_lower_margin_is_worse_even_when_resamples_hide_it() {
+        let (clean, odd) = (with_outlier(None), with_outlier(Some(6.0)));
+        assert_eq!(&odd.full()[..3], &[1.0, 1.0, 1.0]);
+        assert!(odd.full()[3] < 0.25 * clean.full()[3]);
+        let d = vec![draws(20, 3)];
+        let p = paired(&odd, &clean, &d[0]);
+        let dunn = interval(0.0, p.iter().map(|x| x[3]).collect());
+        assert!(dunn.hi >= 0.0, "the paired interval reaches zero: {dunn:?}");
+        let st = standing(&[&odd], &[&clean], &d);
+        assert_eq!(st.not_worse, [false]);
+        assert_eq!(standing(&[&clean], &[&clean], &d).not_worse, [true]);
     }
 }
