@@ -126,6 +126,93 @@ pub fn d2(mesh: &Mesh, p: &D2Params) -> Vec<f64> {
     h.iter().map(|c| c / total).collect()
 }
 
+/// Parameters of [`heat_signatures`].
+#[derive(Clone, Debug)]
+pub struct HksParams {
+    /// Scale-free diffusion times `tau` (in units of the surface area: a time `t` on a
+    /// surface of area `A` is `tau = t / A`), ascending.
+    pub times: Vec<f64>,
+    /// Quantile levels per time, at `(j + 1/2) / quantiles`.
+    pub quantiles: usize,
+}
+
+impl Default for HksParams {
+    /// Six times from `0.005` to `0.2`, log-spaced (about a factor 2.1 apart): at the first,
+    /// `exp(-lambda_100 * A * tau) ~ exp(-6)` (Weyl: `lambda_i * A ~ 4 pi i`), so 100
+    /// eigenpairs resolve it; at the last, heat has spread over the whole of most shapes.
+    /// 32 quantiles each.
+    fn default() -> Self {
+        let (lo, hi, t) = (0.005f64, 0.2f64, 6);
+        HksParams {
+            times: (0..t)
+                .map(|j| lo * (hi / lo).powf(j as f64 / (t - 1) as f64))
+                .collect(),
+            quantiles: 32,
+        }
+    }
+}
+
+/// The distribution of the scaled heat kernel signature over the surface (after Sun,
+/// Ovsjanikov and Guibas 2009, and Fang et al.'s temperature distribution, 2011): at each
+/// scale-free time `tau`, `h(x) = sum_i exp(-lambda_i A tau) A phi_i(x)^2` (eigenvectors
+/// `B`-orthonormal, so the area-weighted mean of `h` is the heat trace `Z(tau)`), scaled by
+/// `Z(tau)`; the area-weighted quantiles of `ln(h / Z)`, time after time (`times.len() *
+/// quantiles` values). Intrinsic (pose-free), scale-free, independent of the eigenvectors'
+/// signs and of the basis chosen inside an eigenspace, and, being area-weighted, of how
+/// densely the vertices sample the surface. Compared by [`quantile_l1`], the sum over times of
+/// the Wasserstein-1 distances between the distributions.
+///
+/// `vectors` is column-major `n x k` (`k = eigenvalues.len()`), `mass` the lumped masses.
+pub fn heat_signatures(
+    eigenvalues: &[f64],
+    vectors: &[f64],
+    mass: &[f64],
+    p: &HksParams,
+) -> Vec<f64> {
+    let n = mass.len();
+    let k = eigenvalues.len().min(vectors.len() / n.max(1));
+    let area: f64 = mass.iter().sum();
+    let mut out = Vec::with_capacity(p.times.len() * p.quantiles);
+    let mut h = vec![0.0; n];
+    let mut order: Vec<usize> = (0..n).collect();
+    for &tau in &p.times {
+        h.iter_mut().for_each(|v| *v = 0.0);
+        let mut trace = 0.0;
+        for i in 0..k {
+            let w = (-eigenvalues[i].max(0.0) * area * tau).exp();
+            trace += w;
+            let col = &vectors[i * n..(i + 1) * n];
+            for (v, &phi) in h.iter_mut().zip(col) {
+                *v += w * phi * phi;
+            }
+        }
+        let scale = area / trace;
+        let logs: Vec<f64> = h
+            .iter()
+            .map(|&v| (v * scale).max(f64::MIN_POSITIVE).ln())
+            .collect();
+        order.sort_unstable_by(|&a, &b| logs[a].total_cmp(&logs[b]));
+        let mut cum = 0.0;
+        let mut at = 0;
+        for j in 0..p.quantiles {
+            let level = (j as f64 + 0.5) / p.quantiles as f64 * area;
+            while at + 1 < n && cum + mass[order[at]] < level {
+                cum += mass[order[at]];
+                at += 1;
+            }
+            out.push(if n == 0 { 0.0 } else { logs[order[at]] });
+        }
+    }
+    out
+}
+
+/// The mean absolute difference of two quantile vectors over their common length times the
+/// number of times: the sum over times of the Wasserstein-1 distances between the
+/// distributions the quantiles sample (midpoint rule). A metric on quantile vectors.
+pub fn quantile_l1(a: &[f64], b: &[f64], quantiles: usize) -> f64 {
+    l1(a, b) / quantiles.max(1) as f64
+}
+
 /// L1 distance between two histograms.
 pub fn l1(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum()
@@ -195,6 +282,68 @@ mod tests {
         }
         let zero = [0.0, 10.0];
         assert!(log_spectrum_distance(&zero, &[5.0, 10.0]).is_finite());
+    }
+
+    /// A mesh's heat signatures from `k` eigenpairs (and the basis, for tampering).
+    fn signatures(m: &Mesh, k: usize) -> (Vec<f64>, crate::eigen::Eigenbasis, Vec<f64>) {
+        let ops = crate::operators::build(m, &Default::default()).unwrap();
+        let p = crate::eigen::EigenParams {
+            k,
+            ..Default::default()
+        };
+        let b = crate::eigen::solve(&ops, &p).unwrap();
+        let h = heat_signatures(&b.eigenvalues, &b.vectors, &ops.mass, &HksParams::default());
+        (h, b, ops.mass)
+    }
+
+    fn w1(a: &[f64], b: &[f64]) -> f64 {
+        quantile_l1(a, b, HksParams::default().quantiles)
+    }
+
+    /// On the round sphere the heat kernel signature is the same at every point (each
+    /// eigenspace of degree `l` sums to `(2l + 1) / 4 pi` everywhere), so with whole
+    /// eigenspaces (36 pairs: `l <= 5`) every quantile of `ln(h / Z)` is about 0, whatever the
+    /// time; a torus has a spread. Rigid motion, scale, vertex order and eigenvector signs
+    /// change nothing; four times the vertex density on one side changes little (the
+    /// distribution is area-weighted), against the distance to the sphere.
+    #[test]
+    fn heat_signatures_are_flat_on_the_sphere_and_invariant() {
+        let p = HksParams::default();
+        let (sphere, _, _) = signatures(&synth::icosphere(3), 36);
+        assert_eq!(sphere.len(), p.times.len() * p.quantiles);
+        let flat = sphere.iter().fold(0.0f64, |m, q| m.max(q.abs()));
+        assert!(flat < 0.02, "sphere quantiles up to {flat}");
+        let torus = synth::jitter(&synth::torus(2.0, 0.7, 48, 20), 0.01, 1);
+        let (t, b, mass) = signatures(&torus, 40);
+        let spread = t.iter().fold(0.0f64, |m, q| m.max(q.abs()));
+        assert!(spread > 0.2, "torus quantiles only up to {spread}");
+        let far = w1(&t, &sphere);
+        let moved = synth::transform(
+            &synth::permute(&torus, 7),
+            synth::rotation([0.3, 1.0, 0.2], 1.1),
+            3.5,
+            [1.0, -2.0, 0.5],
+        );
+        let (m, _, _) = signatures(&moved, 40);
+        assert!(w1(&t, &m) < 1e-6 * far, "{} against {far}", w1(&t, &m));
+        let mut flipped = b.vectors.to_vec();
+        for (i, col) in flipped.chunks_mut(b.n).enumerate() {
+            if i % 3 == 1 {
+                col.iter_mut().for_each(|v| *v = -*v);
+            }
+        }
+        let f = heat_signatures(&b.eigenvalues, &flipped, &mass, &p);
+        assert_eq!(f, t);
+        let (dense, _, _) = signatures(&synth::refine_side(&torus, [1.0, 0.2, 0.1], 0.3), 40);
+        assert!(
+            w1(&t, &dense) < 0.1 * far,
+            "one side refined: {} against {far}",
+            w1(&t, &dense)
+        );
+        // A metric on quantile vectors (an L1 norm of differences, scaled).
+        assert_eq!(w1(&t, &t), 0.0);
+        assert_eq!(w1(&t, &sphere), w1(&sphere, &t));
+        assert!(w1(&t, &sphere) <= w1(&t, &dense) + w1(&dense, &sphere) + 1e-12);
     }
 
     #[test]

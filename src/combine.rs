@@ -1,5 +1,5 @@
 //! Combined descriptors: one collection's distance matrices from several descriptors (curves of
-//! different filters, ShapeDNA, D2), each divided by its own typical distance in that
+//! different filters, ShapeDNA, D2, the heat-signature distribution), each divided by its own typical distance in that
 //! collection, summed with fixed weights:
 //!
 //! `D(i, j) = Σ_k w_k · d_k(i, j) / median_{a≠b} d_k(a, b)`.
@@ -23,9 +23,13 @@ use std::fmt;
 /// The parts a [`Combination`] weighs, in this order: the heat-filter curve on the unit axis
 /// and the wave-filter curve on the z-scored axis (the paper's), each compared by Fréchet;
 /// ShapeDNA by the Euclidean distance of its log spectrum
-/// ([`crate::baselines::log_spectrum_distance`]); D2 (L1). Every part but D2 comes from the
-/// same eigenpairs.
-pub const PARTS: [&str; 4] = ["heat", "wave", "dna", "d2"];
+/// ([`crate::baselines::log_spectrum_distance`]); D2 (L1); the distribution of the scaled
+/// heat kernel signature over the surface ([`crate::baselines::heat_signatures`], by
+/// [`crate::baselines::quantile_l1`]). Every part but D2 comes from the same eigenpairs.
+pub const PARTS: [&str; N_PARTS] = ["heat", "wave", "dna", "d2", "hks"];
+
+/// How many parts there are.
+pub const N_PARTS: usize = 5;
 
 /// The curve settings of the curve parts (the first two of [`PARTS`]).
 pub const CURVE_PARTS: [(FilterKind, Axis); 2] = [
@@ -38,19 +42,19 @@ pub const CURVE_PARTS: [(FilterKind, Axis); 2] = [
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Combination {
     /// One weight per part of [`PARTS`].
-    pub weights: [f64; 4],
+    pub weights: [f64; N_PARTS],
 }
 
 impl Combination {
     /// The combination the selection protocol picks (docs/retrieval.md): the heat curve and
     /// ShapeDNA (by its log spectrum), equally loud.
     pub const PICKED: Combination = Combination {
-        weights: [1.0, 0.0, 1.0, 0.0],
+        weights: [1.0, 0.0, 1.0, 0.0, 0.0],
     };
 
     /// Parses `heat+wave+0.25d2` (parts in any order, each at most once).
     pub fn parse(s: &str) -> Result<Combination, String> {
-        let mut weights = [0.0; 4];
+        let mut weights = [0.0; N_PARTS];
         for term in s.split('+').map(str::trim) {
             let at = term
                 .find(|c: char| c.is_ascii_alphabetic())
@@ -78,7 +82,7 @@ impl Combination {
     }
 
     /// The combined matrix of the parts' matrices (in the order of [`PARTS`]).
-    pub fn apply(&self, parts: [&DistanceMatrix; 4]) -> Result<DistanceMatrix, CombineError> {
+    pub fn apply(&self, parts: [&DistanceMatrix; N_PARTS]) -> Result<DistanceMatrix, CombineError> {
         let weighted: Vec<(&DistanceMatrix, f64)> = parts.into_iter().zip(self.weights).collect();
         combine(&weighted)
     }
@@ -183,7 +187,8 @@ pub struct PartCurve {
 }
 
 /// What one mesh's record carries so that a collection of records can be compared by any
-/// combination: the curve parts other than the record's own curve, ShapeDNA and D2.
+/// combination: the curve parts other than the record's own curve, ShapeDNA, D2 and the
+/// heat-signature distribution.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Parts {
     /// The combination the records were ingested for (`collection.descriptor`), what
@@ -197,6 +202,10 @@ pub struct Parts {
     pub dna: Vec<f64>,
     /// D2: the histogram of [`crate::baselines::d2`] with its default parameters.
     pub d2: Vec<f64>,
+    /// The heat-signature distribution ([`crate::baselines::heat_signatures`], default
+    /// parameters); empty in records written before it was a part.
+    #[serde(default)]
+    pub hks: Vec<f64>,
 }
 
 /// One collection member for [`part_matrices`]: its label, its own curve and the curve's
@@ -227,20 +236,20 @@ pub enum PartError {
 }
 
 /// The matrices of the parts `c` weighs (in the order of [`PARTS`]; an unweighted part's
-/// matrix is zeros): curves by Fréchet with ground metric `g`, ShapeDNA by Euclidean distance
-/// over the common length, D2 by L1.
+/// matrix is zeros): curves by Fréchet with ground metric `g`, ShapeDNA by its log spectrum
+/// over the common length, D2 by L1, the heat signatures by [`hks_matrix`].
 pub fn part_matrices(
     members: &[Member<'_>],
     c: &Combination,
     g: GroundMetric,
-) -> Result<[DistanceMatrix; 4], PartError> {
+) -> Result<[DistanceMatrix; N_PARTS], PartError> {
     let labels: Vec<String> = members.iter().map(|m| m.label.to_string()).collect();
     let n = labels.len();
     let zeros = DistanceMatrix {
         labels: labels.clone(),
         values: vec![0.0; n * n],
     };
-    let mut out: [DistanceMatrix; 4] = std::array::from_fn(|_| zeros.clone());
+    let mut out: [DistanceMatrix; N_PARTS] = std::array::from_fn(|_| zeros.clone());
     for k in (0..PARTS.len()).filter(|&k| c.weights[k] > 0.0) {
         let missing = |m: &Member<'_>| PartError::Missing {
             label: m.label.to_string(),
@@ -268,7 +277,11 @@ pub fn part_matrices(
             let vectors: Vec<&[f64]> = members
                 .iter()
                 .map(|m| {
-                    let v = if k == 2 { &m.parts.dna } else { &m.parts.d2 };
+                    let v = match k {
+                        2 => &m.parts.dna,
+                        3 => &m.parts.d2,
+                        _ => &m.parts.hks,
+                    };
                     if v.is_empty() {
                         Err(missing(m))
                     } else {
@@ -276,10 +289,10 @@ pub fn part_matrices(
                     }
                 })
                 .collect::<Result<_, PartError>>()?;
-            if k == 2 {
-                dna_matrix(&labels, &vectors)
-            } else {
-                d2_matrix(&labels, &vectors)
+            match k {
+                2 => dna_matrix(&labels, &vectors),
+                3 => d2_matrix(&labels, &vectors),
+                _ => hks_matrix(&labels, &vectors),
             }
         };
     }
@@ -311,6 +324,15 @@ fn spectra_matrix(
 /// The D2 part: L1 distances between the histograms.
 pub fn d2_matrix(labels: &[String], d2: &[&[f64]]) -> DistanceMatrix {
     pairwise(labels, |i, j| crate::baselines::l1(d2[i], d2[j]))
+}
+
+/// The heat-signature part: [`crate::baselines::quantile_l1`] between the quantile vectors
+/// (default parameters), the sum over times of Wasserstein-1 distances.
+pub fn hks_matrix(labels: &[String], hks: &[&[f64]]) -> DistanceMatrix {
+    let q = crate::baselines::HksParams::default().quantiles;
+    pairwise(labels, |i, j| {
+        crate::baselines::quantile_l1(hks[i], hks[j], q)
+    })
 }
 
 /// The symmetric matrix of a symmetric `d(i, j)` (computed for `i < j`), row by row in
@@ -365,7 +387,7 @@ pub fn of_records(
         })
         .collect();
     let parts = part_matrices(&members, c, GroundMetric::default())?;
-    Ok(c.apply([&parts[0], &parts[1], &parts[2], &parts[3]])?)
+    Ok(c.apply(std::array::from_fn(|k| &parts[k]))?)
 }
 
 /// The combination records were ingested for, when every record carries parts of the same
@@ -478,6 +500,7 @@ mod tests {
                 .into(),
                 dna: vec![1.0, 2.0 + i as f64],
                 d2: vec![0.5, 0.5 - 0.1 * i as f64],
+                hks: vec![0.0, 0.3 * i as f64],
             })
             .collect();
         let labels = ["a", "b", "c"];
@@ -489,7 +512,7 @@ mod tests {
                 parts: &parts[i],
             })
             .collect();
-        let all = Combination::parse("heat+wave+dna+d2").unwrap();
+        let all = Combination::parse("heat+wave+dna+d2+hks").unwrap();
         let m = part_matrices(&members, &all, GroundMetric::default()).unwrap();
         // heat: the own curves (F0 0, 0.5, 0.25); Fréchet on equal x is the largest F gap.
         assert_eq!((m[0].get(0, 1), m[0].get(0, 2)), (0.5, 0.25));
@@ -500,6 +523,8 @@ mod tests {
             "dna by its log spectrum"
         );
         assert!((m[3].get(0, 1) - 0.1).abs() < 1e-12);
+        // hks: quantiles [0, 0] against [0, 0.6], over the default 32 quantiles per time.
+        assert!((m[4].get(0, 2) - 0.6 / 32.0).abs() < 1e-12);
         // Records of another setting: their curve is no part, and heat is missing.
         let other: Vec<Member<'_>> = members
             .iter()
@@ -527,6 +552,8 @@ mod tests {
             "heat+0.5dna+0.5d2",
             "wave+d2",
             "0.25dna+heat",
+            "heat+dna+hks",
+            "0.5hks+d2",
         ] {
             let c = Combination::parse(s).unwrap();
             assert_eq!(Combination::parse(&c.to_string()).unwrap(), c, "{s}");
@@ -534,7 +561,7 @@ mod tests {
         assert_eq!(Combination::PICKED.to_string(), "heat+dna");
         assert_eq!(
             Combination::parse("0.25dna+heat").unwrap().weights,
-            [1.0, 0.0, 0.25, 0.0]
+            [1.0, 0.0, 0.25, 0.0, 0.0]
         );
         for bad in ["", "heat+heat", "cats", "-1d2", "0d2", "x1heat", "heat+"] {
             assert!(Combination::parse(bad).is_err(), "{bad:?}");

@@ -127,7 +127,8 @@ pub struct CollectionParams {
     /// `"curve"` (each mesh's curve, by `curve.distance`) or a combination of parts
     /// ([`crate::combine::Combination`], e.g. `"heat+dna"`, the default the
     /// selection protocol picks). With a combination, `wdd ingest` records also carry the
-    /// parts (the other curve, ShapeDNA, D2) and `wdd matrix` combines them.
+    /// parts (the other curve, ShapeDNA, D2, the heat signatures) and `wdd matrix` combines
+    /// them.
     pub descriptor: String,
 }
 

@@ -228,8 +228,8 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
         let rows = c["rows"].as_array().unwrap();
         assert_eq!(
             rows.len(),
-            106,
-            "48 curve settings, three baselines and 55 combinations"
+            48 + 4 + 244,
+            "48 curve settings, four baselines and 244 combinations"
         );
         for r in rows {
             for m in ["nn", "ft", "st"] {
@@ -251,10 +251,11 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
         .collect();
     assert_eq!(
         settings.len(),
-        48 + 55,
+        48 + 244,
         "curves and combinations are candidates"
     );
     assert!(settings.contains(&"combined heat+dna"));
+    assert!(settings.contains(&"combined heat+dna+hks"));
     assert!(settings.contains(&v["picked"].as_str().unwrap()));
     assert_eq!(v["leave_one_out"].as_array().unwrap().len(), 2);
     assert_eq!(run(), first, "seeded and cached: the same report");
@@ -455,6 +456,11 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
     let parts = &first["parts"];
     assert!(parts["curves"].as_object().unwrap().is_empty(), "{parts}");
     assert!(parts["dna"].as_array().unwrap().len() > 10 && parts["d2"].is_array());
+    let hks = parts["hks"].as_array().unwrap();
+    assert_eq!(
+        hks.len(),
+        wdd::baselines::HksParams::default().times.len() * 32
+    );
     let r = common::TestCommand::new([
         "matrix",
         records.to_str().unwrap(),

@@ -301,8 +301,9 @@ fn copies_in_flight_at_once_compute_one_eigenbasis_and_records_keep_order() {
     assert!(curves(&run).iter().all(|c| c.2 == first.2));
 }
 
-/// Without a cache the default descriptor's parts (ShapeDNA and D2) take the eigenvalues the
-/// spectrum stage solved: one eigen solve per mesh, not two, and the records of a cached run.
+/// Without a cache the default descriptor's parts (ShapeDNA, D2, the heat signatures) take
+/// what the spectrum stage solved: one eigen solve per mesh, not two, and the records of a
+/// cached run.
 #[test]
 fn without_a_cache_each_eigenbasis_is_solved_once() {
     let dir = tempfile::tempdir().unwrap();
@@ -340,5 +341,22 @@ fn without_a_cache_each_eigenbasis_is_solved_once() {
     assert_eq!(curves_of(&records), curves(&cached));
     for (a, b) in records.iter().zip(&cached.records) {
         assert_eq!(a["parts"], b["parts"], "{}", a["path"]);
+    }
+    // Another combination over the same cache: its parts are new, the eigenbases cached, so
+    // the heat signatures come from the cached basis and operators, not from the eigen stage:
+    // the same values.
+    let other = ingest(
+        &input,
+        &dir.path().join("cache"),
+        &dir.path().join("o.jsonl"),
+        &["--descriptor", "heat+hks"],
+    );
+    assert!(other.ok, "{}", other.stderr);
+    assert_eq!(count(&other.summary, "eigen", "computed"), 0);
+    assert!(count(&other.summary, "parts", "computed") > 0);
+    for (a, b) in other.records.iter().zip(&cached.records) {
+        let hks = a["parts"]["hks"].as_array().unwrap();
+        assert_eq!(hks.len(), 6 * 32);
+        assert_eq!(a["parts"]["hks"], b["parts"]["hks"], "{}", a["path"]);
     }
 }

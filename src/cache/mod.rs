@@ -126,7 +126,8 @@ record_artifact!(Operators, "operators", 1);
 // vertices was noise).
 record_artifact!(PairHistogram, "histogram", 2);
 record_artifact!(Curve, "curve", 1);
-record_artifact!(crate::combine::Parts, "parts", 1);
+// 2: the heat-signature distribution joined the parts.
+record_artifact!(crate::combine::Parts, "parts", 2);
 
 #[derive(Serialize, Deserialize)]
 struct EigenMeta {

@@ -79,17 +79,20 @@ impl Setting {
 }
 
 /// The weight grid of the combinations over [`wdd::combine::PARTS`]: each curve 0 or 1, each
-/// baseline 0, 1/4, 1/2 or 1, at least two parts weighted. A common factor changes no
+/// other part 0, 1/4, 1/2 or 1, at least two parts weighted. A common factor changes no
 /// ranking, so the grid holds each ratio it can express once.
 fn weight_grid() -> Vec<Combination> {
     let mut out = Vec::new();
+    const STEPS: [f64; 4] = [0.0, 0.25, 0.5, 1.0];
     for h in [1.0, 0.0] {
         for w in [0.0, 1.0] {
-            for s in [0.0, 0.25, 0.5, 1.0] {
-                for d in [0.0, 0.25, 0.5, 1.0] {
-                    let weights = [h, w, s, d];
-                    if weights.iter().filter(|&&v| v > 0.0).count() >= 2 {
-                        out.push(Combination { weights });
+            for s in STEPS {
+                for d in STEPS {
+                    for t in STEPS {
+                        let weights = [h, w, s, d, t];
+                        if weights.iter().filter(|&&v| v > 0.0).count() >= 2 {
+                            out.push(Combination { weights });
+                        }
                     }
                 }
             }
@@ -366,6 +369,7 @@ fn collection(
     settings.push(baseline("shapedna", "euclidean", b.dna_euclidean));
     settings.push(baseline("shapedna", "log", b.dna));
     settings.push(baseline("d2", "l1", b.d2));
+    settings.push(baseline("hks", "w1", b.hks));
     // Combinations of curves and baselines, each part over its median on this collection.
     let part = |(d, x, k): (&str, &str, &str)| {
         &settings
@@ -379,6 +383,7 @@ fn collection(
         part(("wave", "zscore", "frechet")),
         part(("shapedna", "-", "log")),
         part(("d2", "-", "l1")),
+        part(("hks", "-", "w1")),
     ];
     let mut combined = Vec::new();
     for c in weight_grid() {
@@ -489,6 +494,8 @@ pub(super) struct Baselines {
     pub dna_euclidean: DistanceMatrix,
     /// D2 by L1.
     pub d2: DistanceMatrix,
+    /// The heat-signature distribution by the sum of its Wasserstein-1 distances.
+    pub hks: DistanceMatrix,
 }
 
 /// The ShapeDNA (log spectrum and Euclidean) and D2 (L1) matrices of the meshes `labels`,
@@ -516,11 +523,13 @@ pub(super) fn baseline_matrices(
         .par_iter()
         .map(|s| baselines::d2(&s.mesh, &d2p))
         .collect();
+    let hks: Vec<&[f64]> = arts.iter().map(|s| s.hks.as_slice()).collect();
     let dna: Vec<&[f64]> = dna.iter().map(Vec::as_slice).collect();
     let d2: Vec<&[f64]> = d2.iter().map(Vec::as_slice).collect();
     Ok(Baselines {
         dna: wdd::combine::dna_matrix(labels, &dna),
         dna_euclidean: wdd::combine::dna_euclidean_matrix(labels, &dna),
         d2: wdd::combine::d2_matrix(labels, &d2),
+        hks: wdd::combine::hks_matrix(labels, &hks),
     })
 }

@@ -11,7 +11,7 @@ use clap::Args;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use wdd::combine::{Combination, CURVE_PARTS, PARTS};
+use wdd::combine::{Combination, CURVE_PARTS, N_PARTS, PARTS};
 use wdd::curve::{Curve, DistanceKind};
 use wdd::pipeline::IngestOptions;
 use wdd::retrieval::{self, DistanceMatrix};
@@ -22,8 +22,9 @@ pub struct RetrieveArgs {
     pub input: PathBuf,
     /// The combination, as weighted parts joined by `+` (parts: heat = the heat curve on the
     /// unit axis, wave = the wave curve on the z-scored axis, both by Fréchet; dna = ShapeDNA
-    /// by its log spectrum; d2 = D2), each part divided by its median distance in this
-    /// collection. Default: `collection.descriptor` (`heat+dna`), or that when it is `curve`.
+    /// by its log spectrum; d2 = D2; hks = the heat-signature distribution), each part divided
+    /// by its median distance in this collection. Default: `collection.descriptor`
+    /// (`heat+dna`), or that when it is `curve`.
     #[arg(long)]
     pub combine: Option<String>,
     /// `path,class` CSV (default: the collection's own classes, when it has them).
@@ -88,17 +89,17 @@ pub fn run(a: RetrieveArgs) -> Result<ExitCode> {
         labels: labels.clone(),
         values: vec![0.0; n * n],
     };
-    let mut parts: [DistanceMatrix; 4] = std::array::from_fn(|_| unused.clone());
+    let mut parts: [DistanceMatrix; N_PARTS] = std::array::from_fn(|_| unused.clone());
     for (map, k) in curves.iter().zip(weighted.iter().filter(|&&k| k < 2)) {
         let cs: Vec<Curve> = labels.iter().map(|l| map[l].clone()).collect();
         parts[*k] = retrieval::matrix(labels.clone(), &cs, DistanceKind::Frechet, cfg.curve.ground);
     }
     if weighted.iter().any(|&k| k >= 2) {
         let b = baseline_matrices(&labels, &inputs, &cfg, &cache)?;
-        (parts[2], parts[3]) = (b.dna, b.d2);
+        (parts[2], parts[3], parts[4]) = (b.dna, b.d2, b.hks);
     }
     let combined = combination
-        .apply([&parts[0], &parts[1], &parts[2], &parts[3]])
+        .apply(std::array::from_fn(|k| &parts[k]))
         .with_context(|| format!("{}: combining {combination}", a.input.display()))?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     super::matrix::save(&combined, &a.out.join("combined.csv"))?;

@@ -104,6 +104,9 @@ pub(super) struct Work {
     /// by then, and solving it again would double the mesh's cost.
     pub(super) spectrum: Option<(Vec<f64>, usize)>,
     pub(super) area: Option<f64>,
+    /// The parts' heat-signature distribution, computed by the eigen stage while it has the
+    /// basis and the masses at hand (for the same reason as `spectrum`).
+    pub(super) hks: Option<Vec<f64>>,
     pub(super) curve: Option<Curve>,
     /// What a combined descriptor needs besides the curve ([`Ctx::parts`]).
     pub(super) parts: Option<crate::combine::Parts>,
@@ -129,6 +132,7 @@ impl Work {
             basis: None,
             spectrum: None,
             area: None,
+            hks: None,
             curve: None,
             parts: None,
             computed: Vec::new(),
@@ -359,15 +363,24 @@ impl<'a> Ctx<'a> {
         // Held until the entry is stored: a second worker with the same key waits, then finds
         // it in the cache (resolve looks again).
         let _claim = self.claim(k.eigen);
-        self.resolve(&k.eigen, || {
+        let mut mass = None;
+        let b = self.resolve(&k.eigen, || {
             let ops = self.operators(w)?;
             let _span = tracing::info_span!("eigen", path = %w.input.name).entered();
             let solve = || eigen::solve(&ops, &self.cfg.eigen);
-            match self.small_pool(w.n_vertices) {
+            let b = match self.small_pool(w.n_vertices) {
                 Some(pool) => self.timed(w, Stage::Eigen, || pool.install(solve)),
                 None => self.timed(w, Stage::Eigen, solve),
-            }
-        })
+            }?;
+            mass = Some(ops.mass);
+            Ok(b)
+        })?;
+        // A record's parts need the heat signatures, which need the eigenvectors: without a
+        // cache the basis is gone by the parts stage, so they are taken now (O(n k)).
+        if let (Some(m), true) = (mass, self.cfg.collection.combination().is_some()) {
+            w.hks = Some(heat_signatures(&b, &m));
+        }
+        Ok(b)
     }
 
     fn embedding(&self, w: &mut Work) -> Result<Embedding, WddError> {
@@ -412,7 +425,8 @@ impl<'a> Ctx<'a> {
 
     /// The parts a record carries for combined descriptors: the curves of
     /// [`crate::combine::CURVE_PARTS`] other than this configuration's own (same eigenpairs,
-    /// through the cache), ShapeDNA and D2. Uses `w.basis` when the work item still has it.
+    /// through the cache), ShapeDNA, D2 and the heat signatures. Uses `w.basis` when the work
+    /// item still has it.
     pub(super) fn parts(&self, w: &mut Work) -> Result<crate::combine::Parts, WddError> {
         use crate::combine::{PartCurve, Parts, CURVE_PARTS, PARTS};
         let k = Self::keys(w);
@@ -424,7 +438,7 @@ impl<'a> Ctx<'a> {
             .cfg
             .collection
             .combination()
-            .map_or([1.0; 4], |c| c.weights);
+            .map_or([1.0; crate::combine::N_PARTS], |c| c.weights);
         let others: Vec<(&str, Config)> = PARTS
             .iter()
             .zip(&CURVE_PARTS)
@@ -451,15 +465,23 @@ impl<'a> Ctx<'a> {
                 "curves": curve_keys,
                 "descriptor": self.cfg.collection.descriptor,
                 "d2": "default",
+                "hks": "default",
             }),
         );
         self.resolve(&key, || {
-            // The basis only when a curve part needs it; ShapeDNA needs its eigenvalues, which
-            // the spectrum stage kept when it solved them.
-            let mut basis = if others.is_empty() {
+            // The basis only when a curve part or the heat signatures need it; ShapeDNA needs
+            // its eigenvalues, which the spectrum stage kept when it solved them, as it did
+            // the heat signatures.
+            let ready = w.hks.take();
+            let mut basis = if others.is_empty() && ready.is_some() {
                 None
             } else {
                 Some(self.eigen(w)?)
+            };
+            let hks = match (ready, &basis) {
+                (Some(h), _) => h,
+                (None, Some(b)) => heat_signatures(b, &self.operators(w)?.mass),
+                (None, None) => unreachable!("the basis is loaded when no signatures are ready"),
             };
             let (values, n_zero) = match (&basis, w.spectrum.take()) {
                 (Some(b), _) => (b.eigenvalues.clone(), b.n_zero),
@@ -506,6 +528,7 @@ impl<'a> Ctx<'a> {
                 curves,
                 dna,
                 d2,
+                hks,
             })
         })
     }
@@ -518,7 +541,18 @@ impl<'a> Ctx<'a> {
         w.ops = None;
         w.mass = None;
         w.basis = None;
+        w.hks = None;
     }
+}
+
+/// [`crate::baselines::heat_signatures`] of a basis and its masses, default parameters.
+fn heat_signatures(b: &Eigenbasis, mass: &[f64]) -> Vec<f64> {
+    crate::baselines::heat_signatures(
+        &b.eigenvalues,
+        &b.vectors,
+        mass,
+        &crate::baselines::HksParams::default(),
+    )
 }
 
 /// What the retrieval baselines need of one mesh, through the cache.
@@ -531,6 +565,9 @@ pub struct ShapeArtifacts {
     pub eigenvalues: Vec<f64>,
     /// Zero modes.
     pub n_zero: usize,
+    /// The heat-signature distribution ([`crate::baselines::heat_signatures`], default
+    /// parameters).
+    pub hks: Vec<f64>,
 }
 
 /// The mesh, area and spectrum of one input, taken from `cache` when present.
@@ -545,11 +582,13 @@ pub fn shape_artifacts(
     let basis = ctx.eigen(&mut w)?;
     let ops = ctx.operators(&mut w)?;
     let mesh = ctx.mesh(&mut w)?;
+    let hks = heat_signatures(&basis, &ops.mass);
     Ok(ShapeArtifacts {
         mesh,
         area: ops.area,
         eigenvalues: basis.eigenvalues,
         n_zero: basis.n_zero,
+        hks,
     })
 }
 

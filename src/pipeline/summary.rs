@@ -242,6 +242,7 @@ mod tests {
                 .into(),
                 dna: vec![1.0 / 3.0, 7.25],
                 d2: vec![0.1, 0.9],
+                hks: vec![-0.5, 0.125],
             }),
             computed: vec![Stage::Mesh, Stage::Curve],
             kernel: Some(histogram::Kernel::Avx2),
