@@ -1,7 +1,9 @@
-//! Two classic shape descriptors computed by the same tool for comparison: ShapeDNA (Reuter et
-//! al. 2006: the area-normalised Laplace–Beltrami eigenvalue sequence, compared by Euclidean
-//! distance) and Osada's D2 (2002: the distribution of Euclidean distances between random
-//! surface points, scale-normalised, compared by L1).
+//! Classic shape descriptors computed by the same tool, for comparison and as parts of the
+//! combined descriptors: ShapeDNA (Reuter et al. 2006: the area-normalised Laplace–Beltrami
+//! eigenvalue sequence, compared by Euclidean distance), Osada's D2 (2002: the distribution of
+//! Euclidean distances between random surface points, scale-normalised, compared by L1), and
+//! the distribution of the scaled heat kernel signature over the surface (after Sun et al.
+//! 2009, compared by Wasserstein-1 distances).
 
 use crate::mesh::{norm, sub, Mesh};
 use rand::{Rng, SeedableRng};
