@@ -198,6 +198,11 @@ def test_distance_matrix_and_evaluate_match_the_cli(cli, collection, tmp_path):
     np.testing.assert_array_equal(wdd.matrix(records), D)
     np.testing.assert_array_equal(wdd.matrix(curves, descriptor="heat+0.5dna"),
                                   cli_matrix("--descriptor", "heat+0.5dna")[1])
+    # The heat-signature part rides in every record: six times of 32 quantiles.
+    assert all(len(c.parts["hks"]) == 6 * 32 for c in curves)
+    with_hks = wdd.matrix(curves, descriptor="heat+dna+hks")
+    np.testing.assert_array_equal(with_hks, cli_matrix("--descriptor", "heat+dna+hks")[1])
+    assert not np.array_equal(with_hks, D)
     curve_only = wdd.matrix(curves, distance="frechet")
     np.testing.assert_array_equal(curve_only, cli_matrix("--descriptor", "curve")[1])
     np.testing.assert_array_equal(wdd.matrix(curves, descriptor="curve"), curve_only)
