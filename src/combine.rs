@@ -1,6 +1,6 @@
 //! Combined descriptors: one collection's distance matrices from several descriptors (curves of
-//! different filters, ShapeDNA, D2, the heat-signature distribution), each divided by its own typical distance in that
-//! collection, summed with fixed weights:
+//! different filters, ShapeDNA, D2, the heat-signature distribution), each divided by its own
+//! typical distance in that collection, summed with fixed weights:
 //!
 //! `D(i, j) = Σ_k w_k · d_k(i, j) / median_{a≠b} d_k(a, b)`.
 //!
