@@ -80,6 +80,7 @@ pub fn ingest(
                 }
                 opts.started.fetch_add(1, Ordering::SeqCst);
                 let mut w = Work::new(index, input);
+                w.for_parts = cfg.collection.combination().is_some();
                 let _span = tracing::info_span!("mesh", path = %w.input.name).entered();
                 if let Err(e) = ctx.locate(&mut w) {
                     Ctx::fail(&mut w, e);

@@ -105,8 +105,10 @@ pub(super) struct Work {
     pub(super) spectrum: Option<(Vec<f64>, usize)>,
     pub(super) area: Option<f64>,
     /// The parts' heat-signature distribution, computed by the eigen stage while it has the
-    /// basis and the masses at hand (for the same reason as `spectrum`).
+    /// basis and the masses at hand (for the same reason as `spectrum`) when `for_parts`.
     pub(super) hks: Option<Vec<f64>>,
+    /// The record will carry parts (an ingest with a combined descriptor).
+    pub(super) for_parts: bool,
     pub(super) curve: Option<Curve>,
     /// What a combined descriptor needs besides the curve ([`Ctx::parts`]).
     pub(super) parts: Option<crate::combine::Parts>,
@@ -133,6 +135,7 @@ impl Work {
             spectrum: None,
             area: None,
             hks: None,
+            for_parts: false,
             curve: None,
             parts: None,
             computed: Vec::new(),
@@ -377,7 +380,7 @@ impl<'a> Ctx<'a> {
         })?;
         // A record's parts need the heat signatures, which need the eigenvectors: without a
         // cache the basis is gone by the parts stage, so they are taken now (O(n k)).
-        if let (Some(m), true) = (mass, self.cfg.collection.combination().is_some()) {
+        if let (Some(m), true) = (mass, w.for_parts) {
             w.hks = Some(heat_signatures(&b, &m));
         }
         Ok(b)
