@@ -160,7 +160,8 @@ impl Default for HksParams {
 /// `B`-orthonormal, so the area-weighted mean of `h` is the heat trace `Z(tau)`), scaled by
 /// `Z(tau)`; the area-weighted quantiles of `ln(h / Z)`, time after time (`times.len() *
 /// quantiles` values). Intrinsic (pose-free), scale-free, independent of the eigenvectors'
-/// signs and of the basis chosen inside an eigenspace, and, being area-weighted, of how
+/// signs and of the basis chosen inside an eigenspace (one the `k` pairs hold whole), and,
+/// being area-weighted, of how
 /// densely the vertices sample the surface. Compared by [`quantile_l1`], the sum over times of
 /// the Wasserstein-1 distances between the distributions.
 ///
@@ -208,9 +209,9 @@ pub fn heat_signatures(
     out
 }
 
-/// The mean absolute difference of two quantile vectors over their common length times the
-/// number of times: the sum over times of the Wasserstein-1 distances between the
-/// distributions the quantiles sample (midpoint rule). A metric on quantile vectors.
+/// `sum_j |a_j - b_j| / quantiles` over the common length: for the quantiles of several times
+/// laid end to end, the sum over times of the Wasserstein-1 distances between the
+/// distributions they sample (midpoint rule). A metric on quantile vectors.
 pub fn quantile_l1(a: &[f64], b: &[f64], quantiles: usize) -> f64 {
     l1(a, b) / quantiles.max(1) as f64
 }
