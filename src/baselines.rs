@@ -161,9 +161,9 @@ impl Default for HksParams {
 /// `Z(tau)`; the area-weighted quantiles of `ln(h / Z)`, time after time (`times.len() *
 /// quantiles` values). Intrinsic (pose-free), scale-free, independent of the eigenvectors'
 /// signs and of the basis chosen inside an eigenspace (one the `k` pairs hold whole), and,
-/// being area-weighted, of how
-/// densely the vertices sample the surface. Compared by [`quantile_l1`], the sum over times of
-/// the Wasserstein-1 distances between the distributions.
+/// being area-weighted, of how densely the vertices sample the surface. Compared by
+/// [`quantile_l1`], the sum over times of the Wasserstein-1 distances between the
+/// distributions.
 ///
 /// `vectors` is column-major `n x k` (`k = eigenvalues.len()`), `mass` the lumped masses.
 pub fn heat_signatures(
