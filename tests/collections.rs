@@ -228,8 +228,8 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
         let rows = c["rows"].as_array().unwrap();
         assert_eq!(
             rows.len(),
-            48 + 4 + 244,
-            "48 curve settings, four baselines and 244 combinations"
+            56 + 4 + 244,
+            "56 curve settings, four baselines and 244 combinations"
         );
         for r in rows {
             for m in ["nn", "ft", "st"] {
@@ -251,7 +251,7 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
         .collect();
     assert_eq!(
         settings.len(),
-        48 + 244,
+        56 + 244,
         "curves and combinations are candidates"
     );
     assert!(settings.contains(&"combined heat+dna"));

@@ -19,11 +19,15 @@ fn base() -> wdd::mesh::Mesh {
 #[test]
 fn rigid_motion_scale_and_order_change_nothing() {
     let m = base();
-    for filter in [FilterKind::Wave, FilterKind::Commute, FilterKind::Heat] {
+    // The z-scored and mean axes, so that x is tested too (on the unit axis x is fixed).
+    let axes = [wdd::curve::Axis::Zscore, wdd::curve::Axis::Mean];
+    for (filter, axis) in [FilterKind::Wave, FilterKind::Commute, FilterKind::Heat]
+        .into_iter()
+        .flat_map(|f| axes.map(|a| (f, a)))
+    {
         let mut cfg = Config::default();
         cfg.embedding.filter = filter;
-        // The z-scored axis, so that x is tested too (on the unit axis x is fixed).
-        cfg.curve.axis = wdd::curve::Axis::Zscore;
+        cfg.curve.axis = axis;
         let c0 = curve(&m, &cfg);
         let r = synth::rotation([0.3, -1.0, 0.6], 1.1);
         let moved = synth::transform(&m, r, 1.0, [4.0, -7.0, 2.5]);
@@ -37,7 +41,7 @@ fn rigid_motion_scale_and_order_change_nothing() {
             let (dx, df) = max_diff(&c0, &curve(&mm, &cfg));
             assert!(
                 dx < 1e-6 && df < 1e-6,
-                "{filter:?} {what}: dx {dx:e}, dF {df:e}"
+                "{filter:?} {axis:?} {what}: dx {dx:e}, dF {df:e}"
             );
         }
     }
@@ -65,9 +69,15 @@ fn eigenvector_signs_change_nothing() {
 
 #[test]
 fn bending_and_remeshing_move_the_curve_far_less_than_changing_the_shape() {
-    for axis in [wdd::curve::Axis::Unit, wdd::curve::Axis::Zscore] {
+    use wdd::curve::Axis;
+    for (axis, distance) in [
+        (Axis::Unit, DistanceKind::Frechet),
+        (Axis::Zscore, DistanceKind::Frechet),
+        (Axis::Mean, DistanceKind::Wasserstein),
+    ] {
         let mut cfg = Config::default();
         cfg.curve.axis = axis;
+        cfg.curve.distance = distance;
         margins(&cfg);
     }
 }
@@ -75,7 +85,8 @@ fn bending_and_remeshing_move_the_curve_far_less_than_changing_the_shape() {
 fn margins(cfg: &Config) {
     let cfg = cfg.clone();
     let g = GroundMetric::default();
-    let d = |a: &wdd::curve::Curve, b: &wdd::curve::Curve| distance(a, b, DistanceKind::Frechet, g);
+    let kind = cfg.curve.distance;
+    let d = |a: &wdd::curve::Curve, b: &wdd::curve::Curve| distance(a, b, kind, g);
     // A developable bend: a strip rolled into an arc. The surface is isometric; the mesh's
     // chords shorten by at most ~1e-3 relative, so the curve moves by about that much.
     let strip = synth::strip(4.0, 1.0, 60, 15);
@@ -99,7 +110,7 @@ fn margins(cfg: &Config) {
         .min(d(&tube, &sphere))
         .min(d(&tube, &c_strip));
     let sphere_torus = d(&sphere, &torus);
-    eprintln!("{:?} tube: bend {bend:.4}, remesh {remesh:.4}; nearest other shape {other:.4}; sphere-torus {sphere_torus:.4}", cfg.curve.axis);
+    eprintln!("{:?} {kind:?} tube: bend {bend:.4}, remesh {remesh:.4}; nearest other shape {other:.4}; sphere-torus {sphere_torus:.4}", cfg.curve.axis);
     assert!(bend < 0.5 * other, "bend {bend} vs other {other}");
     assert!(remesh < 0.5 * other, "remesh {remesh} vs other {other}");
     assert!(sphere_torus > 4.0 * bend.max(remesh));

@@ -232,9 +232,23 @@ def test_distance_refuses_mixed_settings(tmp_path):
         wdd.distance(a, b)
     assert wdd.distance(a, a) == 0.0
     c = wdd.curve(*torus(16, 10, jitter=0.01))
-    for kind in ("frechet", "hausdorff", "l1", "linf", "correlation", "cosine"):
+    for kind in ("frechet", "hausdorff", "l1", "linf", "correlation", "cosine", "wasserstein"):
         d = wdd.distance(a, c, kind=kind)
         assert d >= 0 and d == wdd.distance(c, a, kind=kind)
+
+
+def test_wasserstein_on_the_mean_axis_is_the_area_between_the_cdfs():
+    # Two tori on the mean axis: their x grids differ, and the distance is the integral of
+    # |F - F'| over x, each curve 0 before its first point (F[0] is mass at the smallest
+    # distance), linear between its points and 1 after the last.
+    a = wdd.curve(*torus(16, 8, jitter=0.01), axis="mean")
+    c = wdd.curve(*torus(20, 6, jitter=0.01), axis="mean")
+    assert a.axis == "mean" and not np.allclose(a.x, c.x)
+    t = np.linspace(min(a.x[0], c.x[0]) - 0.5, max(a.x[-1], c.x[-1]) + 0.5, 400_001)
+    fa, fc = np.interp(t, a.x, a.F, left=0.0), np.interp(t, c.x, c.F, left=0.0)
+    want = np.trapezoid(np.abs(fa - fc), t) if hasattr(np, "trapezoid") else np.trapz(np.abs(fa - fc), t)
+    got = wdd.distance(a, c, kind="wasserstein")
+    assert got > 0.01 and abs(got - want) < 1e-8
 
 
 def test_ingest_streams_records_and_shares_the_cache_with_the_cli(cli, collection, tmp_path):

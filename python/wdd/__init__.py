@@ -221,8 +221,8 @@ class Curve:
     """A distribution curve ``wdd(M)``: ``F[i]`` is the share of vertex pairs whose spectral
     distance is at most the ``i``-th of ``bins + 1`` evenly spaced distances ``x[i]``.
 
-    ``axis`` says what ``x`` is: ``"unit"`` (distances scaled to ``[0, 1]``) or ``"zscore"``
-    (``(d - mean) / std``, the paper's). ``record`` is the full record the CLI's
+    ``axis`` says what ``x`` is: ``"unit"`` (distances scaled to ``[0, 1]``), ``"zscore"``
+    (``(d - mean) / std``, the paper's) or ``"mean"`` (``d / mean``). ``record`` is the full record the CLI's
     ``wdd curve`` writes (eigenvalues, weights, parameters, stats, timings, warnings);
     ``params_hash`` names the parameter setting (curves compare only within one); ``key`` is
     the curve's content key in the cache (``keys`` has every stage's).
@@ -312,7 +312,9 @@ def distance(a: Curve, b: Curve, kind: str = "frechet", wx: float = 1.0, wf: flo
     ``frechet`` (default): the discrete Fréchet distance between the polylines
     ``(x_i, F_i)`` under the ground metric ``sqrt((wx dx)^2 + (wf dF)^2)``; ``hausdorff`` under
     the same metric; ``l1``, ``linf`` between the ``F`` values; ``correlation`` (``1 -
-    pearson``) and ``cosine``. Curves of different axes or parameter settings are refused.
+    pearson``), ``cosine`` and ``wasserstein`` (the area between the curves as functions of
+    ``x``: on the mean axis the Wasserstein-1 distance between the two distributions). Curves
+    of different axes or parameter settings are refused.
     """
     xa, fa, axa, ha = _points(a)
     xb, fb, axb, hb = _points(b)
@@ -385,7 +387,7 @@ def matrix(curves: Union[PathLike, Sequence[Curve]], distance: Optional[str] = N
     were ingested for (``heat+dna``: each part's distances over their median in this
     collection, summed with those weights), as ``wdd matrix`` does; ``descriptor`` names another combination of
     the same parts, or ``"curve"``. With ``distance`` (``frechet``, ``hausdorff``, ``l1``,
-    ``linf``, ``correlation``, ``cosine``), or for curves without parts, the curves themselves
+    ``linf``, ``correlation``, ``cosine``, ``wasserstein``), or for curves without parts, the curves themselves
     are compared. As ``wdd matrix``, it refuses curves of several parameter settings or axes,
     and one mesh present twice (by path or by content key) unless ``allow_duplicates``.
     Computed in parallel without the GIL.

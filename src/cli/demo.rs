@@ -727,10 +727,7 @@ fn figures(
         out.join("distances.svg"),
         out.join("pr.svg"),
     ];
-    let xlabel = match axis {
-        wdd::curve::Axis::Unit => "spectral distance / max",
-        wdd::curve::Axis::Zscore => "z-scored spectral distance",
-    };
+    let xlabel = axis.label();
     let pr = [plot::Series {
         class: "wdd (this run)",
         x: &e.recall,

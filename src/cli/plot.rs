@@ -120,10 +120,10 @@ pub fn run(a: PlotArgs) -> Result<ExitCode> {
                     y: &recs[i].curve.f,
                 })
                 .collect();
-            let xlabel = match recs.first().map(|r| r.curve.axis) {
-                Some(wdd::curve::Axis::Unit) => "spectral distance / max",
-                _ => "z-scored spectral distance",
-            };
+            let xlabel = recs
+                .first()
+                .map_or(wdd::curve::Axis::Zscore, |r| r.curve.axis)
+                .label();
             plot::lines(
                 &target.path,
                 "Spectral distance distribution curves",

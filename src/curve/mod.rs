@@ -2,9 +2,12 @@
 //!
 //! A [`Curve`] is the polyline of `I + 1` points `(x_i, F_i)`: `F_i` the fraction of pairs at
 //! distance at most the `i`-th bin edge, `x_i` that edge z-scored (`(d - mean) / std`, the
-//! paper) or scaled to `[0, 1]` (`i / I`). Curves are compared by the discrete Fréchet distance
-//! between the polylines (Eiter & Mannila; `O(pq)` time, `O(min(p, q))` memory), the symmetric
-//! Hausdorff distance between their point sets, or index-aligned distances on the `F` vectors.
+//! paper), scaled to `[0, 1]` (`i / I`) or over the mean distance (`d / mean`). Curves are
+//! compared by the discrete Fréchet distance between the polylines (Eiter & Mannila; `O(pq)`
+//! time, `O(min(p, q))` memory), the symmetric Hausdorff distance between their point sets,
+//! the area between them as functions of `x` (on the mean axis the Wasserstein-1 distance
+//! between the two scale-free distance distributions), or index-aligned distances on the `F`
+//! vectors.
 
 pub mod lanes;
 
@@ -20,9 +23,26 @@ pub enum Axis {
     /// Distances scaled to `[0, 1]`: `x_i = i / I` (wdd's default, see docs/retrieval.md).
     #[default]
     Unit,
+    /// Distances over their mean: `x_i = e_i / mean` for the bin edges `e_i`. Scale-free like
+    /// the others, but set by the bulk of the distribution, not by its extremes (the largest
+    /// distance, which one vertex near a hole or a noisy spike moves, sets where every point
+    /// of a unit-axis curve falls); with [`DistanceKind::Wasserstein`] the curves of the
+    /// combined descriptor's `heatw` and `wavew` parts.
+    Mean,
 }
 
-crate::config::named_enum!(Axis, "axis", { Zscore => "zscore", Unit => "unit" });
+crate::config::named_enum!(Axis, "axis", { Zscore => "zscore", Unit => "unit", Mean => "mean" });
+
+impl Axis {
+    /// What its `x` is, for a figure's axis.
+    pub fn label(self) -> &'static str {
+        match self {
+            Axis::Zscore => "z-scored spectral distance",
+            Axis::Unit => "spectral distance / max",
+            Axis::Mean => "spectral distance / mean",
+        }
+    }
+}
 
 /// A distribution curve.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -98,6 +118,13 @@ pub fn curve(hist: &PairHistogram, axis: Axis) -> Curve {
                     0.0
                 }
             }
+            Axis::Mean => {
+                if s.mean > 0.0 {
+                    (s.min + i as f64 * delta) / s.mean
+                } else {
+                    0.0
+                }
+            }
         })
         .collect();
     Curve {
@@ -132,6 +159,11 @@ pub enum DistanceKind {
     Correlation,
     /// `1 - cos(F, F')`.
     Cosine,
+    /// `∫ |F(x) - F'(x)| dx`: the area between the curves as functions of `x`, each 0 before
+    /// its first point, linear between its points and at its last value after its last
+    /// ([`wasserstein`]). For CDFs, the Wasserstein-1 (earth mover's) distance between the two
+    /// distributions; on the mean axis, between the distributions of `d / mean`.
+    Wasserstein,
 }
 
 // In the paper's table order.
@@ -142,6 +174,7 @@ crate::config::named_enum!(DistanceKind, "distance", {
     Hausdorff => "hausdorff",
     L1 => "l1",
     Linf => "linf",
+    Wasserstein => "wasserstein",
 });
 
 /// Weights of the Fréchet/Hausdorff ground metric `sqrt((wx dx)^2 + (wf dF)^2)`.
@@ -239,6 +272,7 @@ pub fn distance_within(
         }),
         DistanceKind::Correlation => aligned(a.1, b.1, |x, y| Some(correlation_distance(x, y))),
         DistanceKind::Cosine => aligned(a.1, b.1, |x, y| Some(cosine_distance(x, y))),
+        DistanceKind::Wasserstein => Some(wasserstein(a, b)),
     }
     .filter(|d| !(*d > limit))
 }
@@ -472,6 +506,85 @@ fn aligned(a: &[f64], b: &[f64], f: impl Fn(&[f64], &[f64]) -> Option<f64>) -> O
     f(a, b)
 }
 
+/// `∫ |f_a(x) - f_b(x)| dx` over the span of the two curves, `f` a curve's piecewise-linear
+/// interpolant through its points, 0 before its first point and its last value after its
+/// last: exact, in `O(len a + len b)`. A point repeated in `x` is a jump, and so is the first
+/// point when its value is not 0: a CDF's `F_0` is the share of pairs at the smallest
+/// distance, mass at that point. For two CDFs (last values 1) this is the Wasserstein-1
+/// distance between the distributions, and a metric on such functions. NaN when a curve is
+/// empty, has a non-finite value, or has `x` falling somewhere.
+pub fn wasserstein(a: Columns<'_>, b: Columns<'_>) -> f64 {
+    let ok = |(x, f): Columns<'_>| {
+        !x.is_empty()
+            && x.len() == f.len()
+            && x.iter().chain(f).all(|v| v.is_finite())
+            && x.windows(2).all(|w| w[0] <= w[1])
+    };
+    if !(ok(a) && ok(b)) {
+        return f64::NAN;
+    }
+    // Between consecutive breakpoints of either curve both are linear: integrate |d| there
+    // from the difference at the interval's ends (right limit at its start, left limit at
+    // its end).
+    let mut walk = [Piece::new(a), Piece::new(b)];
+    let mut t = a.0[0].min(b.0[0]);
+    let end = a.0[a.0.len() - 1].max(b.0[b.0.len() - 1]);
+    let mut total = 0.0;
+    while t < end {
+        let next = walk[0].next_break(t).min(walk[1].next_break(t));
+        let d0 = walk[0].at(t) - walk[1].at(t);
+        let d1 = walk[0].at(next) - walk[1].at(next);
+        let h = next - t;
+        total += if d0 * d1 >= 0.0 {
+            0.5 * (d0.abs() + d1.abs()) * h
+        } else {
+            // The difference changes sign inside: two triangles.
+            0.5 * (d0 * d0 + d1 * d1) / (d0.abs() + d1.abs()) * h
+        };
+        t = next;
+    }
+    total
+}
+
+/// A walk along one curve's breakpoints for [`wasserstein`], for arguments that only rise.
+struct Piece<'a> {
+    x: &'a [f64],
+    f: &'a [f64],
+    /// The first point with `x > ` the last argument (`x.len()` past the end).
+    i: usize,
+}
+
+impl<'a> Piece<'a> {
+    fn new((x, f): Columns<'a>) -> Piece<'a> {
+        Piece { x, f, i: 0 }
+    }
+
+    /// The first breakpoint after `t` (infinity past the last), moving the walk to `t`.
+    fn next_break(&mut self, t: f64) -> f64 {
+        while self.i < self.x.len() && self.x[self.i] <= t {
+            self.i += 1;
+        }
+        self.x.get(self.i).copied().unwrap_or(f64::INFINITY)
+    }
+
+    /// The value at `t` on the walk's current piece (the segment ending at the next
+    /// breakpoint, or 0 before the first point, or the last value after the last): the right
+    /// limit at the walk's argument, the left limit at the next breakpoint.
+    fn at(&self, t: f64) -> f64 {
+        match self.i {
+            0 => 0.0,
+            i if i == self.x.len() => self.f[i - 1],
+            i => self.interpolate(i, t),
+        }
+    }
+
+    /// The segment from point `i - 1` to point `i` at `t`.
+    fn interpolate(&self, i: usize, t: f64) -> f64 {
+        let (x0, x1, f0, f1) = (self.x[i - 1], self.x[i], self.f[i - 1], self.f[i]);
+        f0 + (f1 - f0) * ((t - x0) / (x1 - x0))
+    }
+}
+
 /// Discrete Fréchet distance between polylines `p` and `q` (Eiter & Mannila 1994), one row
 /// of the coupling table at a time along the shorter curve.
 pub fn frechet(p: &[(f64, f64)], q: &[(f64, f64)], g: GroundMetric) -> f64 {
@@ -605,6 +718,100 @@ mod tests {
         let c = pts(&[(0.0, 0.0), (2.0, 0.0)]);
         assert!((frechet(&a, &c, g) - 1.0).abs() < 1e-15);
         assert!((frechet(&c, &a, g) - 1.0).abs() < 1e-15);
+    }
+
+    /// The area between two piecewise-linear CDFs, on their own grids: the Wasserstein-1
+    /// distance of the distributions in closed form (uniform laws shifted by `s`: `s`; point
+    /// masses: their gap; crossing lines: two triangles), a fine Riemann sum for random
+    /// curves, and the metric axioms.
+    #[test]
+    fn wasserstein_is_the_area_between_the_curves() {
+        let w = |a: &[(f64, f64)], b: &[(f64, f64)]| {
+            let (ax, af): (Vec<f64>, Vec<f64>) = a.iter().copied().unzip();
+            let (bx, bf): (Vec<f64>, Vec<f64>) = b.iter().copied().unzip();
+            wasserstein((&ax, &af), (&bx, &bf))
+        };
+        let close = |x: f64, y: f64| (x - y).abs() < 1e-12;
+        assert!(close(
+            w(&[(0.0, 0.0), (1.0, 1.0)], &[(0.3, 0.0), (1.3, 1.0)]),
+            0.3
+        ));
+        assert!(close(
+            w(&[(1.0, 0.0), (1.0, 1.0)], &[(3.0, 0.0), (3.0, 1.0)]),
+            2.0
+        ));
+        assert!(close(
+            w(&[(0.0, 0.0), (1.0, 1.0)], &[(0.0, 1.0), (1.0, 0.0)]),
+            0.5
+        ));
+        // A point mass at 0.5 against the uniform law on [0, 1]: 1/4.
+        assert!(close(
+            w(&[(0.5, 0.0), (0.5, 1.0)], &[(0.0, 0.0), (1.0, 1.0)]),
+            0.25
+        ));
+        // A first value above 0 is mass at the first point: half at 0 and half uniform on
+        // [0, 1], against the same law moved by 1.
+        assert!(close(
+            w(&[(0.0, 0.5), (1.0, 1.0)], &[(1.0, 0.5), (2.0, 1.0)]),
+            1.0
+        ));
+        // Falling x, a non-finite value or no point: NaN.
+        assert!(w(&[(1.0, 0.0), (0.0, 1.0)], &[(0.0, 0.0), (1.0, 1.0)]).is_nan());
+        assert!(w(&[(0.0, f64::NAN), (1.0, 1.0)], &[(0.0, 0.0), (1.0, 1.0)]).is_nan());
+        assert!(w(&[], &[(0.0, 0.0), (1.0, 1.0)]).is_nan());
+        // Random CDFs on different grids, against a midpoint sum of |F - F'|.
+        let mut s = 11u64;
+        let mut rnd = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut cdf = |m: usize| {
+            let mut x = 2.0 * rnd();
+            let mut f = rnd(); // mass at the first point
+            let mut out = vec![(x, f)];
+            for i in 1..m {
+                x += 0.05 * rnd() * (i % 7 != 0) as u8 as f64; // some repeated x: jumps
+                f += rnd();
+                out.push((x, f));
+            }
+            let top = out[m - 1].1;
+            out.iter().map(|&(x, f)| (x, f / top)).collect::<Vec<_>>()
+        };
+        let eval = |c: &[(f64, f64)], t: f64| {
+            if t < c[0].0 {
+                return 0.0;
+            }
+            match c.iter().rposition(|p| p.0 <= t) {
+                Some(i) if i + 1 < c.len() => {
+                    let (p, q) = (c[i], c[i + 1]);
+                    p.1 + (q.1 - p.1) * (t - p.0) / (q.0 - p.0)
+                }
+                _ => c[c.len() - 1].1,
+            }
+        };
+        let curves: Vec<Vec<(f64, f64)>> = (0..6).map(|i| cdf(20 + 13 * i)).collect();
+        for a in &curves {
+            assert_eq!(w(a, a), 0.0);
+            for b in &curves {
+                let d = w(a, b);
+                assert_eq!(d, w(b, a));
+                let n = 200_000;
+                let riemann: f64 = (0..n)
+                    .map(|i| {
+                        let t = -1.0 + 6.0 * (i as f64 + 0.5) / n as f64;
+                        (eval(a, t) - eval(b, t)).abs()
+                    })
+                    .sum::<f64>()
+                    * 6.0
+                    / n as f64;
+                assert!((d - riemann).abs() < 1e-4, "{d} against {riemann}");
+                for c in &curves {
+                    assert!(d <= w(a, c) + w(c, b) + 1e-12);
+                }
+            }
+        }
     }
 
     /// The envelope test only excludes curves whose every point-to-set distance from some
