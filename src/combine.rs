@@ -20,22 +20,39 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
 
-/// The parts a [`Combination`] weighs, in this order: the heat-filter curve on the unit axis
-/// and the wave-filter curve on the z-scored axis (the paper's), each compared by Fréchet;
-/// ShapeDNA by the Euclidean distance of its log spectrum
+/// The parts a [`Combination`] weighs, in this order: four curve parts ([`CURVE_PARTS`]: the
+/// heat-filter curve on the unit axis and the wave-filter curve on the z-scored axis, the
+/// paper's, each compared by Fréchet; the same two filters' curves on the mean axis, compared
+/// by the Wasserstein-1 distance); ShapeDNA by the Euclidean distance of its log spectrum
 /// ([`crate::baselines::log_spectrum_distance`]); D2 (L1); the distribution of the scaled
 /// heat kernel signature over the surface ([`crate::baselines::heat_signatures`], by
 /// [`crate::baselines::quantile_l1`]). Every part but D2 comes from the same eigenpairs.
-pub const PARTS: [&str; N_PARTS] = ["heat", "wave", "dna", "d2", "hks"];
+pub const PARTS: [&str; N_PARTS] = ["heat", "wave", "heatw", "wavew", "dna", "d2", "hks"];
 
 /// How many parts there are.
-pub const N_PARTS: usize = 5;
+pub const N_PARTS: usize = 7;
 
-/// The curve settings of the curve parts (the first two of [`PARTS`]).
-pub const CURVE_PARTS: [(FilterKind, Axis); 2] = [
-    (FilterKind::Heat, Axis::Unit),
-    (FilterKind::Wave, Axis::Zscore),
+/// The index of ShapeDNA in [`PARTS`].
+pub const DNA: usize = 4;
+/// The index of D2 in [`PARTS`].
+pub const D2: usize = 5;
+/// The index of the heat signatures in [`PARTS`].
+pub const HKS: usize = 6;
+
+/// The curve parts, the first of [`PARTS`]: each one's filter, axis and distance. A curve
+/// setting's curve is the same whatever the distance, so the filter and axis say which curve
+/// a record carries; the heat parts share one all-pairs pass, and the wave parts another.
+pub const CURVE_PARTS: [(FilterKind, Axis, DistanceKind); 4] = [
+    (FilterKind::Heat, Axis::Unit, DistanceKind::Frechet),
+    (FilterKind::Wave, Axis::Zscore, DistanceKind::Frechet),
+    (FilterKind::Heat, Axis::Mean, DistanceKind::Wasserstein),
+    (FilterKind::Wave, Axis::Mean, DistanceKind::Wasserstein),
 ];
+
+/// Whether a curve of this filter and axis is one of [`CURVE_PARTS`].
+pub fn is_curve_part(setting: (FilterKind, Axis)) -> bool {
+    CURVE_PARTS.iter().any(|&(f, a, _)| (f, a) == setting)
+}
 
 /// Weights over [`PARTS`], written as their weighted names joined by `+`, a weight other
 /// than 1 in front: `heat+wave+0.25d2`.
@@ -46,10 +63,11 @@ pub struct Combination {
 }
 
 impl Combination {
-    /// The combination the selection protocol picks (docs/retrieval.md): the heat curve and
-    /// ShapeDNA (by its log spectrum), equally loud.
+    /// The combination the selection protocol picks (docs/retrieval.md): the heat and the
+    /// wave curves on the mean axis by Wasserstein-1, and ShapeDNA (by its log spectrum),
+    /// equally loud.
     pub const PICKED: Combination = Combination {
-        weights: [1.0, 0.0, 1.0, 0.0, 0.0],
+        weights: [0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0],
     };
 
     /// Parses `heat+wave+0.25d2` (parts in any order, each at most once).
@@ -236,8 +254,9 @@ pub enum PartError {
 }
 
 /// The matrices of the parts `c` weighs (in the order of [`PARTS`]; an unweighted part's
-/// matrix is zeros): curves by Fréchet with ground metric `g`, ShapeDNA by its log spectrum
-/// over the common length, D2 by L1, the heat signatures by [`hks_matrix`].
+/// matrix is zeros): curves by their part's distance (Fréchet with ground metric `g`, or
+/// Wasserstein-1), ShapeDNA by its log spectrum over the common length, D2 by L1, the heat
+/// signatures by [`hks_matrix`].
 pub fn part_matrices(
     members: &[Member<'_>],
     c: &Combination,
@@ -256,7 +275,7 @@ pub fn part_matrices(
             part: PARTS[k],
         };
         out[k] = if k < CURVE_PARTS.len() {
-            let (filter, axis) = CURVE_PARTS[k];
+            let (filter, axis, distance) = CURVE_PARTS[k];
             let curves: Vec<Curve> = members
                 .iter()
                 .map(|m| {
@@ -272,14 +291,14 @@ pub fn part_matrices(
                     ))
                 })
                 .collect::<Result<_, PartError>>()?;
-            crate::retrieval::matrix(labels.clone(), &curves, DistanceKind::Frechet, g)
+            crate::retrieval::matrix(labels.clone(), &curves, distance, g)
         } else {
             let vectors: Vec<&[f64]> = members
                 .iter()
                 .map(|m| {
                     let v = match k {
-                        2 => &m.parts.dna,
-                        3 => &m.parts.d2,
+                        DNA => &m.parts.dna,
+                        D2 => &m.parts.d2,
                         _ => &m.parts.hks,
                     };
                     if v.is_empty() {
@@ -290,8 +309,8 @@ pub fn part_matrices(
                 })
                 .collect::<Result<_, PartError>>()?;
             match k {
-                2 => dna_matrix(&labels, &vectors),
-                3 => d2_matrix(&labels, &vectors),
+                DNA => dna_matrix(&labels, &vectors),
+                D2 => d2_matrix(&labels, &vectors),
                 _ => hks_matrix(&labels, &vectors),
             }
         };
@@ -490,13 +509,23 @@ mod tests {
         let parts: Vec<Parts> = (0..3)
             .map(|i| Parts {
                 descriptor: "heat+wave+0.25d2".into(),
-                curves: [(
-                    "wave".to_string(),
-                    PartCurve {
-                        x: vec![-1.0, 1.0],
-                        f: vec![0.1 * i as f64, 1.0],
-                    },
-                )]
+                curves: [
+                    (
+                        "wave".to_string(),
+                        PartCurve {
+                            x: vec![-1.0, 1.0],
+                            f: vec![0.1 * i as f64, 1.0],
+                        },
+                    ),
+                    (
+                        // Uniform laws on [0.1 i, 2 + 0.1 i] (the mean axis).
+                        "wavew".to_string(),
+                        PartCurve {
+                            x: vec![0.1 * i as f64, 2.0 + 0.1 * i as f64],
+                            f: vec![0.0, 1.0],
+                        },
+                    ),
+                ]
                 .into(),
                 dna: vec![1.0, 2.0 + i as f64],
                 d2: vec![0.5, 0.5 - 0.1 * i as f64],
@@ -512,19 +541,24 @@ mod tests {
                 parts: &parts[i],
             })
             .collect();
-        let all = Combination::parse("heat+wave+dna+d2+hks").unwrap();
+        let all = Combination::parse("heat+wave+wavew+dna+d2+hks").unwrap();
         let m = part_matrices(&members, &all, GroundMetric::default()).unwrap();
         // heat: the own curves (F0 0, 0.5, 0.25); Fréchet on equal x is the largest F gap.
         assert_eq!((m[0].get(0, 1), m[0].get(0, 2)), (0.5, 0.25));
         assert!((m[1].get(0, 2) - 0.2).abs() < 1e-12, "wave from the parts");
+        // wavew: by Wasserstein-1, the shift of the uniform laws.
+        assert!(
+            (m[3].get(0, 2) - 0.2).abs() < 1e-12,
+            "wavew by Wasserstein-1"
+        );
         // dna: [1, 2] against [1, 4] on the log scale, ln 2 (the Euclidean distance is 2).
         assert!(
-            (m[2].get(0, 2) - 2f64.ln()).abs() < 1e-12,
+            (m[DNA].get(0, 2) - 2f64.ln()).abs() < 1e-12,
             "dna by its log spectrum"
         );
-        assert!((m[3].get(0, 1) - 0.1).abs() < 1e-12);
+        assert!((m[D2].get(0, 1) - 0.1).abs() < 1e-12);
         // hks: quantiles [0, 0] against [0, 0.6], over the default 32 quantiles per time.
-        assert!((m[4].get(0, 2) - 0.6 / 32.0).abs() < 1e-12);
+        assert!((m[HKS].get(0, 2) - 0.6 / 32.0).abs() < 1e-12);
         // Records of another setting: their curve is no part, and heat is missing.
         let other: Vec<Member<'_>> = members
             .iter()
@@ -558,10 +592,14 @@ mod tests {
             let c = Combination::parse(s).unwrap();
             assert_eq!(Combination::parse(&c.to_string()).unwrap(), c, "{s}");
         }
-        assert_eq!(Combination::PICKED.to_string(), "heat+dna");
+        assert_eq!(Combination::PICKED.to_string(), "heatw+wavew+dna");
         assert_eq!(
             Combination::parse("0.25dna+heat").unwrap().weights,
-            [1.0, 0.0, 0.25, 0.0, 0.0]
+            [1.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0]
+        );
+        assert_eq!(
+            Combination::parse("wavew+0.5hks").unwrap().weights,
+            [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.5]
         );
         for bad in ["", "heat+heat", "cats", "-1d2", "0d2", "x1heat", "heat+"] {
             assert!(Combination::parse(bad).is_err(), "{bad:?}");

@@ -125,10 +125,10 @@ pub struct Config {
 #[serde(deny_unknown_fields, default)]
 pub struct CollectionParams {
     /// `"curve"` (each mesh's curve, by `curve.distance`) or a combination of parts
-    /// ([`crate::combine::Combination`], e.g. `"heat+dna"`, the default the
+    /// ([`crate::combine::Combination`], e.g. `"heatw+wavew+dna"`, the default the
     /// selection protocol picks). With a combination, `wdd ingest` records also carry the
-    /// parts (the other curve, ShapeDNA, D2, the heat signatures) and `wdd matrix` combines
-    /// them.
+    /// parts (the curves it weighs other than the record's own, ShapeDNA, D2, the heat
+    /// signatures) and `wdd matrix` combines them.
     pub descriptor: String,
 }
 

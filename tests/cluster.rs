@@ -121,21 +121,22 @@ fn a_bucket_cache_serves_a_fresh_machine_and_damaged_objects_are_detected() {
     assert!(text(&v).contains(" 0 corrupt removed"), "{}", text(&v));
 
     // Damage one eigenbasis in the bucket (behind the server's back); a run that needs it
-    // (another filter: new embeddings from the cached eigenbases) detects it and recomputes it.
+    // (a filter the default records' parts do not hold: new embeddings from the cached
+    // eigenbases) detects it and recomputes it.
     let mut bytes = std::fs::read(&eigen_objects[0]).unwrap();
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0x40;
     std::fs::write(&eigen_objects[0], &bytes).unwrap();
-    let (wave, s, log) = ingest("wave", &local("local4"), &["--filter", "wave"]);
+    let (commute, s, log) = ingest("commute", &local("local4"), &["--filter", "commute"]);
     assert_eq!(
         computed(&s, "eigen"),
         1,
         "only the damaged eigenbasis: {log}"
     );
     assert!(log.contains("unusable cache entry removed"), "{log}");
-    assert_eq!(wave.len(), 6);
-    // The replacement is whole and the wave curves match a local-cache run.
-    let local_run = dir.path().join("wave-local.jsonl");
+    assert_eq!(commute.len(), 6);
+    // The replacement is whole and the commute curves match a local-cache run.
+    let local_run = dir.path().join("commute-local.jsonl");
     let o = wdd_env(
         &server,
         &[
@@ -144,14 +145,14 @@ fn a_bucket_cache_serves_a_fresh_machine_and_damaged_objects_are_detected() {
             "--cache",
             &local("plain"),
             "--filter",
-            "wave",
+            "commute",
             "--out",
             local_run.to_str().unwrap(),
         ],
         &[],
     );
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
-    assert_eq!(curves(&wave), curves(&records(&local_run)));
+    assert_eq!(curves(&commute), curves(&records(&local_run)));
 
     // `cache verify` names a damaged object and removes it.
     let curve_objects = server.objects("wdd/nightly/curve");

@@ -228,8 +228,8 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
         let rows = c["rows"].as_array().unwrap();
         assert_eq!(
             rows.len(),
-            56 + 4 + 244,
-            "56 curve settings, four baselines and 244 combinations"
+            84 + 4 + 1010,
+            "84 curve settings, four baselines and 1,010 combinations"
         );
         for r in rows {
             for m in ["nn", "ft", "st"] {
@@ -251,9 +251,10 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
         .collect();
     assert_eq!(
         settings.len(),
-        56 + 244,
+        4 * 3 * 7 + 1010,
         "curves and combinations are candidates"
     );
+    assert!(settings.contains(&"combined heatw+wavew+dna"));
     assert!(settings.contains(&"combined heat+dna"));
     assert!(settings.contains(&"combined heat+dna+hks"));
     assert!(settings.contains(&v["picked"].as_str().unwrap()));
@@ -394,24 +395,27 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
         res.to_str().unwrap(),
     ];
     let printed = ok(&args);
-    assert!(printed.contains("| heat+dna |"), "{printed}");
-    for part in ["| heat |", "| dna |"] {
+    assert!(printed.contains("| heatw+wavew+dna |"), "{printed}");
+    for part in ["| heatw |", "| wavew |", "| dna |"] {
         assert!(printed.contains(part), "{part}: {printed}");
     }
     // Only the weighted parts are written.
-    assert!(!res.join("wave.csv").exists() && !res.join("d2.csv").exists());
+    assert!(!res.join("heat.csv").exists() && !res.join("d2.csv").exists());
     let read = |name: &str| retrieval::read_matrix(&res.join(name)).unwrap();
-    let (c, h, dna) = (read("combined.csv"), read("heat.csv"), read("dna.csv"));
+    let (c, h, w, dna) = (
+        read("combined.csv"),
+        read("heatw.csv"),
+        read("wavew.csv"),
+        read("dna.csv"),
+    );
     assert_eq!(c.n(), 24);
     assert_eq!(read("combined.npy").values, c.values);
-    let (sh, ss) = (
-        wdd::combine::typical(&h).unwrap(),
-        wdd::combine::typical(&dna).unwrap(),
-    );
+    let typical = |m| wdd::combine::typical(m).unwrap();
+    let (sh, sw, ss) = (typical(&h), typical(&w), typical(&dna));
     for i in 0..c.n() {
         assert_eq!(c.get(i, i), 0.0);
         for j in 0..c.n() {
-            let want = h.get(i, j) / sh + dna.get(i, j) / ss;
+            let want = h.get(i, j) / sh + w.get(i, j) / sw + dna.get(i, j) / ss;
             assert!(
                 (c.get(i, j) - want).abs() <= 1e-9 * want.max(1.0),
                 "{i} {j}"
@@ -421,7 +425,7 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
     }
     let scores: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(res.join("scores.json")).unwrap()).unwrap();
-    assert!(scores["heat+dna"]["nn"].as_f64().unwrap() >= 0.9);
+    assert!(scores["heatw+wavew+dna"]["nn"].as_f64().unwrap() >= 0.9);
     // The default chain gives the same matrix: `wdd ingest` records carry the parts and
     // `wdd matrix` combines them; with `--descriptor curve` the records carry none and the
     // matrix is their curves' (the heat part here).
@@ -442,9 +446,9 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
         chain.to_str().unwrap(),
     ]);
     assert_eq!(retrieval::read_csv(&chain).unwrap(), c);
-    // The records carry the curve parts the default weighs and no other (the wave curve would
-    // cost a second all-pairs pass), besides ShapeDNA and D2; a combination that needs the
-    // wave curve is refused, naming it.
+    // The records carry the curve parts the default weighs and no other (the z-scored wave
+    // curve is the same pass as `wavew`'s, but its own entry), besides ShapeDNA and D2; a
+    // combination that needs the z-scored wave curve is refused, naming it.
     let first: serde_json::Value = serde_json::from_str(
         std::fs::read_to_string(&records)
             .unwrap()
@@ -454,7 +458,8 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
     )
     .unwrap();
     let parts = &first["parts"];
-    assert!(parts["curves"].as_object().unwrap().is_empty(), "{parts}");
+    let carried: Vec<&String> = parts["curves"].as_object().unwrap().keys().collect();
+    assert_eq!(carried, ["heatw", "wavew"], "{parts}");
     assert!(parts["dna"].as_array().unwrap().len() > 10 && parts["d2"].is_array());
     let hks = parts["hks"].as_array().unwrap();
     assert_eq!(
@@ -490,9 +495,17 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
         chain.to_str().unwrap(),
     ]);
     let heat = retrieval::read_csv(&chain).unwrap();
-    for (x, y) in heat.values.iter().zip(&h.values) {
-        assert!((x - y).abs() <= 1e-12 * y.abs().max(1.0));
-    }
+    // The same curves as the default records' own (the heat curve on the unit axis).
+    let own = dir.path().join("own.csv");
+    ok(&[
+        "matrix",
+        records.to_str().unwrap(),
+        "--descriptor",
+        "curve",
+        "--out",
+        own.to_str().unwrap(),
+    ]);
+    assert_eq!(retrieval::read_csv(&own).unwrap(), heat);
     // A combination the records carry no part for is refused, naming it.
     let r =
         common::TestCommand::new(["matrix", plain.to_str().unwrap(), "--descriptor", "heat+d2"])

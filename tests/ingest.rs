@@ -301,9 +301,10 @@ fn copies_in_flight_at_once_compute_one_eigenbasis_and_records_keep_order() {
     assert!(curves(&run).iter().all(|c| c.2 == first.2));
 }
 
-/// Without a cache the default descriptor's parts (ShapeDNA, D2, the heat signatures) take
-/// what the spectrum stage solved: one eigen solve per mesh, not two, and the records of a
-/// cached run.
+/// Without a cache the default descriptor's parts (the curves on the mean axis, ShapeDNA, D2,
+/// the heat signatures) take what the spectrum stage solved: one eigen solve per mesh, not
+/// two or three, one all-pairs pass per filter (the heat curve on the unit and on the mean
+/// axis are one histogram), and the records of a cached run.
 #[test]
 fn without_a_cache_each_eigenbasis_is_solved_once() {
     let dir = tempfile::tempdir().unwrap();
@@ -331,6 +332,7 @@ fn without_a_cache_each_eigenbasis_is_solved_once() {
     assert_eq!(lines.len(), 6, "{}", r.stderr);
     for l in &lines {
         assert_eq!(l.matches("eigen").count(), 1, "{l}");
+        assert_eq!(l.matches("histogram").count(), 2, "{l}");
         assert!(l.contains("parts"), "{l}");
     }
     let records: Vec<Value> = std::fs::read_to_string(&out)

@@ -501,7 +501,7 @@ fn an_interrupted_bench_says_how_far_it_got() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(130), "{stderr}");
     assert!(
-        stderr.contains("interrupted during wave zscore (0 of 8 settings done"),
+        stderr.contains("interrupted during wave zscore (0 of 12 settings done"),
         "{stderr}"
     );
 }

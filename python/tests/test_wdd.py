@@ -179,7 +179,7 @@ def test_distance_matrix_and_evaluate_match_the_cli(cli, collection, tmp_path):
     cli("ingest", collection, "--cache", tmp_path / "cache", "-o", records)
     curves = wdd.read_curves(records)
     assert sorted(c.path for c in curves) == sorted(os.listdir(collection))
-    assert all(c.parts["descriptor"] == "heat+dna" for c in curves)
+    assert all(c.parts["descriptor"] == "heatw+wavew+dna" for c in curves)
 
     def cli_matrix(*flags):
         out = tmp_path / "D.csv"

@@ -384,7 +384,7 @@ def matrix(curves: Union[PathLike, Sequence[Curve]], distance: Optional[str] = N
     ``curves`` is a list of :class:`Curve` (or of ok records from :func:`ingest`) or a JSONL
     file. Records of ``wdd ingest`` carry *parts* by default (the other curve, ShapeDNA, D2, the
     heat signatures; ``collection.descriptor``), and are then compared by the combination they
-    were ingested for (``heat+dna``: each part's distances over their median in this
+    were ingested for (``heatw+wavew+dna``: each part's distances over their median in this
     collection, summed with those weights), as ``wdd matrix`` does; ``descriptor`` names another combination of
     the same parts, or ``"curve"``. With ``distance`` (``frechet``, ``hausdorff``, ``l1``,
     ``linf``, ``correlation``, ``cosine``, ``wasserstein``), or for curves without parts, the curves themselves

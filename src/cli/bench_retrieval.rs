@@ -78,23 +78,27 @@ impl Setting {
     }
 }
 
-/// The weight grid of the combinations over [`wdd::combine::PARTS`]: each curve 0 or 1, each
-/// other part 0, 1/4, 1/2 or 1, at least two parts weighted. A common factor changes no
+/// The weight grid of the combinations over [`wdd::combine::PARTS`]: each curve part 0 or 1,
+/// each other part 0, 1/4, 1/2 or 1, at least two parts weighted. A common factor changes no
 /// ranking, so the grid holds each ratio it can express once.
 fn weight_grid() -> Vec<Combination> {
-    let mut out = Vec::new();
+    use wdd::combine::{CURVE_PARTS, N_PARTS};
     const STEPS: [f64; 4] = [0.0, 0.25, 0.5, 1.0];
-    for h in [1.0, 0.0] {
-        for w in [0.0, 1.0] {
-            for s in STEPS {
-                for d in STEPS {
-                    for t in STEPS {
-                        let weights = [h, w, s, d, t];
-                        if weights.iter().filter(|&&v| v > 0.0).count() >= 2 {
-                            out.push(Combination { weights });
-                        }
-                    }
-                }
+    let curves = CURVE_PARTS.len();
+    let others = N_PARTS - curves;
+    let mut out = Vec::new();
+    for on in 0..1usize << curves {
+        for step in 0..STEPS.len().pow(others as u32) {
+            let mut weights = [0.0; N_PARTS];
+            for (k, w) in weights.iter_mut().enumerate() {
+                *w = if k < curves {
+                    ((on >> k) & 1) as f64
+                } else {
+                    STEPS[step / STEPS.len().pow((k - curves) as u32) % STEPS.len()]
+                };
+            }
+            if weights.iter().filter(|&&v| v > 0.0).count() >= 2 {
+                out.push(Combination { weights });
             }
         }
     }
@@ -332,7 +336,7 @@ fn collection(
         FilterKind::Biharmonic,
         FilterKind::Heat,
     ] {
-        for axis in [Axis::Zscore, Axis::Unit] {
+        for axis in Axis::ALL {
             each.push((filter, axis));
         }
     }
@@ -378,13 +382,15 @@ fn collection(
             .expect("every part is a setting")
             .matrix
     };
-    let parts = [
-        part(("heat", "unit", "frechet")),
-        part(("wave", "zscore", "frechet")),
-        part(("shapedna", "-", "log")),
-        part(("d2", "-", "l1")),
-        part(("hks", "-", "w1")),
-    ];
+    let parts: [&DistanceMatrix; wdd::combine::N_PARTS] =
+        std::array::from_fn(|k| match wdd::combine::CURVE_PARTS.get(k) {
+            Some(&(f, x, d)) => part((f.name(), x.name(), d.name())),
+            None => part(match k {
+                wdd::combine::DNA => ("shapedna", "-", "log"),
+                wdd::combine::D2 => ("d2", "-", "l1"),
+                _ => ("hks", "-", "w1"),
+            }),
+        });
     let mut combined = Vec::new();
     for c in weight_grid() {
         let matrix = c

@@ -211,7 +211,7 @@ pub fn run(a: MatrixArgs) -> Result<ExitCode> {
                 .ok()?;
             Some((f, r.curve.axis))
         });
-        if let Some((f, x)) = own.filter(|s| !wdd::combine::CURVE_PARTS.contains(s)) {
+        if let Some((f, x)) = own.filter(|&s| !wdd::combine::is_curve_part(s)) {
             eprintln!(
                 "wdd: {name}: the records' own curves ({} filter, {} axis) are no part of {c}; \
                  --descriptor curve compares them",

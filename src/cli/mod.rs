@@ -279,7 +279,7 @@ pub struct StageArgs {
     #[arg(long)]
     pub preset: Option<String>,
     /// What a collection is compared by: `curve`, or a combination such as
-    /// `heat+dna` (the default; `wdd ingest` records then carry its parts).
+    /// `heatw+wavew+dna` (the default; `wdd ingest` records then carry its parts).
     #[arg(long)]
     pub descriptor: Option<String>,
     /// Spectral filter: wave, commute, biharmonic, heat.

@@ -11,8 +11,8 @@ use clap::Args;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use wdd::combine::{Combination, CURVE_PARTS, N_PARTS, PARTS};
-use wdd::curve::{Curve, DistanceKind};
+use wdd::combine::{Combination, CURVE_PARTS, D2, DNA, HKS, N_PARTS, PARTS};
+use wdd::curve::Curve;
 use wdd::pipeline::IngestOptions;
 use wdd::retrieval::{self, DistanceMatrix};
 
@@ -21,10 +21,11 @@ pub struct RetrieveArgs {
     /// A collection: a folder, a manifest CSV or one file, as for `wdd ingest`.
     pub input: PathBuf,
     /// The combination, as weighted parts joined by `+` (parts: heat = the heat curve on the
-    /// unit axis, wave = the wave curve on the z-scored axis, both by Fréchet; dna = ShapeDNA
-    /// by its log spectrum; d2 = D2; hks = the heat-signature distribution), each part divided
-    /// by its median distance in this collection. Default: `collection.descriptor`
-    /// (`heat+dna`), or that when it is `curve`.
+    /// unit axis, wave = the wave curve on the z-scored axis, both by Fréchet; heatw, wavew =
+    /// the heat and wave curves on the mean axis, by Wasserstein-1; dna = ShapeDNA by its log
+    /// spectrum; d2 = D2; hks = the heat-signature distribution), each part divided by its
+    /// median distance in this collection. Default: `collection.descriptor`
+    /// (`heatw+wavew+dna`), or that when it is `curve`.
     #[arg(long)]
     pub combine: Option<String>,
     /// `path,class` CSV (default: the collection's own classes, when it has them).
@@ -62,10 +63,14 @@ pub fn run(a: RetrieveArgs) -> Result<ExitCode> {
     let weighted: Vec<usize> = (0..PARTS.len())
         .filter(|&k| combination.weights[k] > 0.0)
         .collect();
-    let settings: Vec<_> = weighted
+    let curve_parts: Vec<usize> = weighted
         .iter()
-        .filter(|&&k| k < CURVE_PARTS.len())
-        .map(|&k| CURVE_PARTS[k])
+        .copied()
+        .filter(|&k| k < CURVE_PARTS.len())
+        .collect();
+    let settings: Vec<_> = curve_parts
+        .iter()
+        .map(|&k| (CURVE_PARTS[k].0, CURVE_PARTS[k].1))
         .collect();
     let Some(curves) = curves_for(&inputs, &settings, &cfg, &cache, &opts)? else {
         return Ok(ExitCode::from(super::exit::INTERRUPTED));
@@ -90,13 +95,13 @@ pub fn run(a: RetrieveArgs) -> Result<ExitCode> {
         values: vec![0.0; n * n],
     };
     let mut parts: [DistanceMatrix; N_PARTS] = std::array::from_fn(|_| unused.clone());
-    for (map, k) in curves.iter().zip(weighted.iter().filter(|&&k| k < 2)) {
+    for (map, &k) in curves.iter().zip(&curve_parts) {
         let cs: Vec<Curve> = labels.iter().map(|l| map[l].clone()).collect();
-        parts[*k] = retrieval::matrix(labels.clone(), &cs, DistanceKind::Frechet, cfg.curve.ground);
+        parts[k] = retrieval::matrix(labels.clone(), &cs, CURVE_PARTS[k].2, cfg.curve.ground);
     }
-    if weighted.iter().any(|&k| k >= 2) {
+    if weighted.iter().any(|&k| k >= CURVE_PARTS.len()) {
         let b = baseline_matrices(&labels, &inputs, &cfg, &cache)?;
-        (parts[2], parts[3], parts[4]) = (b.dna, b.d2, b.hks);
+        (parts[DNA], parts[D2], parts[HKS]) = (b.dna, b.d2, b.hks);
     }
     let combined = combination
         .apply(std::array::from_fn(|k| &parts[k]))

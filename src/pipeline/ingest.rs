@@ -72,6 +72,7 @@ pub fn ingest(
     let (to_curve, from_spectrum) = crossbeam_channel::bounded::<Work>(cap);
     let (to_collector, done) = crossbeam_channel::bounded::<Work>(cap);
     let ctx = &ctx;
+    let keep_basis = !super::resolve::other_curve_parts(cfg).is_empty();
     std::thread::scope(|s| {
         s.spawn(move || {
             for (index, input) in inputs.into_iter().enumerate() {
@@ -81,6 +82,7 @@ pub fn ingest(
                 opts.started.fetch_add(1, Ordering::SeqCst);
                 let mut w = Work::new(index, input);
                 w.for_parts = cfg.collection.combination().is_some();
+                w.keep_basis = keep_basis;
                 let _span = tracing::info_span!("mesh", path = %w.input.name).entered();
                 if let Err(e) = ctx.locate(&mut w) {
                     Ctx::fail(&mut w, e);

@@ -109,6 +109,13 @@ pub(super) struct Work {
     pub(super) hks: Option<Vec<f64>>,
     /// The record will carry parts (an ingest with a combined descriptor).
     pub(super) for_parts: bool,
+    /// The parts will need the basis again (the combination weighs a curve part other than
+    /// the record's own), so the embedding stage hands it back rather than dropping it:
+    /// without a cache it would otherwise be solved again.
+    pub(super) keep_basis: bool,
+    /// The last histogram this work item computed, with its key: a curve part of the same
+    /// filter on another axis is the same histogram (without a cache, no second pass).
+    pub(super) histogram: Option<(Key, PairHistogram)>,
     pub(super) curve: Option<Curve>,
     /// What a combined descriptor needs besides the curve ([`Ctx::parts`]).
     pub(super) parts: Option<crate::combine::Parts>,
@@ -136,6 +143,8 @@ impl Work {
             area: None,
             hks: None,
             for_parts: false,
+            keep_basis: false,
+            histogram: None,
             curve: None,
             parts: None,
             computed: Vec::new(),
@@ -390,15 +399,22 @@ impl<'a> Ctx<'a> {
         let k = Self::keys(w);
         self.resolve(&k.embedding, || {
             let b = self.eigen(w)?;
-            self.timed(w, Stage::Embedding, || {
+            let e = self.timed(w, Stage::Embedding, || {
                 embed::embed(&b, &self.cfg.embedding)
-            })
+            });
+            if w.keep_basis {
+                w.basis = Some(b);
+            }
+            e
         })
     }
 
     fn histogram(&self, w: &mut Work) -> Result<PairHistogram, WddError> {
         let k = Self::keys(w);
-        self.resolve(&k.histogram, || {
+        if let Some((_, h)) = w.histogram.take_if(|(key, _)| *key == k.histogram) {
+            return Ok(h);
+        }
+        let h = self.resolve(&k.histogram, || {
             let e = self.embedding(w)?;
             // Area weights read the lumped masses (the operators' key is under the embedding's,
             // so the histogram's key covers them).
@@ -413,7 +429,11 @@ impl<'a> Ctx<'a> {
             })?;
             w.kernel = h.kernel;
             Ok(h)
-        })
+        })?;
+        if w.keep_basis {
+            w.histogram = Some((k.histogram, h.clone()));
+        }
+        Ok(h)
     }
 
     pub(super) fn curve(&self, w: &mut Work) -> Result<Curve, WddError> {
@@ -431,29 +451,9 @@ impl<'a> Ctx<'a> {
     /// through the cache), ShapeDNA, D2 and the heat signatures. Uses `w.basis` when the work
     /// item still has it.
     pub(super) fn parts(&self, w: &mut Work) -> Result<crate::combine::Parts, WddError> {
-        use crate::combine::{PartCurve, Parts, CURVE_PARTS, PARTS};
+        use crate::combine::{PartCurve, Parts};
         let k = Self::keys(w);
-        let own = (self.cfg.embedding.filter, self.cfg.curve.axis);
-        // The curve parts the combination weighs, other than this configuration's own, each
-        // with its configuration: an unweighted curve part would cost an all-pairs pass for
-        // nothing (ShapeDNA and D2 are cheap, and always carried).
-        let weights = self
-            .cfg
-            .collection
-            .combination()
-            .map_or([1.0; crate::combine::N_PARTS], |c| c.weights);
-        let others: Vec<(&str, Config)> = PARTS
-            .iter()
-            .zip(&CURVE_PARTS)
-            .enumerate()
-            .filter(|&(k, (_, &setting))| setting != own && weights[k] > 0.0)
-            .map(|(_, (name, &(filter, axis)))| {
-                let mut pc = self.cfg.clone();
-                pc.embedding.filter = filter;
-                pc.curve.axis = axis;
-                (*name, pc)
-            })
-            .collect();
+        let others = other_curve_parts(self.cfg);
         // The entry's key: the eigenbasis (ShapeDNA, and through it the operators and the
         // mesh of D2), the other parts' curve keys and the descriptor the record names.
         let curve_keys: Vec<String> = others
@@ -507,14 +507,20 @@ impl<'a> Ctx<'a> {
             })?;
             drop(mesh);
             let mut curves = BTreeMap::new();
-            for (name, pc) in &others {
+            for (i, (name, pc)) in others.iter().enumerate() {
                 let sub = Ctx::new(self.cache, pc);
                 let mut pw = Work::new(w.index, w.input.clone());
                 pw.keys = Some(Keys::derive(k.source, k.mesh, pc));
                 pw.n_vertices = w.n_vertices;
                 pw.n_faces = w.n_faces;
-                pw.basis = basis.take();
+                // Each part but the last gets a copy (without a cache a part would otherwise
+                // solve the basis again), and the histogram of the curves before it.
+                let last = i + 1 == others.len();
+                pw.basis = if last { basis.take() } else { basis.clone() };
+                pw.keep_basis = !last;
+                pw.histogram = w.histogram.take();
                 let c = sub.curve(&mut pw)?;
+                w.histogram = pw.histogram.take();
                 let mut seconds = self.seconds.lock().unwrap();
                 for (s, t) in sub.seconds.lock().unwrap().iter() {
                     *seconds.entry(*s).or_default() += t;
@@ -546,6 +552,30 @@ impl<'a> Ctx<'a> {
         w.basis = None;
         w.hks = None;
     }
+}
+
+/// The curve parts `cfg`'s combination weighs other than `cfg`'s own curve, each with its
+/// configuration (empty for `descriptor = "curve"`): an unweighted curve part would cost an
+/// all-pairs pass for nothing (ShapeDNA, D2 and the heat signatures are cheap, and always
+/// carried).
+pub(super) fn other_curve_parts(cfg: &Config) -> Vec<(&'static str, Config)> {
+    use crate::combine::{CURVE_PARTS, PARTS};
+    let own = (cfg.embedding.filter, cfg.curve.axis);
+    let Some(c) = cfg.collection.combination() else {
+        return Vec::new();
+    };
+    PARTS
+        .iter()
+        .zip(&CURVE_PARTS)
+        .zip(c.weights)
+        .filter(|&((_, &(filter, axis, _)), w)| (filter, axis) != own && w > 0.0)
+        .map(|((name, &(filter, axis, _)), _)| {
+            let mut pc = cfg.clone();
+            pc.embedding.filter = filter;
+            pc.curve.axis = axis;
+            (*name, pc)
+        })
+        .collect()
 }
 
 /// [`crate::baselines::heat_signatures`] of a basis and its masses, default parameters.
