@@ -5,9 +5,10 @@
 //! computing few full distances:
 //!
 //! 1. **Bounds.** Every candidate gets a lower bound on its distance to the query, in O(P):
-//!    - *pivots*, for the distances that are metrics (Fréchet, Hausdorff, L1, L∞): with the
-//!      distances `d(c, p)` from every curve to P pivot curves stored in the index, the
-//!      triangle inequality gives `d(q, c) >= |d(q, p) - d(c, p)|` for each pivot;
+//!    - *pivots*, for the distances that are metrics (Fréchet, Hausdorff, L1, L∞,
+//!      Wasserstein-1): with the distances `d(c, p)` from every curve to P pivot curves stored
+//!      in the index, the triangle inequality gives `d(q, c) >= |d(q, p) - d(c, p)|` for each
+//!      pivot;
 //!    - *end points*: the discrete Fréchet distance is at least the ground distance between
 //!      the first points and between the last points (every coupling pairs them), and L1 and
 //!      L∞ are at least the gap between first and between last values.
@@ -164,7 +165,11 @@ pub struct Pivots<'a> {
 pub fn is_metric(kind: DistanceKind) -> bool {
     matches!(
         kind,
-        DistanceKind::Frechet | DistanceKind::Hausdorff | DistanceKind::L1 | DistanceKind::Linf
+        DistanceKind::Frechet
+            | DistanceKind::Hausdorff
+            | DistanceKind::L1
+            | DistanceKind::Linf
+            | DistanceKind::Wasserstein
     )
 }
 
