@@ -513,10 +513,19 @@ impl<'a> Ctx<'a> {
                 pw.keys = Some(Keys::derive(k.source, k.mesh, pc));
                 pw.n_vertices = w.n_vertices;
                 pw.n_faces = w.n_faces;
-                // Each part but the last gets a copy (without a cache a part would otherwise
-                // solve the basis again), and the histogram of the curves before it.
+                // The histogram of the curves before it, and the basis: a part that reads that
+                // histogram needs none, the last takes it, any other gets a copy (without a
+                // cache a part would otherwise solve the basis again).
                 let last = i + 1 == others.len();
-                pw.basis = if last { basis.take() } else { basis.clone() };
+                let known = w
+                    .histogram
+                    .as_ref()
+                    .is_some_and(|(h, _)| *h == Self::keys(&pw).histogram);
+                pw.basis = match (last, known) {
+                    (true, _) => basis.take(),
+                    (false, true) => None,
+                    (false, false) => basis.clone(),
+                };
                 pw.keep_basis = !last;
                 pw.histogram = w.histogram.take();
                 let c = sub.curve(&mut pw)?;
