@@ -17,7 +17,8 @@ pub struct CompareArgs {
     pub a: PathBuf,
     /// Second mesh or curve file.
     pub b: PathBuf,
-    /// frechet, hausdorff, l1, linf, correlation or cosine (default from the config).
+    /// frechet, hausdorff, l1, linf, correlation, cosine or wasserstein (default from the
+    /// config).
     #[arg(long)]
     pub distance: Option<DistanceArg>,
     #[command(flatten)]

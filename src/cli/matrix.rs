@@ -17,7 +17,7 @@ pub struct MatrixArgs {
     /// Records of `wdd ingest` (JSON lines); with --run and no file, the run's merged records.
     pub curves: Option<PathBuf>,
     /// Compare the records' curves by this distance: frechet, hausdorff, l1, linf,
-    /// correlation, cosine, or all (one file per distance). Without it, records that carry
+    /// correlation, cosine, wasserstein, or all (one file per distance). Without it, records that carry
     /// parts (`collection.descriptor`, by default) are compared by their combination, others
     /// by Fréchet.
     #[arg(long, conflicts_with = "descriptor")]

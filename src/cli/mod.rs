@@ -288,7 +288,7 @@ pub struct StageArgs {
     /// Histogram bins (the curve has bins + 1 points).
     #[arg(long)]
     pub bins: Option<usize>,
-    /// Curve x-axis: zscore (the paper) or unit.
+    /// Curve x-axis: zscore (the paper), unit or mean (distances over their mean).
     #[arg(long)]
     pub axis: Option<Axis>,
     /// Wave filter: one energy, by index in 0..n_energies.
