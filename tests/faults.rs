@@ -173,8 +173,8 @@ fn entries_of_another_schema_version_are_recognised_ignored_and_replaced() {
     let eigens = files_named(&stage_dir("eigen"), "");
     assert_eq!((curves_now.len(), eigens.len()), (5, 5));
     for (i, p) in curves_now.iter().chain(&eigens).enumerate() {
-        // Older (0) and newer (2) versions alike.
-        rewrite_with_schema(p, if i % 2 == 0 { 0 } else { 2 });
+        // Older (0) and newer (9) versions alike.
+        rewrite_with_schema(p, if i % 2 == 0 { 0 } else { 9 });
     }
     // Without embeddings and histograms the curves need the eigenbases again.
     std::fs::remove_dir_all(stage_dir("embedding")).unwrap();
@@ -194,7 +194,7 @@ fn entries_of_another_schema_version_are_recognised_ignored_and_replaced() {
     rewrite_with_schema(&files_named(&stage_dir("curve"), "")[0], 7);
     let v = wdd(&["cache", "verify", "--cache", cache.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&v.stdout);
-    assert!(text.contains("schema 7, expected 1 / 1"), "{text}");
+    assert!(text.contains("schema 7, expected 1 / 2"), "{text}");
 }
 
 #[test]

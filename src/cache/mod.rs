@@ -125,9 +125,11 @@ record_artifact!(Operators, "operators", 1);
 // 2: cancelled f64 Gram distances recomputed directly (the closest distance of near-duplicate
 // vertices was noise).
 record_artifact!(PairHistogram, "histogram", 2);
-record_artifact!(Curve, "curve", 1);
-// 2: the heat-signature distribution joined the parts.
-record_artifact!(crate::combine::Parts, "parts", 2);
+// 2: the mean axis divides by the mean of the curve's own distribution (`curve::cdf_mean`,
+// the same on every build of the pass), not by the pass's moment.
+record_artifact!(Curve, "curve", 2);
+// 2: the heat-signature distribution joined the parts. 3: their mean-axis curves as above.
+record_artifact!(crate::combine::Parts, "parts", 3);
 
 #[derive(Serialize, Deserialize)]
 struct EigenMeta {

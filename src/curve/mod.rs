@@ -23,7 +23,8 @@ pub enum Axis {
     /// Distances scaled to `[0, 1]`: `x_i = i / I` (wdd's default, see docs/retrieval.md).
     #[default]
     Unit,
-    /// Distances over their mean: `x_i = e_i / mean` for the bin edges `e_i`. Scale-free like
+    /// Distances over their mean: `x_i = e_i / mean` for the bin edges `e_i`, the mean that of
+    /// the curve's own distribution ([`cdf_mean`], so the same on every CPU). Scale-free like
     /// the others, but set by the bulk of the distribution, not by its extremes (the largest
     /// distance, which one vertex near a hole or a noisy spike moves, sets where every point
     /// of a unit-axis curve falls); with [`DistanceKind::Wasserstein`] the curves of the
@@ -103,33 +104,35 @@ impl Curve {
     }
 }
 
-/// Builds the curve of a histogram. With zero spread (all distances equal), `x` is all zero.
+/// Builds the curve of a histogram. With zero spread (all distances equal), `x` is all zero
+/// on the z-scored axis and all one on the mean axis.
 pub fn curve(hist: &PairHistogram, axis: Axis) -> Curve {
     let bins = hist.bins();
     let s = &hist.stats;
     let delta = (s.max - s.min) / bins as f64;
-    let x = (0..=bins)
-        .map(|i| match axis {
-            Axis::Unit => i as f64 / bins as f64,
-            Axis::Zscore => {
+    let edge = |i: usize| s.min + i as f64 * delta;
+    let f = hist.cdf();
+    let x = match axis {
+        Axis::Unit => (0..=bins).map(|i| i as f64 / bins as f64).collect(),
+        Axis::Zscore => (0..=bins)
+            .map(|i| {
                 if s.std > 0.0 {
-                    (s.min + i as f64 * delta - s.mean) / s.std
+                    (edge(i) - s.mean) / s.std
                 } else {
                     0.0
                 }
-            }
-            Axis::Mean => {
-                if s.mean > 0.0 {
-                    (s.min + i as f64 * delta) / s.mean
-                } else {
-                    0.0
-                }
-            }
-        })
-        .collect();
+            })
+            .collect(),
+        Axis::Mean => {
+            let mean = cdf_mean(s.min, delta, &f);
+            (0..=bins)
+                .map(|i| if mean > 0.0 { edge(i) / mean } else { 0.0 })
+                .collect()
+        }
+    };
     Curve {
         x,
-        f: hist.cdf(),
+        f,
         axis,
         mode: if hist.sample.is_some() {
             "sampled"
@@ -140,6 +143,18 @@ pub fn curve(hist: &PairHistogram, axis: Axis) -> Curve {
         stats: s.clone(),
         sample: hist.sample.clone(),
     }
+}
+
+/// The mean of the distribution whose CDF is `f` at the edges `e_i = e_0 + i delta`, 0 below
+/// `e_0` and linear between edges (the distribution [`wasserstein`] compares): `e_0 + sum_i
+/// delta (1 - (F_i + F_{i+1}) / 2)`, for `F_I = 1`. It is a function of the counts and the
+/// extremes alone, which every build of the all-pairs pass computes alike (the same counts;
+/// extremes to the last bit or two), where the pass's own mean, in the builds on `f32`
+/// products, is only within about 5e-9 of the `f64` one; it is within half a bin of the mean
+/// distance, and a curve on the mean axis has mean 1.
+pub fn cdf_mean(e0: f64, delta: f64, f: &[f64]) -> f64 {
+    let above: f64 = f.windows(2).map(|w| 1.0 - 0.5 * (w[0] + w[1])).sum();
+    e0 + delta * above
 }
 
 /// A distance between two curves.
@@ -718,6 +733,42 @@ mod tests {
         let c = pts(&[(0.0, 0.0), (2.0, 0.0)]);
         assert!((frechet(&a, &c, g) - 1.0).abs() < 1e-15);
         assert!((frechet(&c, &a, g) - 1.0).abs() < 1e-15);
+    }
+
+    /// The mean axis in closed form: pairs spread evenly over `[2, 6]` (one count per bin)
+    /// have mean 4, and their curve is the edges over 4; a point mass at the smallest
+    /// distance moves the mean towards it; the curve itself has mean 1.
+    #[test]
+    fn the_mean_axis_divides_by_the_curves_own_mean() {
+        use crate::histogram::{DistanceStats, PairHistogram};
+        let hist = |counts: Vec<u64>| PairHistogram {
+            stats: DistanceStats {
+                n_pairs: counts.iter().sum(),
+                min: 2.0,
+                max: 6.0,
+                // The pass's moments: not what the mean axis reads.
+                mean: 100.0,
+                std: 1.0,
+            },
+            counts,
+            sample: None,
+            kernel: None,
+        };
+        let even = curve(&hist(vec![0, 1, 1, 1, 1]), Axis::Mean);
+        assert_eq!(even.x, [0.5, 0.75, 1.0, 1.25, 1.5]);
+        assert_eq!(even.f, [0.0, 0.25, 0.5, 0.75, 1.0]);
+        // Half the mass at 2, half spread over [2, 6]: mean (2 + 4) / 2 = 3.
+        let lumped = hist(vec![4, 1, 1, 1, 1]);
+        let m = cdf_mean(2.0, 1.0, &lumped.cdf());
+        assert!((m - 3.0).abs() < 1e-15, "{m}");
+        let c = curve(&lumped, Axis::Mean);
+        assert!((c.x[0] - 2.0 / 3.0).abs() < 1e-15);
+        let own = cdf_mean(c.x[0], c.x[1] - c.x[0], &c.f);
+        assert!((own - 1.0).abs() < 1e-15, "{own}");
+        // No spread: every x is 1.
+        let mut flat = hist(vec![5, 0, 0, 0, 0]);
+        flat.stats.max = 2.0;
+        assert_eq!(curve(&flat, Axis::Mean).x, [1.0; 5]);
     }
 
     /// The area between two piecewise-linear CDFs, on their own grids: the Wasserstein-1

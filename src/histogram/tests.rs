@@ -533,6 +533,28 @@ fn every_kernel_gives_the_same_histogram() {
                         close_to(h.stats.std, reference.stats.std, std_rel + unit * cond),
                         "{what}"
                     );
+                    // The mean axis divides by the mean of the curve's own distribution, from
+                    // the counts and extremes, so it follows those, not the pass's moments;
+                    // and that mean is within half a bin of the pairs' mean.
+                    if precision == Precision::F64 {
+                        let axis = crate::curve::Axis::Mean;
+                        let (a, b) = (
+                            crate::curve::curve(&h, axis),
+                            crate::curve::curve(reference, axis),
+                        );
+                        assert_eq!(a.f, b.f, "{what}");
+                        assert!(
+                            a.x.iter()
+                                .zip(&b.x)
+                                .all(|(p, q)| (p - q).abs() <= 1e-11 * q.abs().max(1.0)),
+                            "{what}: {:?} {:?}",
+                            a.x,
+                            b.x
+                        );
+                        let delta = (h.stats.max - h.stats.min) / bins as f64;
+                        let m = crate::curve::cdf_mean(h.stats.min, delta, &h.cdf());
+                        assert!((m - direct.stats.mean).abs() <= 0.5 * delta, "{what}");
+                    }
                 }
             }
         }
