@@ -360,7 +360,7 @@ fn main() {
         args
     };
     println!(
-        "machine: {} cores, {}; k = 100, wave filter, f64 unless marked f32; fastest of 5 runs below 10k vertices, of 3 below 100k (WDD_BENCH_REPS)",
+        "machine: {} cores, {}; k = 100, {} filter, f64 unless marked f32; fastest of 5 runs below 10k vertices, of 3 below 100k (WDD_BENCH_REPS)",
         std::thread::available_parallelism().map_or(0, |n| n.get()),
         std::fs::read_to_string("/proc/cpuinfo")
             .ok()
@@ -372,7 +372,8 @@ fn main() {
                     .trim()
                     .to_string())
             )
-            .unwrap_or_default()
+            .unwrap_or_default(),
+        Config::default().embedding.filter.name()
     );
     println!("| mesh | pairs | kernel | operators s | eigen s | embed s | histogram s | total s | peak MiB | pairs/s | hist GFLOP/s | hist / floor | hist / f32 floor | eigen vs SciPy | total vs SciPy |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");

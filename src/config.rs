@@ -675,12 +675,17 @@ mod tests {
     /// default configuration's hash is the one records written by earlier versions carry.
     #[test]
     fn the_default_parameter_hash_is_stable_across_versions() {
-        // The default before the selection protocol (wave filter, unit axis) keeps the hash
-        // its records carry; the default it chose (heat filter) has its own.
+        // The defaults before (wave filter and unit axis until 2026-12-17, heat filter and unit
+        // axis until 2026-12-23) keep the hashes their records carry; the default the
+        // nine-collection protocol chose (wave filter, mean axis) has its own.
         let mut c = Config::default();
-        c.embedding.filter = FilterKind::Wave;
+        c.curve.axis = Axis::Unit;
+        c.curve.distance = DistanceKind::Frechet;
         assert_eq!(c.params_hash(), "e65d0d722baff07c");
-        assert_eq!(Config::default().params_hash(), "19c9ae2728c978bf");
+        let mut heat = c.clone();
+        heat.embedding.filter = FilterKind::Heat;
+        assert_eq!(heat.params_hash(), "19c9ae2728c978bf");
+        assert_eq!(Config::default().params_hash(), "da30d0ca1ecb684a");
         c.pipeline.memory_budget = crate::budget::Budget::Bytes(1 << 30);
         assert_eq!(c.params_hash(), "e65d0d722baff07c");
         c.histogram.kernel = crate::histogram::KernelChoice::Portable;
@@ -729,11 +734,11 @@ mod tests {
         bad.collection.descriptor = "heat+cats".into();
         let e = bad.validate().unwrap_err().to_string();
         assert!(e.contains("collection.descriptor"), "{e}");
-        // The default differs from the paper in the filter, the axis and the descriptor (a
+        // The default differs from the paper in the axis, the distance and the descriptor (a
         // combination; the paper compares curves).
         let mut d = Config::default();
-        d.embedding.filter = FilterKind::Wave;
         d.curve.axis = Axis::Zscore;
+        d.curve.distance = DistanceKind::Frechet;
         d.collection.descriptor = "curve".into();
         let mut p = Config::default();
         p.apply_preset("paper").unwrap();

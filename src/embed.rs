@@ -74,15 +74,16 @@ impl Default for HeatParams {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FilterKind {
-    /// Wave kernel: the wave diffusion distance, `wdd` (the paper's; `--preset paper`).
+    /// Wave kernel: the wave diffusion distance, `wdd` (the paper's; `--preset paper`). The
+    /// default, on the mean axis by Wasserstein-1, since the selection protocol of
+    /// docs/retrieval.md chose that over nine collections.
+    #[default]
     Wave,
     /// `1 / lambda`: commute-time distance (GPS).
     Commute,
     /// `1 / lambda^2`: biharmonic distance.
     Biharmonic,
-    /// `exp(-2 t lambda)` summed over times: diffusion distance. The default since the
-    /// selection protocol of docs/retrieval.md chose it over five collections.
-    #[default]
+    /// `exp(-2 t lambda)` summed over times: diffusion distance.
     Heat,
 }
 

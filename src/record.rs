@@ -9,7 +9,7 @@
 //! refused rather than guessed at.
 
 use crate::config::Config;
-use crate::curve::{Axis, Curve};
+use crate::curve::{Axis, Curve, DistanceKind};
 use crate::eigen::Certificate;
 use crate::histogram::{DistanceStats, SampleBound};
 use crate::mesh::MeshReport;
@@ -240,8 +240,8 @@ pub fn read_curve(path: &Path) -> Result<CurveFile, RecordError> {
         let (axis, mode, hash) = meta.ok_or_else(|| {
             bad(format!(
                 "no metadata line `{CSV_META}... axis=...`, so its x-axis is unknown (the file \
-                 is from an older wdd or made by hand): add `{CSV_META}- axis=unit` (or \
-                 axis=zscore) as its second line"
+                 is from an older wdd or made by hand): add `{CSV_META}- axis=mean` (or \
+                 axis=unit, axis=zscore: the axis it was computed on) as its second line"
             ))
         })?;
         (x, f, axis, mode, hash)
@@ -251,7 +251,7 @@ pub fn read_curve(path: &Path) -> Result<CurveFile, RecordError> {
             x: Vec<f64>,
             #[serde(rename = "F")]
             f: Vec<f64>,
-            #[serde(default)]
+            #[serde(default = "Axis::legacy")]
             axis: Axis,
             #[serde(default)]
             mode: Option<String>,
@@ -306,6 +306,18 @@ pub struct LabelledCurve {
     pub curve_key: Option<String>,
     /// What combined descriptors need besides the curve, when the record carries it.
     pub parts: Option<crate::combine::Parts>,
+    /// The distance its parameters compare curves by (`curve.distance`), when it says.
+    pub distance: Option<DistanceKind>,
+}
+
+/// The distance a collection's records are compared by when none is asked for: the one
+/// their parameters name (one parameter setting, so one distance), or Fréchet for records
+/// older than the field (the default they were computed under) and for an empty set.
+pub fn records_distance(curves: &[LabelledCurve]) -> DistanceKind {
+    curves
+        .first()
+        .and_then(|c| c.distance)
+        .unwrap_or(DistanceKind::Frechet)
 }
 
 /// Reads the `status: ok` records of a `wdd ingest` JSONL file (error records are counted).
@@ -350,6 +362,7 @@ pub fn parse_jsonl(text: &str, name: &str) -> Result<(Vec<LabelledCurve>, usize)
                     key: l.key,
                     curve_key: l.curve_key,
                     parts: l.parts,
+                    distance: l.distance,
                 })
             }
             _ => errors += 1,
@@ -492,6 +505,7 @@ mod tests {
             key: Some(key.into()),
             curve_key: None,
             parts: None,
+            distance: None,
         }
     }
 

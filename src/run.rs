@@ -241,6 +241,36 @@ fn shard_counts(store: &dyn Store, run: &str, what: &str) -> Result<Vec<u32>, Ru
     Ok(counts)
 }
 
+/// The distances a run holds rows of under `what` (`matrix`, or `knn` with `k`
+/// neighbours), sorted: what `wdd collect` assembles when not told which.
+pub fn stored_distances(
+    store: &dyn Store,
+    run: &str,
+    what: &str,
+    k: usize,
+) -> Result<Vec<DistanceKind>, RunError> {
+    check_name(run)?;
+    let prefix = format!("runs/{run}/{what}");
+    let suffix = format!("-k{k}");
+    let mut kinds: Vec<DistanceKind> = store
+        .list_objects(&prefix)
+        .map_err(io_err(store))?
+        .iter()
+        .filter_map(|o| {
+            let name = o.strip_prefix(&prefix)?.split('/').nth(1)?;
+            let name = if what == "knn" {
+                name.strip_suffix(&suffix)?
+            } else {
+                name
+            };
+            name.parse().ok()
+        })
+        .collect();
+    kinds.sort_by_key(|k| k.name());
+    kinds.dedup();
+    Ok(kinds)
+}
+
 fn choose_count(
     store: &dyn Store,
     run: &str,

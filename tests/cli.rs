@@ -92,7 +92,7 @@ fn curve_json_and_csv_contracts() {
     let text = std::fs::read_to_string(&csv).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines[0], "x,F");
-    assert!(lines[1].starts_with("# wdd ") && lines[1].contains("axis=unit"));
+    assert!(lines[1].starts_with("# wdd ") && lines[1].contains("axis=mean"));
     assert_eq!(lines.len(), 52);
     assert!(lines[51].ends_with(",1.0"));
     // Sampled mode is recorded as such.
@@ -187,12 +187,23 @@ fn kernel_flag_runs_the_named_build_or_refuses_it() {
             assert!(!out.exists());
         }
     }
+    // The counts, so F, are the same; x on the (default) mean axis is the bin edges over the
+    // curve's own mean, from the extremes, which the builds compute to the last bit or two.
+    let values = |v: &serde_json::Value| -> Vec<f64> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
     for (k, f, x) in &curves[1..] {
-        assert_eq!(
-            (f, x),
-            (&curves[0].1, &curves[0].2),
-            "{k:?} against portable"
-        );
+        assert_eq!(f, &curves[0].1, "{k:?} against portable");
+        for (a, b) in values(x).iter().zip(values(&curves[0].2)) {
+            assert!(
+                (a - b).abs() <= 1e-13 * b.abs(),
+                "{k:?} against portable: x {a} and {b}"
+            );
+        }
     }
     let res = wdd(&["curve", a.to_str().unwrap(), "--kernel", "sse9"]);
     assert_eq!(res.status.code(), Some(2));
@@ -235,4 +246,63 @@ fn pair_weights_flag_needs_sampled_pairs() {
         err.contains("histogram.weights") && err.contains("sampled"),
         "{err}"
     );
+}
+
+/// Records name the distance their parameters compare curves by (`curve.distance`), and
+/// `wdd matrix` of their curves takes it when not told: Wasserstein-1 by default, Fréchet
+/// under `--preset paper`; a record older than the field is compared by Fréchet.
+#[test]
+fn records_name_their_distance_and_matrix_takes_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("m");
+    std::fs::create_dir(&folder).unwrap();
+    let (_, _) = meshes(&folder);
+    let cache = dir.path().join("cache");
+    let matrix = |records: &Path, extra: &[&str]| -> String {
+        let out = dir.path().join("D.csv");
+        let mut args = vec!["matrix", records.to_str().unwrap(), "--out"];
+        args.push(out.to_str().unwrap());
+        args.extend_from_slice(extra);
+        ok(&args);
+        std::fs::read_to_string(&out).unwrap()
+    };
+    for (flags, name) in [
+        (&["--descriptor", "curve"][..], "wasserstein"),
+        (&["--preset", "paper"][..], "frechet"),
+    ] {
+        let records = dir.path().join(format!("{name}.jsonl"));
+        let mut args = vec!["ingest", folder.to_str().unwrap(), "--cache"];
+        args.push(cache.to_str().unwrap());
+        args.extend_from_slice(flags);
+        args.extend(["--out", records.to_str().unwrap()]);
+        ok(&args);
+        let text = std::fs::read_to_string(&records).unwrap();
+        for line in text.lines() {
+            let v: serde_json::Value = serde_json::from_str(line).unwrap();
+            assert_eq!(v["distance"], name, "{line}");
+        }
+        let own = matrix(&records, &[]);
+        assert_eq!(own, matrix(&records, &["--distance", name]), "{name}");
+        let other = if name == "frechet" {
+            "wasserstein"
+        } else {
+            "frechet"
+        };
+        assert_ne!(own, matrix(&records, &["--distance", other]), "{name}");
+        // Without the field (a record of an older wdd): Fréchet.
+        let old: String = text
+            .lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                v.as_object_mut().unwrap().remove("distance");
+                format!("{v}\n")
+            })
+            .collect();
+        let older = dir.path().join("older.jsonl");
+        std::fs::write(&older, old).unwrap();
+        assert_eq!(
+            matrix(&older, &[]),
+            matrix(&records, &["--distance", "frechet"])
+        );
+    }
 }

@@ -446,9 +446,10 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
         chain.to_str().unwrap(),
     ]);
     assert_eq!(retrieval::read_csv(&chain).unwrap(), c);
-    // The records carry the curve parts the default weighs and no other (the z-scored wave
-    // curve is the same pass as `wavew`'s, but its own entry), besides ShapeDNA and D2; a
-    // combination that needs the z-scored wave curve is refused, naming it.
+    // The records carry the curve parts the default weighs and no other: `heatw`; `wavew` is
+    // the record's own curve (the default wave filter, mean axis), which the combination reads
+    // in its place (the z-scored wave curve is the same pass, but its own entry). Besides
+    // ShapeDNA and D2; a combination that needs the z-scored wave curve is refused, naming it.
     let first: serde_json::Value = serde_json::from_str(
         std::fs::read_to_string(&records)
             .unwrap()
@@ -459,7 +460,7 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
     .unwrap();
     let parts = &first["parts"];
     let carried: Vec<&String> = parts["curves"].as_object().unwrap().keys().collect();
-    assert_eq!(carried, ["heatw", "wavew"], "{parts}");
+    assert_eq!(carried, ["heatw"], "{parts}");
     assert!(parts["dna"].as_array().unwrap().len() > 10 && parts["d2"].is_array());
     let hks = parts["hks"].as_array().unwrap();
     assert_eq!(
@@ -473,7 +474,7 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
         "heat+wave",
     ])
     .expect(2);
-    assert!(r.stderr.contains("no wave part"), "{}", r.stderr);
+    assert!(r.stderr.contains("no heat part"), "{}", r.stderr);
     let plain = dir.path().join("plain.jsonl");
     ok(&[
         "ingest",
@@ -494,8 +495,8 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
         "--out",
         chain.to_str().unwrap(),
     ]);
-    let heat = retrieval::read_csv(&chain).unwrap();
-    // The same curves as the default records' own (the heat curve on the unit axis).
+    let plain_matrix = retrieval::read_csv(&chain).unwrap();
+    // The same curves as the default records' own (the wave curve on the mean axis).
     let own = dir.path().join("own.csv");
     ok(&[
         "matrix",
@@ -505,11 +506,15 @@ fn retrieve_combines_its_parts_and_reports_a_bad_mesh() {
         "--out",
         own.to_str().unwrap(),
     ]);
-    assert_eq!(retrieval::read_csv(&own).unwrap(), heat);
+    assert_eq!(retrieval::read_csv(&own).unwrap(), plain_matrix);
     // A combination the records carry no part for is refused, naming it.
-    let r =
-        common::TestCommand::new(["matrix", plain.to_str().unwrap(), "--descriptor", "heat+d2"])
-            .expect(2);
+    let r = common::TestCommand::new([
+        "matrix",
+        plain.to_str().unwrap(),
+        "--descriptor",
+        "wavew+d2",
+    ])
+    .expect(2);
     assert!(r.stderr.contains("no d2 part"), "{}", r.stderr);
     let again = common::TestCommand::new(args).run();
     assert!(

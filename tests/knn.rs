@@ -317,12 +317,33 @@ fn updated_and_sharded_graphs_are_the_graph_from_scratch() {
                 .args(["--run", "night", "--shard", &shard, "--cache", arg(&cache)])
                 .expect(0);
         }
+        // Without --distance, the one the run holds rows of.
         let collected = d.join("collected.csv");
         TestCommand::new(["collect", "night", "--knn", arg(&collected), "-k", "5"])
-            .args(["--distance", distance, "--cache", arg(&cache)])
+            .args(["--cache", arg(&cache)])
             .expect(0);
         assert_eq!(text(&collected), text(&g330), "{distance} from shards");
     }
+    // A run with rows of two distances: collect asks which, and takes the one it is told.
+    let cache = d.join("runs-two");
+    for distance in ["frechet", "l1"] {
+        TestCommand::new(["knn", arg(&s330), "-k", "5", "--distance", distance])
+            .args(["--run", "two", "--shard", "0/1", "--cache", arg(&cache)])
+            .expect(0);
+    }
+    let two = d.join("two.csv");
+    let r = TestCommand::new(["collect", "two", "--knn", arg(&two), "-k", "5"])
+        .args(["--cache", arg(&cache)])
+        .run();
+    assert!(
+        r.code != Some(0) && r.stderr.contains("several distances (frechet, l1)"),
+        "{}",
+        r.stderr
+    );
+    TestCommand::new(["collect", "two", "--knn", arg(&two), "-k", "5"])
+        .args(["--distance", "l1", "--cache", arg(&cache)])
+        .expect(0);
+    assert_eq!(text(&two), text(&d.join("g330-l1.csv")));
     // What an update refuses, and says why.
     let g300 = d.join("g300-frechet.csv");
     let out = d.join("refused.csv");
@@ -341,7 +362,12 @@ fn updated_and_sharded_graphs_are_the_graph_from_scratch() {
     reordered.swap(1, 2);
     let shuffled = d.join("shuffled.jsonl");
     std::fs::write(&shuffled, reordered.join("\n") + "\n").unwrap();
-    let r = knn(&shuffled, "5", &out, &["--update", arg(&g300)]);
+    let r = knn(
+        &shuffled,
+        "5",
+        &out,
+        &["--update", arg(&g300), "--distance", "frechet"],
+    );
     assert_eq!(r.code, Some(2));
     assert!(r.stderr.contains("another order"), "{}", r.stderr);
     assert!(!out.exists(), "nothing written when refused");

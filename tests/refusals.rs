@@ -65,24 +65,24 @@ fn curve_files_carry_their_axis_and_parameters() {
     assert_eq!(lines.next(), Some("x,F"));
     let meta = lines.next().unwrap();
     assert!(
-        meta.starts_with("# wdd ") && meta.contains("axis=unit") && meta.contains("params_hash="),
+        meta.starts_with("# wdd ") && meta.contains("axis=mean") && meta.contains("params_hash="),
         "{meta}"
     );
     // The default axis reads back as the default axis.
     TestCommand::new(["compare", arg(&csv), arg(&b)]).ok();
-    // A z-scored file against a unit-axis mesh is refused by name.
+    // A z-scored file against a mean-axis mesh is refused by name.
     let z = dir.path().join("z.csv");
     TestCommand::new(["curve", arg(&a), "--axis", "zscore", "--out", arg(&z)]).ok();
     let r = TestCommand::new(["compare", arg(&z), arg(&b)]).expect(2);
     assert!(
-        r.stderr.contains("zscore axis") && r.stderr.contains("unit axis"),
+        r.stderr.contains("zscore axis") && r.stderr.contains("mean axis"),
         "{}",
         r.stderr
     );
     // Other parameters: refused with both hashes.
-    let wave = dir.path().join("wave.json");
-    TestCommand::new(["curve", arg(&a), "--filter", "wave", "--out", arg(&wave)]).ok();
-    let r = TestCommand::new(["compare", arg(&wave), arg(&b)]).expect(2);
+    let heat = dir.path().join("heat.json");
+    TestCommand::new(["curve", arg(&a), "--filter", "heat", "--out", arg(&heat)]).ok();
+    let r = TestCommand::new(["compare", arg(&heat), arg(&b)]).expect(2);
     assert!(r.stderr.contains("not comparable"), "{}", r.stderr);
     // A CSV without the metadata line is refused, with how to fix it.
     let bare = dir.path().join("bare.csv");
@@ -93,7 +93,7 @@ fn curve_files_carry_their_axis_and_parameters() {
         .collect();
     std::fs::write(&bare, body).unwrap();
     let r = TestCommand::new(["compare", arg(&bare), arg(&b)]).expect(2);
-    assert!(r.stderr.contains("axis=unit"), "{}", r.stderr);
+    assert!(r.stderr.contains("axis=mean"), "{}", r.stderr);
 }
 
 /// An output extension wdd does not write is refused before any work, for every command

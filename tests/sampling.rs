@@ -5,7 +5,7 @@
 
 use wdd::config::Config;
 use wdd::curve::{self, Axis};
-use wdd::embed;
+use wdd::embed::{self, FilterKind};
 use wdd::histogram::{self, dkw_pairs, HistogramParams, PairMode, PairWeights};
 use wdd::mesh::synth;
 use wdd::pipeline::{self, Timings};
@@ -14,7 +14,10 @@ use wdd::pipeline::{self, Timings};
 fn sampled_cdf_is_within_the_dkw_bound_of_the_exact_one() {
     let mesh = synth::jitter(&synth::torus(2.0, 0.8, 100, 50), 0.01, 5);
     assert_eq!(mesh.n_vertices(), 5000);
-    let cfg = Config::default();
+    // The heat filter, which the measured figures below are of (the wave filter's distances
+    // have a wider tail: its sampled z-scored x is 1.1e-2 off at seed 0).
+    let mut cfg = Config::default();
+    cfg.embedding.filter = FilterKind::Heat;
     let mut t = Timings::default();
     let (_, basis) = pipeline::spectrum(&mesh, &cfg, &mut t).unwrap();
     let emb = embed::embed(&basis, &cfg.embedding).unwrap();
@@ -113,7 +116,9 @@ fn warped_torus(nu: usize, nv: usize, a: f64) -> wdd::mesh::Mesh {
 /// each draw), while their vertex-weighted CDFs differ many times more; and the curves follow.
 #[test]
 fn area_weighted_curves_do_not_depend_on_the_sampling_density() {
-    let cfg = Config::default();
+    // The heat filter, which the measured figures below are of.
+    let mut cfg = Config::default();
+    cfg.embedding.filter = FilterKind::Heat;
     let (eps, alpha) = (1e-3, 1e-3);
     let params = |weights| HistogramParams {
         pairs: PairMode::Sampled {

@@ -414,6 +414,13 @@ fn points(
         .map_err(|e| value_error(format!("a curve: {e}")))
 }
 
+/// A distance named from Python; `None` is the library's default (`curve.distance`).
+fn distance_kind(kind: Option<&str>) -> PyResult<DistanceKind> {
+    kind.map_or(Ok(DistanceKind::default()), |k| {
+        k.parse().map_err(value_error)
+    })
+}
+
 /// The distance between two curves.
 #[pyfunction]
 #[pyo3(signature = (x1, f1, axis1, x2, f2, axis2, kind, wx, wf))]
@@ -425,7 +432,7 @@ fn distance(
     x2: PyReadonlyArray1<'_, f64>,
     f2: PyReadonlyArray1<'_, f64>,
     axis2: &str,
-    kind: &str,
+    kind: Option<&str>,
     wx: f64,
     wf: f64,
 ) -> PyResult<f64> {
@@ -437,7 +444,7 @@ fn distance(
             b.axis.name()
         )));
     }
-    let kind: DistanceKind = kind.parse().map_err(value_error)?;
+    let kind = distance_kind(kind)?;
     Ok(wdd::curve::distance(&a, &b, kind, GroundMetric { wx, wf }))
 }
 
@@ -456,6 +463,7 @@ fn read_curves(path: PathBuf) -> PyResult<(String, usize)> {
                 "path": c.path, "class": c.class, "x": c.curve.x, "F": c.curve.f,
                 "axis": c.curve.axis, "mode": c.curve.mode, "params_hash": c.params_hash,
                 "filter": c.filter, "key": c.key, "curve_key": c.curve_key, "parts": c.parts,
+                "distance": c.distance,
             })
         })
         .collect();
@@ -480,7 +488,7 @@ fn matrix<'py>(
     axes: Vec<String>,
     params_hashes: Vec<Option<String>>,
     keys: Vec<Option<String>>,
-    kind: &str,
+    kind: Option<&str>,
     wx: f64,
     wf: f64,
     allow_duplicates: bool,
@@ -501,7 +509,7 @@ fn matrix<'py>(
             "one label, axis, hash, key, filter and parts per curve row",
         ));
     }
-    let kind: DistanceKind = kind.parse().map_err(value_error)?;
+    let kind = distance_kind(kind)?;
     let (xa, fa) = (x.as_array(), f.as_array());
     let mut curves = Vec::with_capacity(n);
     for i in 0..n {
@@ -524,6 +532,7 @@ fn matrix<'py>(
                 .map(serde_json::from_str::<wdd::combine::Parts>)
                 .transpose()
                 .map_err(|e| value_error(format!("{}: parts: {e}", labels[i])))?,
+            distance: None,
         });
     }
     let (curves, _) =

@@ -196,15 +196,18 @@ def test_distance_matrix_and_evaluate_match_the_cli(cli, collection, tmp_path):
     out, ref = cli_matrix()
     np.testing.assert_array_equal(D, ref)
     np.testing.assert_array_equal(wdd.matrix(records), D)
-    np.testing.assert_array_equal(wdd.matrix(curves, descriptor="heat+0.5dna"),
-                                  cli_matrix("--descriptor", "heat+0.5dna")[1])
+    np.testing.assert_array_equal(wdd.matrix(curves, descriptor="heatw+0.5dna"),
+                                  cli_matrix("--descriptor", "heatw+0.5dna")[1])
     # The heat-signature part rides in every record: six times of 32 quantiles.
     assert all(len(c.parts["hks"]) == 6 * 32 for c in curves)
-    with_hks = wdd.matrix(curves, descriptor="heat+dna+hks")
-    np.testing.assert_array_equal(with_hks, cli_matrix("--descriptor", "heat+dna+hks")[1])
+    with_hks = wdd.matrix(curves, descriptor="heatw+dna+hks")
+    np.testing.assert_array_equal(with_hks, cli_matrix("--descriptor", "heatw+dna+hks")[1])
     assert not np.array_equal(with_hks, D)
-    curve_only = wdd.matrix(curves, distance="frechet")
+    # The curves alone, by the distance their parameters name (Wasserstein-1 by default).
+    assert all(c.compared_by == "wasserstein" for c in curves)
+    curve_only = wdd.matrix(curves, distance="wasserstein")
     np.testing.assert_array_equal(curve_only, cli_matrix("--descriptor", "curve")[1])
+    assert not np.array_equal(wdd.matrix(curves, distance="frechet"), curve_only)
     np.testing.assert_array_equal(wdd.matrix(curves, descriptor="curve"), curve_only)
     assert not np.array_equal(curve_only, D)
     with pytest.raises(ValueError, match="not both"):
@@ -235,6 +238,15 @@ def test_distance_refuses_mixed_settings(tmp_path):
     for kind in ("frechet", "hausdorff", "l1", "linf", "correlation", "cosine", "wasserstein"):
         d = wdd.distance(a, c, kind=kind)
         assert d >= 0 and d == wdd.distance(c, a, kind=kind)
+    # Without a kind, the one the curves' parameters name: Wasserstein-1 by default, the
+    # paper's Fréchet under its preset; a curve made by hand gets the library's default.
+    assert (a.compared_by, a.axis) == ("wasserstein", "mean")
+    assert wdd.distance(a, c) == wdd.distance(a, c, kind="wasserstein")
+    pa, pc = wdd.curve(V, F, preset="paper"), wdd.curve(*torus(16, 10, jitter=0.01), preset="paper")
+    assert pa.compared_by == "frechet"
+    assert wdd.distance(pa, pc) == wdd.distance(pa, pc, kind="frechet") != wdd.distance(pa, pc, kind="wasserstein")
+    bare_a, bare_c = wdd.Curve(a.x, a.F, "mean"), wdd.Curve(c.x, c.F, "mean")
+    assert wdd.distance(bare_a, bare_c) == wdd.distance(a, c)
 
 
 def test_wasserstein_on_the_mean_axis_is_the_area_between_the_cdfs():
@@ -248,7 +260,7 @@ def test_wasserstein_on_the_mean_axis_is_the_area_between_the_cdfs():
     fa, fc = np.interp(t, a.x, a.F, left=0.0), np.interp(t, c.x, c.F, left=0.0)
     want = np.trapezoid(np.abs(fa - fc), t) if hasattr(np, "trapezoid") else np.trapz(np.abs(fa - fc), t)
     got = wdd.distance(a, c, kind="wasserstein")
-    assert got > 0.01 and abs(got - want) < 1e-8
+    assert got > 0.005 and abs(got - want) < 1e-8
 
 
 def test_ingest_streams_records_and_shares_the_cache_with_the_cli(cli, collection, tmp_path):
@@ -280,7 +292,7 @@ def test_ingest_streams_records_and_shares_the_cache_with_the_cli(cli, collectio
         assert a["parts"]["dna"] == b["parts"]["dna"] and a["parts"]["d2"] == b["parts"]["d2"]
     plain = [r for r in wdd.ingest(collection, cache=cache, descriptor="curve") if r["status"] == "ok"]
     assert all("parts" not in r for r in plain)
-    np.testing.assert_array_equal(wdd.matrix(plain), wdd.matrix(ok, distance="frechet"))
+    np.testing.assert_array_equal(wdd.matrix(plain), wdd.matrix(ok, distance="wasserstein"))
     with pytest.raises(ValueError, match="no curve"):
         wdd.matrix(records)
     # ... and Python finds what the CLI computed.
@@ -416,6 +428,6 @@ def test_the_knn_graph_loads_in_one_line_with_scipy(cli, collection, tmp_path):
         i, j = paths.index(path), paths.index(neighbour)
         assert g[i, j] == float(distance)
     # The graph's distances are the curves' matrix's (k-NN compares curves, not combinations).
-    D = wdd.matrix(records, distance="frechet")
+    D = wdd.matrix(records, descriptor="curve")
     r, c = g.nonzero()
     np.testing.assert_array_equal(np.asarray(g[r, c]).ravel(), D[r, c])

@@ -4,10 +4,11 @@ For a triangle mesh ``M`` wdd computes the cotangent Laplacian ``L`` and lumped 
 the ``k`` smallest eigenpairs of ``L phi = lambda B phi`` (certified shift-invert Lanczos on a
 sparse Cholesky factor, no SciPy or SuiteSparse needed), a spectral embedding weighted by the
 wave kernel, the distribution of the embedding distances between *all* vertex pairs, and its
-CDF sampled at ``bins + 1`` points: the curve ``wdd(M)`` (by default the heat kernel's
-diffusion distances, which the selection protocol in ``docs/retrieval.md`` chose; the paper's
-wave kernel is ``filter="wave"``, its whole setting ``preset="paper"``). Two shapes are compared by the
-discrete Fréchet distance between their curves. The method is that of "3D non-rigid shape
+CDF sampled at ``bins + 1`` points: the curve ``wdd(M)``. The paper z-scores the distances
+and compares two shapes by the discrete Fréchet distance between their curves
+(``preset="paper"``); by default, which the selection protocol in ``docs/retrieval.md``
+chose, the distances are divided by their mean and two curves compared by the Wasserstein-1
+distance between the distributions (the area between the CDFs). The method is that of "3D non-rigid shape
 similarity measure based on Fréchet distance between spectral distance distribution curve";
 ``docs/spec.md`` in the repository states every choice.
 
@@ -18,7 +19,7 @@ Arrays in, arrays out::
     L, M = wdd.operators(V, F)                  # scipy.sparse CSR (SciPy imported lazily)
     s = wdd.spectrum(V, F, k=100)               # s.eigenvalues, s.eigenvectors (n x k)
     a, b = wdd.curve("cat0.off"), wdd.curve("cat1.off")
-    d = wdd.distance(a, b)                      # discrete Fréchet
+    d = wdd.distance(a, b)                      # Wasserstein-1 on the mean axis (the default)
 
 Parameters are keyword arguments named as in ``pipeline.toml`` (``k``, ``mass``, ``filter``,
 ``axis``, ``bins``, ``pairs``, ...; a name two sections share is given in full,
@@ -225,16 +226,20 @@ class Curve:
     (``(d - mean) / std``, the paper's) or ``"mean"`` (``d / mean``). ``record`` is the full record the CLI's
     ``wdd curve`` writes (eigenvalues, weights, parameters, stats, timings, warnings);
     ``params_hash`` names the parameter setting (curves compare only within one); ``key`` is
-    the curve's content key in the cache (``keys`` has every stage's).
+    the curve's content key in the cache (``keys`` has every stage's); ``compared_by`` the
+    distance that setting compares curves by (``curve.distance``: what :func:`distance` and
+    :func:`matrix` take when not told; ``None`` for a curve made by hand, which then gets the
+    library's default).
     """
 
     __slots__ = ("x", "F", "axis", "mode", "params_hash", "path", "class_", "key", "keys", "record",
-                 "filter", "parts")
+                 "filter", "parts", "compared_by")
 
     def __init__(self, x, F, axis: str, mode: str = "exact", params_hash: Optional[str] = None,
                  path: Optional[str] = None, class_: Optional[str] = None, key: Optional[str] = None,
                  keys: Optional[Dict[str, Any]] = None, record: Optional[Dict[str, Any]] = None,
-                 filter: Optional[str] = None, parts: Optional[Dict[str, Any]] = None):
+                 filter: Optional[str] = None, parts: Optional[Dict[str, Any]] = None,
+                 compared_by: Optional[str] = None):
         self.x = np.asarray(x, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.float64)
         self.axis = axis
@@ -247,6 +252,7 @@ class Curve:
         self.record = record
         self.filter = filter
         self.parts = parts
+        self.compared_by = compared_by
 
     @classmethod
     def from_record(cls, r: Dict[str, Any]) -> "Curve":
@@ -254,9 +260,10 @@ class Curve:
         if r.get("status", "ok") != "ok" or r.get("x") is None:
             raise ValueError(f"{r.get('path')}: an error record has no curve ({r.get('error')})")
         keys = {"mesh": r.get("key"), "curve": r.get("curve_key")}
+        # Records older than the field were compared by Fréchet, the default they were made under.
         return cls(r["x"], r["F"], r.get("axis", "unit"), r.get("mode") or "exact", r.get("params_hash") or None,
                    r.get("path"), r.get("class"), r.get("curve_key"), keys, None, r.get("filter") or None,
-                   r.get("parts"))
+                   r.get("parts"), r.get("distance") or "frechet")
 
     @property
     def eigenvalues(self) -> Optional[np.ndarray]:
@@ -270,7 +277,7 @@ class Curve:
         """Every stage's parameters, when the record has them."""
         return None if self.record is None else self.record["params"]
 
-    def distance(self, other: "Curve", kind: str = "frechet", wx: float = 1.0, wf: float = 1.0) -> float:
+    def distance(self, other: "Curve", kind: Optional[str] = None, wx: float = 1.0, wf: float = 1.0) -> float:
         """:func:`distance` to ``other``."""
         return distance(self, other, kind=kind, wx=wx, wf=wf)
 
@@ -284,7 +291,7 @@ def curve(mesh_or_V: Any, F: Any = None, filter: Optional[str] = None, cache: Op
     """The curve ``wdd(M)`` of a mesh: a path, or ``V`` and ``F`` (cleaned as a file is).
 
     The same record as ``wdd curve`` on the command line, bit for bit. ``filter`` is the
-    spectral filter (``heat``, the default, ``wave``, the paper's, ``commute``,
+    spectral filter (``wave``, the default and the paper's, ``heat``, ``commute``,
     ``biharmonic``; ``preset="paper"`` is the paper's whole setting); every other parameter is
     a keyword named as in ``pipeline.toml``. With ``cache`` (a folder or a store URL), every
     artifact is taken from it when present and stored when computed; without, nothing is kept.
@@ -297,7 +304,7 @@ def curve(mesh_or_V: Any, F: Any = None, filter: Optional[str] = None, cache: Op
     rec = json.loads(rec)
     keys = json.loads(keys)
     return Curve(rec["x"], rec["F"], rec["axis"], rec["mode"], rec["params_hash"], rec.get("path"),
-                 None, keys["curve"], keys, rec)
+                 None, keys["curve"], keys, rec, compared_by=rec["params"]["curve"]["distance"])
 
 
 def _points(c: Any) -> Tuple[np.ndarray, np.ndarray, str, Optional[str]]:
@@ -306,18 +313,28 @@ def _points(c: Any) -> Tuple[np.ndarray, np.ndarray, str, Optional[str]]:
     raise ValueError(f"expected a wdd.Curve, got {type(c).__name__}")
 
 
-def distance(a: Curve, b: Curve, kind: str = "frechet", wx: float = 1.0, wf: float = 1.0) -> float:
+def _compared_by(curves: Sequence[Curve]) -> Optional[str]:
+    """The distance the curves' parameters name (one setting, so one), if any says."""
+    named = {c.compared_by for c in curves if c.compared_by is not None}
+    if len(named) > 1:
+        raise ValueError(f"the curves name different distances {sorted(named)}: pass kind")
+    return named.pop() if named else None
+
+
+def distance(a: Curve, b: Curve, kind: Optional[str] = None, wx: float = 1.0, wf: float = 1.0) -> float:
     """The distance between two curves.
 
-    ``frechet`` (default): the discrete Fréchet distance between the polylines
+    Without ``kind``, the one the curves' parameters name (``curve.distance``: by default
+    ``wasserstein``; with ``preset="paper"`` ``frechet``). ``wasserstein``: the area between
+    the curves as functions of ``x`` (on the mean axis the Wasserstein-1 distance between the
+    two distributions); ``frechet``: the discrete Fréchet distance between the polylines
     ``(x_i, F_i)`` under the ground metric ``sqrt((wx dx)^2 + (wf dF)^2)``; ``hausdorff`` under
     the same metric; ``l1``, ``linf`` between the ``F`` values; ``correlation`` (``1 -
-    pearson``), ``cosine`` and ``wasserstein`` (the area between the curves as functions of
-    ``x``: on the mean axis the Wasserstein-1 distance between the two distributions). Curves
-    of different axes or parameter settings are refused.
+    pearson``) and ``cosine``. Curves of different axes or parameter settings are refused.
     """
     xa, fa, axa, ha = _points(a)
     xb, fb, axb, hb = _points(b)
+    kind = kind or _compared_by([a, b])
     if ha is not None and hb is not None and ha != hb:
         raise ValueError(f"the curves were computed with different parameters (params_hash {ha} and {hb})")
     return _wdd.distance(np.ascontiguousarray(xa), np.ascontiguousarray(fa), axa,
@@ -387,9 +404,10 @@ def matrix(curves: Union[PathLike, Sequence[Curve]], distance: Optional[str] = N
     were ingested for (``heatw+wavew+dna``: each part's distances over their median in this
     collection, summed with those weights), as ``wdd matrix`` does; ``descriptor`` names another combination of
     the same parts, or ``"curve"``. With ``distance`` (``frechet``, ``hausdorff``, ``l1``,
-    ``linf``, ``correlation``, ``cosine``, ``wasserstein``), or for curves without parts, the curves themselves
-    are compared. As ``wdd matrix``, it refuses curves of several parameter settings or axes,
-    and one mesh present twice (by path or by content key) unless ``allow_duplicates``.
+    ``linf``, ``correlation``, ``cosine``, ``wasserstein``), or for curves without parts, the
+    curves themselves are compared (without ``distance``, by the one their parameters name).
+    As ``wdd matrix``, it refuses curves of several parameter settings or axes, and one mesh
+    present twice (by path or by content key) unless ``allow_duplicates``.
     Computed in parallel without the GIL.
     """
     if distance is not None and descriptor not in (None, "curve"):
@@ -409,8 +427,9 @@ def matrix(curves: Union[PathLike, Sequence[Curve]], distance: Optional[str] = N
     parts = [None if c.parts is None else json.dumps(c.parts) for c in curves]
     if descriptor is None:
         descriptor = "curve" if distance is not None else "auto"
+    distance = distance or _compared_by(curves)
     return _wdd.matrix(X, Fs, labels, [c.axis for c in curves], [c.params_hash for c in curves], keys,
-                       distance or "frechet", float(wx), float(wf), bool(allow_duplicates),
+                       distance, float(wx), float(wf), bool(allow_duplicates),
                        [c.filter for c in curves], parts, descriptor)
 
 

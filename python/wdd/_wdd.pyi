@@ -26,7 +26,7 @@ def curve(
     path: Optional[str], v: Optional[_F64], f: Optional[_I64], params: str, cache: Optional[str]
 ) -> Tuple[str, str]: ...
 def distance(
-    x1: _F64, f1: _F64, axis1: str, x2: _F64, f2: _F64, axis2: str, kind: str, wx: float, wf: float
+    x1: _F64, f1: _F64, axis1: str, x2: _F64, f2: _F64, axis2: str, kind: Optional[str], wx: float, wf: float
 ) -> float: ...
 def read_curves(path: _Path) -> Tuple[str, int]: ...
 def matrix(
@@ -36,7 +36,7 @@ def matrix(
     axes: List[str],
     params_hashes: List[Optional[str]],
     keys: List[Optional[str]],
-    kind: str,
+    kind: Optional[str],
     wx: float,
     wf: float,
     allow_duplicates: bool,

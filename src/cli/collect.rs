@@ -2,11 +2,12 @@
 //! file (and one distance matrix), and says what is missing or failed.
 
 use super::{DistanceArg, StoreArgs};
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::Args;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use wdd::curve::DistanceKind;
 
 #[derive(Args, Debug)]
 pub struct CollectArgs {
@@ -25,9 +26,11 @@ pub struct CollectArgs {
     /// The k-NN graph's neighbours per curve (its --k).
     #[arg(long, short, default_value_t = 10)]
     pub k: usize,
-    /// The matrix's or graph's distance.
-    #[arg(long, default_value = "frechet")]
-    pub distance: DistanceArg,
+    /// The matrix's or graph's distance; default: the one its shards computed, when the run
+    /// holds rows of one (the records' `curve.distance`, unless `--distance` told them
+    /// otherwise).
+    #[arg(long)]
+    pub distance: Option<DistanceArg>,
     /// The shard count, when a run was sharded more than one way.
     #[arg(long, value_name = "N")]
     pub shards: Option<u32>,
@@ -102,6 +105,36 @@ fn report_records(
     Ok(())
 }
 
+/// The distance of the rows to assemble under `what`: `--distance`, else the only one the
+/// run holds rows of.
+fn distance(a: &CollectArgs, store: &dyn wdd::cache::Store, what: &str) -> Result<DistanceKind> {
+    if let Some(d) = a.distance {
+        return Ok(d.0);
+    }
+    let found = wdd::run::stored_distances(store, &a.run, what, a.k)?;
+    match found[..] {
+        [one] => Ok(one),
+        [] => bail!(
+            "run {}: no {what} rows stored{}",
+            a.run,
+            if what == "knn" {
+                format!(" for k = {}", a.k)
+            } else {
+                String::new()
+            }
+        ),
+        _ => bail!(
+            "run {}: {what} rows of several distances ({}): say which with --distance",
+            a.run,
+            found
+                .iter()
+                .map(|k| k.name())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
 pub fn run(a: CollectArgs) -> Result<ExitCode> {
     let output = super::output::Output::resolve(a.out.as_deref(), &["jsonl", "json"], "jsonl")?;
     let cache = a.store.open()?;
@@ -145,7 +178,7 @@ pub fn run(a: CollectArgs) -> Result<ExitCode> {
     let mut complete = c.as_ref().is_none_or(|c| c.complete());
     let mut matrix_report = serde_json::Value::Null;
     if let Some(path) = &a.matrix {
-        let kind = a.distance.0;
+        let kind = distance(&a, store, "matrix")?;
         let (blocks, missing) =
             match wdd::run::matrix_blocks(store, &a.run, kind, a.shards, &mut bar("matrix shards"))
             {
@@ -190,7 +223,7 @@ pub fn run(a: CollectArgs) -> Result<ExitCode> {
     }
     let mut knn_report = serde_json::Value::Null;
     if let Some(path) = &a.knn {
-        let kind = a.distance.0;
+        let kind = distance(&a, store, "knn")?;
         let (blocks, missing) =
             match wdd::run::knn_blocks(store, &a.run, kind, a.k, a.shards, &mut bar("k-NN shards"))
             {

@@ -23,9 +23,9 @@ pub struct IndexArgs {
     #[arg(long, short)]
     pub out: PathBuf,
     /// The distance whose pivots the index stores (queries with others are still exact,
-    /// bounded by end points only).
-    #[arg(long, default_value = "frechet")]
-    pub distance: DistanceArg,
+    /// bounded by end points only); default: the records' (`curve.distance`).
+    #[arg(long)]
+    pub distance: Option<DistanceArg>,
     /// Pivot curves (more: tighter bounds, a larger index, n distances each to build).
     #[arg(long, default_value_t = 8)]
     pub pivots: usize,
@@ -76,7 +76,7 @@ pub struct KnnArgs {
     /// With --run, the rows are stored instead (`wdd collect NAME --knn FILE` writes them).
     #[arg(long, short, required_unless_present = "run", conflicts_with = "run")]
     pub out: Option<PathBuf>,
-    /// The distance (default: the index's, or Fréchet).
+    /// The distance (default: the index's, or the records' `curve.distance`).
     #[arg(long)]
     pub distance: Option<DistanceArg>,
     /// The previous graph (.csv, or .npz beside its .paths.txt, of `wdd knn` with this --k and
@@ -105,9 +105,9 @@ pub struct SynthCurvesArgs {
     /// Seed of the generator (the same seed, the same curves).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// For a .wddx: the distance whose pivots it stores.
-    #[arg(long, default_value = "frechet")]
-    pub distance: DistanceArg,
+    /// For a .wddx: the distance whose pivots it stores (default: the base records').
+    #[arg(long)]
+    pub distance: Option<DistanceArg>,
     /// For a .wddx: pivot curves.
     #[arg(long, default_value_t = 8)]
     pub pivots: usize,
@@ -123,6 +123,8 @@ struct Collection {
     /// Pivot ids and table, for the distance the collection was read for.
     pivots: Option<(Vec<u64>, Vec<f64>)>,
     params_hash: Option<String>,
+    /// The distance the records' parameters name ([`wdd::record::records_distance`]).
+    distance: DistanceKind,
 }
 
 impl Collection {
@@ -146,8 +148,14 @@ fn records(path: &Path) -> Result<Vec<LabelledCurve>> {
     Ok(curves)
 }
 
-fn collection(path: &Path, pivots_for: Option<DistanceKind>) -> Result<Collection> {
+/// The records at `path` as a set, with pivots for `pivots_for` (given the records' own
+/// distance) when it is a metric.
+fn collection(
+    path: &Path,
+    pivots_for: impl FnOnce(DistanceKind) -> Option<DistanceKind>,
+) -> Result<Collection> {
     let curves = records(path)?;
+    let distance = wdd::record::records_distance(&curves);
     let m = curves[0].curve.x.len();
     if let Some(c) = curves.iter().find(|c| c.curve.x.len() != m) {
         bail!(
@@ -166,8 +174,9 @@ fn collection(path: &Path, pivots_for: Option<DistanceKind>) -> Result<Collectio
         params_hash: curves[0].params_hash.clone(),
         labels: curves.into_iter().map(|c| (c.path, c.class)).collect(),
         pivots: None,
+        distance,
     };
-    if let Some(kind) = pivots_for.filter(|k| wdd::knn::is_metric(*k)) {
+    if let Some(kind) = pivots_for(distance).filter(|k| wdd::knn::is_metric(*k)) {
         let (ids, table) = wdd::knn::choose_pivots(c.set(), 8, kind, GroundMetric::default());
         c.pivots = Some((ids, table));
     }
@@ -202,7 +211,9 @@ pub fn index(a: IndexArgs) -> Result<ExitCode> {
         })
         .collect();
     let meta = Meta {
-        distance: a.distance.0,
+        distance: a
+            .distance
+            .map_or_else(|| wdd::record::records_distance(&curves), |d| d.0),
         ground: GroundMetric::default(),
         axis: curves[0].curve.axis,
         params_hash: hash,
@@ -257,7 +268,7 @@ pub fn query(a: QueryArgs) -> Result<ExitCode> {
     let loaded = if is_index(&a.index) {
         Err(Index::open(&a.index)?)
     } else {
-        Ok(collection(&a.index, None)?)
+        Ok(collection(&a.index, |_| None)?)
     };
     // The parameters a mesh's curve is computed with: the index's; for records, the given
     // (or default) ones when their hash is the records'.
@@ -280,11 +291,7 @@ pub fn query(a: QueryArgs) -> Result<ExitCode> {
         Ok(c) => {
             let g = given()?;
             let same = c.params_hash.as_deref() == Some(g.params_hash().as_str());
-            (
-                same.then_some(g),
-                c.params_hash.clone(),
-                DistanceKind::Frechet,
-            )
+            (same.then_some(g), c.params_hash.clone(), c.distance)
         }
     };
     let kind = a.distance.map_or(kind, |d| d.0);
@@ -390,6 +397,7 @@ pub fn synth_curves(a: SynthCurvesArgs) -> Result<ExitCode> {
     let m = base[0].curve.x.len();
     let base: Vec<&LabelledCurve> = base.iter().filter(|c| c.curve.x.len() == m).collect();
     let hash = base[0].params_hash.clone().unwrap_or_default();
+    let theirs = wdd::record::records_distance(std::slice::from_ref(base[0]));
     let columns: Vec<(&str, wdd::curve::Columns<'_>)> = base
         .iter()
         .map(|c| (c.class.as_deref().unwrap_or("-"), c.curve.columns()))
@@ -415,7 +423,7 @@ pub fn synth_curves(a: SynthCurvesArgs) -> Result<ExitCode> {
             })
             .collect();
         let meta = Meta {
-            distance: a.distance.0,
+            distance: a.distance.map_or(theirs, |d| d.0),
             ground: GroundMetric::default(),
             axis: base[0].curve.axis,
             params_hash: hash,
@@ -427,11 +435,12 @@ pub fn synth_curves(a: SynthCurvesArgs) -> Result<ExitCode> {
         let mut w = std::io::BufWriter::new(std::fs::File::create(&a.out).map_err(write_err)?);
         let axis = base[0].curve.axis;
         let filter = base[0].filter.clone().unwrap_or_default();
+        let distance = theirs;
         for (i, s) in made.enumerate() {
             let r = serde_json::json!({
                 "path": path_of(i, &s.class), "class": s.class, "status": "ok",
                 "filter": filter, "axis": axis, "mode": "synthetic", "params_hash": hash,
-                "x": s.x, "F": s.f,
+                "distance": distance, "x": s.x, "F": s.f,
             });
             writeln!(w, "{r}").map_err(write_err)?;
         }
@@ -458,8 +467,8 @@ enum Loaded {
 }
 
 impl Loaded {
-    /// The collection at `path` and the distance (`distance`, else the index's, else
-    /// Fréchet).
+    /// The collection at `path` and the distance (`distance`, else the index's, else the
+    /// records').
     fn open(path: &Path, distance: Option<DistanceKind>) -> Result<(Loaded, DistanceKind)> {
         if is_index(path) {
             let ix = Index::open(path)?;
@@ -467,8 +476,9 @@ impl Loaded {
             let kind = distance.unwrap_or(ix.meta.distance);
             Ok((Loaded::Index(Box::new(ix)), kind))
         } else {
-            let kind = distance.unwrap_or(DistanceKind::Frechet);
-            Ok((Loaded::Records(collection(path, Some(kind))?), kind))
+            let c = collection(path, |theirs| Some(distance.unwrap_or(theirs)))?;
+            let kind = distance.unwrap_or(c.distance);
+            Ok((Loaded::Records(c), kind))
         }
     }
 

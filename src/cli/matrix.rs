@@ -19,10 +19,11 @@ pub struct MatrixArgs {
     /// Compare the records' curves by this distance: frechet, hausdorff, l1, linf,
     /// correlation, cosine, wasserstein, or all (one file per distance). Without it, records that carry
     /// parts (`collection.descriptor`, by default) are compared by their combination, others
-    /// by Fréchet.
+    /// by the distance their parameters name (`curve.distance`; Fréchet for records older
+    /// than that field).
     #[arg(long, conflicts_with = "descriptor")]
     pub distance: Option<String>,
-    /// `curve` (the records' curves by Fréchet) or a combination of the parts the records
+    /// `curve` (the records' curves by their `curve.distance`) or a combination of the parts the records
     /// carry (`heat+wave+0.25d2`, `heat+0.5dna+0.5d2`, ...). Default: the combination the
     /// records were ingested for, when they carry parts; else `curve`.
     #[arg(long)]
@@ -231,7 +232,8 @@ pub fn run(a: MatrixArgs) -> Result<ExitCode> {
         write(&d, &output, output.path.as_deref())?;
         return Ok(ExitCode::SUCCESS);
     }
-    let distance = a.distance.as_deref().unwrap_or("frechet");
+    let theirs = wdd::record::records_distance(&curves);
+    let distance = a.distance.as_deref().unwrap_or(theirs.name());
     let kinds: Vec<DistanceKind> = if distance == "all" {
         DistanceKind::ALL.to_vec()
     } else {

@@ -20,21 +20,28 @@ use serde::{Deserialize, Serialize};
 pub enum Axis {
     /// Z-scored distances `(d - mean) / std` (the paper; `--preset paper`).
     Zscore,
-    /// Distances scaled to `[0, 1]`: `x_i = i / I` (wdd's default, see docs/retrieval.md).
-    #[default]
+    /// Distances scaled to `[0, 1]`: `x_i = i / I`.
     Unit,
     /// Distances over their mean: `x_i = e_i / mean` for the bin edges `e_i`, the mean that of
     /// the curve's own distribution ([`cdf_mean`], so the same on every CPU). Scale-free like
     /// the others, but set by the bulk of the distribution, not by its extremes (the largest
     /// distance, which one vertex near a hole or a noisy spike moves, sets where every point
     /// of a unit-axis curve falls); with [`DistanceKind::Wasserstein`] the curves of the
-    /// combined descriptor's `heatw` and `wavew` parts.
+    /// combined descriptor's `heatw` and `wavew` parts. The default, chosen by the selection
+    /// protocol of docs/retrieval.md.
+    #[default]
     Mean,
 }
 
 crate::config::named_enum!(Axis, "axis", { Zscore => "zscore", Unit => "unit", Mean => "mean" });
 
 impl Axis {
+    /// The axis of a curve file or record that names none: `unit`, the default until
+    /// 2026-12-23 (wdd always wrote the axis; this is for hand-made files).
+    pub fn legacy() -> Axis {
+        Axis::Unit
+    }
+
     /// What its `x` is, for a figure's axis.
     pub fn label(self) -> &'static str {
         match self {
@@ -162,7 +169,6 @@ pub fn cdf_mean(e0: f64, delta: f64, f: &[f64]) -> f64 {
 #[serde(rename_all = "lowercase")]
 pub enum DistanceKind {
     /// Discrete Fréchet distance between the polylines.
-    #[default]
     Frechet,
     /// Symmetric Hausdorff distance between the point sets.
     Hausdorff,
@@ -177,7 +183,9 @@ pub enum DistanceKind {
     /// `∫ |F(x) - F'(x)| dx`: the area between the curves as functions of `x`, each 0 before
     /// its first point, linear between its points and at its last value after its last
     /// ([`wasserstein`]). For CDFs, the Wasserstein-1 (earth mover's) distance between the two
-    /// distributions; on the mean axis, between the distributions of `d / mean`.
+    /// distributions; on the mean axis, between the distributions of `d / mean`. The default,
+    /// chosen by the selection protocol of docs/retrieval.md.
+    #[default]
     Wasserstein,
 }
 

@@ -233,6 +233,7 @@ fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> Option<MeshRecord> {
         axis: cfg.curve.axis,
         mode: None,
         params_hash: summary.params_hash.clone(),
+        distance: Some(cfg.curve.distance),
         x: None,
         f: None,
         warnings: Vec::new(),

@@ -31,8 +31,8 @@ pub struct MeshRecord {
     /// Filter name (empty in records older than the field).
     #[serde(default)]
     pub filter: String,
-    /// Curve x-axis.
-    #[serde(default)]
+    /// Curve x-axis (`unit` when absent: a hand-made line; wdd always writes it).
+    #[serde(default = "crate::curve::Axis::legacy")]
     pub axis: crate::curve::Axis,
     /// `"exact"` or `"sampled"`.
     pub mode: Option<String>,
@@ -40,6 +40,11 @@ pub struct MeshRecord {
     /// older than the field).
     #[serde(default)]
     pub params_hash: String,
+    /// The distance the parameters compare curves by (`curve.distance`): what `wdd matrix`,
+    /// `wdd index` and `wdd knn` take when not told. Absent in records older than the field,
+    /// which were compared by Fréchet, the default then.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distance: Option<crate::curve::DistanceKind>,
     /// Curve x values.
     pub x: Option<Vec<f64>>,
     /// Curve CDF values.
@@ -227,6 +232,7 @@ mod tests {
             axis: crate::curve::Axis::Zscore,
             mode: Some("exact".into()),
             params_hash: "h".into(),
+            distance: Some(crate::curve::DistanceKind::Frechet),
             x: Some(vec![0.0, 0.1 + 0.2, 1.0]),
             f: Some(vec![0.0, 1.0 / 3.0, 1.0]),
             warnings: vec![crate::degenerate::Warning::Components { components: 2 }],
@@ -265,6 +271,8 @@ mod tests {
         let r: MeshRecord = serde_json::from_str(old).unwrap();
         assert_eq!((r.params_hash.as_str(), r.filter.as_str()), ("", ""));
         assert!(r.warnings.is_empty() && r.computed.is_empty());
+        // A record without an axis or a distance is read as the defaults it was written under.
+        assert_eq!((r.axis, r.distance), (crate::curve::Axis::Unit, None));
     }
 
     /// Every input item lands in exactly one count, and the line says the same figures.
