@@ -12,7 +12,7 @@
 
 use super::Neighbour;
 use super::{end_bound, is_metric, on_one_grid, pivot_bound, search, sketches, Best, CurveSet};
-use super::{Pivots, Probe, SearchStats};
+use super::{Integrals, Pivots, Probe, SearchStats};
 use crate::curve::{DistanceKind, GroundMetric};
 use rayon::prelude::*;
 use std::ops::Range;
@@ -24,10 +24,12 @@ fn add(a: &mut SearchStats, b: SearchStats) {
     a.envelope += b.envelope;
     a.sketched += b.sketched;
     a.pivot_distances += b.pivot_distances;
+    a.integrals += b.integrals;
 }
 
-/// What every row of one graph shares: the collection, its pivots, and (when its curves
-/// share one grid) the grid flag and sketches, computed once.
+/// What every row of one graph shares: the collection, its pivots, (when its curves share
+/// one grid) the grid flag and sketches, and (for Wasserstein-1) the curves' interval
+/// integrals, computed once.
 struct Graph<'a> {
     set: CurveSet<'a>,
     pivots: Option<Pivots<'a>>,
@@ -36,6 +38,7 @@ struct Graph<'a> {
     ground: GroundMetric,
     grid: bool,
     sketch: Option<Vec<f64>>,
+    integrals: Option<Integrals>,
 }
 
 impl<'a> Graph<'a> {
@@ -55,7 +58,15 @@ impl<'a> Graph<'a> {
             ground,
             grid,
             sketch: grid.then(|| sketches(set)),
+            integrals: (kind == DistanceKind::Wasserstein)
+                .then(|| Integrals::new(set))
+                .flatten(),
         }
+    }
+
+    /// The set's integrals and curve `i`'s, for Wasserstein-1.
+    fn integrals(&self, i: usize) -> Option<(&Integrals, &[f64])> {
+        self.integrals.as_ref().map(|t| (t, t.row(i)))
     }
 
     /// Curve `i`'s row searched in the whole collection.
@@ -71,6 +82,7 @@ impl<'a> Graph<'a> {
             Some(i),
             self.grid,
             self.sketch.as_deref(),
+            self.integrals(i),
         );
         (s.neighbours, s.stats)
     }
@@ -148,6 +160,7 @@ pub fn update(
                     ground,
                     grid: graph.grid,
                     sketch: graph.sketch.as_deref(),
+                    integrals: graph.integrals(i),
                 };
                 let candidates: Vec<(f64, u32)> = added
                     .iter()
@@ -166,6 +179,39 @@ pub fn update(
 mod tests {
     use super::super::{choose_pivots, ends, tests::curves};
     use super::*;
+
+    /// Every row of a graph is brute force's answer, with every bound in use (pivots, end
+    /// points, envelopes, Wasserstein-1's interval integrals), on shared and jittered grids.
+    #[test]
+    fn rows_are_brute_force_and_the_integrals_prune() {
+        let g = GroundMetric::default();
+        let (n, m) = (200, 24);
+        for shared_x in [true, false] {
+            let (x, f) = curves(n, m, 5, shared_x);
+            let e = ends(m, &x, &f);
+            let set = CurveSet::new(m, &x, &f, &e);
+            for kind in DistanceKind::ALL {
+                let (ids, table) = choose_pivots(set, 6, kind, g);
+                let pivots = Pivots {
+                    ids: &ids,
+                    table: &table,
+                };
+                for k in [1, 7] {
+                    let (got, stats) = rows(set, Some(pivots), 0..n, k, kind, g);
+                    for (i, row) in got.iter().enumerate() {
+                        let want =
+                            super::super::nearest_brute(set, set.curve(i), k, kind, g, Some(i));
+                        assert_eq!(row, &want, "{kind:?} k {k} row {i} shared {shared_x}");
+                    }
+                    if kind == DistanceKind::Wasserstein {
+                        assert!(stats.integrals > 0, "{stats:?}");
+                    } else {
+                        assert_eq!(stats.integrals, 0);
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn updates_are_the_graph_from_scratch() {

@@ -510,6 +510,9 @@ impl Index {
             exclude,
             false,
             self.sketches(),
+            // A single query reads few curves: computing every curve's integrals (reading
+            // them all) would cost more than the distances it could save.
+            None,
         );
         if let Some(&i) = s.read.iter().find(|&&i| !self.chunk_ok(i as usize)) {
             return Err(IndexError::Format {

@@ -23,7 +23,9 @@
 //!    shrinks as better ones are found, and the visit stops at the first bound above τ.
 //!    For Fréchet and Hausdorff an O(m) envelope test ([`curve::Envelope`]) comes first: on
 //!    the candidate's [`sketches`] when the index has them (the curve is not read), then on
-//!    the curve.
+//!    the curve. For Wasserstein-1 in a k-NN graph, an O(K) test on the curves' integrals
+//!    over K fixed intervals ([`Integrals`], computed once for the graph): the L1 distance of
+//!    two curves' integrals is at most their Wasserstein-1 distance.
 //!
 //! Bounds from pivots are computed distances, each within a few ulps of the exact one, so
 //! each is lowered by `1e-10 (d(q,p) + d(c,p))` before use: a candidate is never pruned by
@@ -64,6 +66,9 @@ pub struct SearchStats {
     pub sketched: usize,
     /// Distances to pivots (for the bounds).
     pub pivot_distances: usize,
+    /// Candidates within the bounds ruled out by Wasserstein-1's interval bound
+    /// ([`Integrals`]), without a distance or their curves read.
+    pub integrals: usize,
 }
 
 /// Curves of one length as columns: curve `i` is `x[i m..(i+1) m]`, `f[i m..(i+1) m]`, and
@@ -255,7 +260,9 @@ pub fn nearest(
     ground: GroundMetric,
     exclude: Option<usize>,
 ) -> Search {
-    search(set, pivots, query, k, kind, ground, exclude, false, None)
+    search(
+        set, pivots, query, k, kind, ground, exclude, false, None, None,
+    )
 }
 
 /// Whether every curve of `set` has the x values of the first and is [`curve::rising`] (the
@@ -298,6 +305,101 @@ pub fn sketches(set: CurveSet<'_>) -> Vec<f64> {
         .collect()
 }
 
+/// Intervals of [`Integrals`] over the span of a set's curves.
+pub const INTERVALS: usize = 64;
+
+/// Every curve's integrals `D_k = ∫ F(x) dx` over [`INTERVALS`] fixed intervals `[t_{k-1},
+/// t_k]` that split the span of the set's curves evenly (`F` as [`curve::wasserstein`] takes
+/// it: 0 before the first point, linear between points, the last value after the last).
+/// For two curves with the same last value the integrand `|F - F'|` vanishes outside both
+/// spans, so `sum_k |D_k - D'_k| <= ∫ |F - F'| dx`, their Wasserstein-1 distance: a bound
+/// in O(K) from 512 bytes a curve, which never reads the curve. Computed once for a whole
+/// set (a k-NN graph, whose rows read every curve anyway). 64 intervals: on 50,000 curves the
+/// graph took 83 s with 16, 64 s with 32, 45 s with 64 and 128 (docs/knn.md).
+pub struct Integrals {
+    t: Vec<f64>,
+    d: Vec<f64>,
+}
+
+impl Integrals {
+    /// The integrals of every curve of `set` (`None` for an empty set or one without spread).
+    pub fn new(set: CurveSet<'_>) -> Option<Integrals> {
+        let (lo, hi) = (0..set.n)
+            .map(|i| set.end(i))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), e| {
+                (lo.min(e[0]), hi.max(e[2]))
+            });
+        if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+            return None;
+        }
+        let t: Vec<f64> = (0..=INTERVALS)
+            .map(|k| lo + (hi - lo) * k as f64 / INTERVALS as f64)
+            .collect();
+        let d = (0..set.n)
+            .into_par_iter()
+            .with_min_len(1024)
+            .flat_map_iter(|i| interval_integrals(set.curve(i), &t))
+            .collect();
+        Some(Integrals { t, d })
+    }
+
+    /// The integrals of any curve over this set's intervals.
+    pub fn of(&self, c: Columns<'_>) -> Vec<f64> {
+        interval_integrals(c, &self.t)
+    }
+
+    /// Curve `i`'s integrals.
+    pub fn row(&self, i: usize) -> &[f64] {
+        &self.d[i * INTERVALS..(i + 1) * INTERVALS]
+    }
+
+    /// The lower bound on the Wasserstein-1 distance between a curve of integrals `q` and
+    /// curve `i` (both ending at the same value), lowered by `1e-10` of the integrals'
+    /// magnitude so that rounding never prunes a candidate; NaN for a curve that is not one.
+    pub fn bound(&self, q: &[f64], i: usize) -> f64 {
+        let (gap, size) = q
+            .iter()
+            .zip(self.row(i))
+            .fold((0.0, 0.0), |(g, s), (a, b)| {
+                (g + (a - b).abs(), s + a.abs() + b.abs())
+            });
+        gap - SLACK * size
+    }
+}
+
+/// `∫_{t_{k-1}}^{t_k} F` for each interval of the breakpoints `t` (NaN for every interval when
+/// `c` is no curve: non-finite values, or `x` falling).
+fn interval_integrals(c: Columns<'_>, t: &[f64]) -> Vec<f64> {
+    let (x, f) = c;
+    let valid = !x.is_empty()
+        && x.len() == f.len()
+        && x.iter().chain(f).all(|v| v.is_finite())
+        && x.windows(2).all(|w| w[0] <= w[1]);
+    if !valid {
+        return vec![f64::NAN; t.len().saturating_sub(1)];
+    }
+    // G(s) = ∫_{-inf}^{s} F, for rising s: `area` holds the integral up to x[i].
+    let last = x.len() - 1;
+    let (mut i, mut area) = (0usize, 0.0f64);
+    let mut g = |s: f64| -> f64 {
+        if s <= x[0] {
+            return 0.0;
+        }
+        while i < last && x[i + 1] <= s {
+            area += 0.5 * (f[i] + f[i + 1]) * (x[i + 1] - x[i]);
+            i += 1;
+        }
+        if i == last {
+            return area + f[last] * (s - x[last]);
+        }
+        let h = x[i + 1] - x[i];
+        let fs = f[i] + (f[i + 1] - f[i]) * (s - x[i]) / h;
+        area + 0.5 * (f[i] + fs) * (s - x[i])
+    };
+    let at: Vec<f64> = t.iter().map(|&s| g(s)).collect();
+    at.windows(2).map(|w| w[1] - w[0]).collect()
+}
+
 /// [`nearest`]; `grid`: the query and every curve are on one grid ([`on_one_grid`]);
 /// `sketch`: every curve is on one grid and these are their [`sketches`] (used when the
 /// query is on that grid too).
@@ -312,6 +414,7 @@ pub(crate) fn search(
     exclude: Option<usize>,
     grid: bool,
     sketch: Option<&[f64]>,
+    integrals: Option<(&Integrals, &[f64])>,
 ) -> Search {
     let mut stats = SearchStats {
         candidates: set.n - usize::from(exclude.is_some_and(|e| e < set.n)),
@@ -373,6 +476,7 @@ pub(crate) fn search(
         ground,
         grid: grid || on_sketch_grid,
         sketch: sketch.filter(|_| grid || on_sketch_grid),
+        integrals: integrals.filter(|_| kind == DistanceKind::Wasserstein),
     };
     let ids: Vec<u32> = order[..first].iter().map(|&(_, i)| i).collect();
     read.extend_from_slice(&ids);
@@ -398,6 +502,8 @@ struct Probe<'a> {
     grid: bool,
     /// Every curve's [`sketches`], when `grid`.
     sketch: Option<&'a [f64]>,
+    /// For Wasserstein-1: the set's [`Integrals`] and the query's.
+    integrals: Option<(&'a Integrals, &'a [f64])>,
 }
 
 impl Probe<'_> {
@@ -421,8 +527,9 @@ impl Probe<'_> {
 
     /// Visits candidates `(bound, index)` in bound order, a batch of
     /// [`curve::lanes::LANES`] at a time, until a bound passes the K-th distance so far; for
-    /// Fréchet and Hausdorff, candidates [`curve::Envelope`] the K-th are passed over first
-    /// (counted in `stats.envelope`). Every candidate whose points were read is added to
+    /// Wasserstein-1, candidates whose [`Integrals`] bound passes the K-th are passed over
+    /// first (`stats.integrals`); for Fréchet and Hausdorff, candidates [`curve::Envelope`]
+    /// the K-th (`stats.envelope`). Every candidate whose points were read is added to
     /// `read`.
     fn visit(
         &self,
@@ -434,6 +541,7 @@ impl Probe<'_> {
         let points = sketch_points(self.set.m);
         let mut envelope = matches!(self.kind, DistanceKind::Frechet | DistanceKind::Hausdorff)
             .then(|| curve::Envelope::new(self.query, self.ground).with_sketch(&points));
+        let query_last = self.query.1[self.query.1.len() - 1];
         let limit = best.limit();
         candidates.retain(|&(b, _)| !(b > limit));
         candidates.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
@@ -448,6 +556,12 @@ impl Probe<'_> {
                     break;
                 };
                 let at = i as usize;
+                if let Some((ints, q)) = self.integrals {
+                    if self.set.end(at)[3] == query_last && ints.bound(q, at) > limit {
+                        stats.integrals += 1;
+                        continue;
+                    }
+                }
                 if let Some(e) = envelope.as_mut() {
                     // The sketch first (a verified section: the curve is not read), then the
                     // whole curve.
@@ -633,6 +747,51 @@ pub(super) mod tests {
                 }
             }
         }
+    }
+
+    /// The interval bound never exceeds Wasserstein-1 (random CDFs on shared and jittered
+    /// grids, every pair), and equals it where one curve lies above the other over the span
+    /// (a uniform distribution and its shift by 0.3: W1 = 0.3); a curve ending elsewhere is
+    /// not bounded (the search checks the last values), and a falling one gives NaN.
+    #[test]
+    fn the_interval_integrals_bound_wasserstein_from_below() {
+        for shared_x in [true, false] {
+            let m = 30;
+            let (x, f) = curves(60, m, 17, shared_x);
+            let e = ends(m, &x, &f);
+            let set = CurveSet::new(m, &x, &f, &e);
+            let ints = Integrals::new(set).unwrap();
+            let mut tight = 0;
+            for a in 0..set.n {
+                let q = ints.of(set.curve(a));
+                assert_eq!(q, ints.row(a));
+                for b in 0..set.n {
+                    let w = curve::wasserstein(set.curve(a), set.curve(b));
+                    let lb = ints.bound(&q, b);
+                    assert!(lb <= w, "{a} {b}: {lb} > {w}");
+                    tight += usize::from(lb > 0.5 * w);
+                }
+            }
+            // A bound that is not vacuous: above half the distance for most pairs.
+            assert!(tight > set.n * set.n / 2, "{tight} of {}", set.n * set.n);
+        }
+        let uniform = |s: f64| -> (Vec<f64>, Vec<f64>) {
+            (
+                (0..=10).map(|i| s + i as f64 / 10.0).collect(),
+                (0..=10).map(|i| i as f64 / 10.0).collect(),
+            )
+        };
+        let (ax, af) = uniform(0.0);
+        let (bx, bf) = uniform(0.3);
+        let x = [ax.clone(), bx.clone()].concat();
+        let f = [af.clone(), bf.clone()].concat();
+        let e = ends(11, &x, &f);
+        let ints = Integrals::new(CurveSet::new(11, &x, &f, &e)).unwrap();
+        let lb = ints.bound(ints.row(0), 1);
+        assert!((lb - 0.3).abs() < 1e-9 && lb <= 0.3, "{lb}");
+        let falling = ints.of((&[1.0, 0.5], &[0.0, 1.0]));
+        assert!(falling.iter().all(|v| v.is_nan()));
+        assert!(!(ints.bound(&falling, 0) > 0.0));
     }
 
     #[test]
