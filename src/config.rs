@@ -334,6 +334,16 @@ impl Config {
             f.heat.n_times >= 1,
             "must be at least 1",
         )?;
+        let n_times = if f.heat.times.is_empty() {
+            f.heat.n_times
+        } else {
+            f.heat.times.len()
+        };
+        range(
+            "embedding.heat.subset",
+            f.heat.subset.range(n_times).is_ok(),
+            format!("must lie in 0..{n_times} (the times listed or n_times)"),
+        )?;
         let h = &self.histogram;
         range(
             "histogram.bins",
@@ -439,6 +449,7 @@ impl Config {
         c.operators.laplacian = crate::operators::LaplacianKind::Robust;
         c.operators.mollify_factor = 1e-6;
         c.operators.neighbours = 12;
+        c.embedding.heat.subset = EnergySelection::Band { from: 0, to: 4 };
         c.collection.descriptor = "curve".into();
         fn walk(v: &serde_json::Value, prefix: &str, out: &mut Vec<String>) {
             for (k, v) in v.as_object().expect("a table") {
@@ -685,6 +696,15 @@ mod tests {
         let mut heat = c.clone();
         heat.embedding.filter = FilterKind::Heat;
         assert_eq!(heat.params_hash(), "19c9ae2728c978bf");
+        let mut short = heat.clone();
+        short.embedding.heat.subset = EnergySelection::Band { from: 0, to: 4 };
+        assert_ne!(
+            short.params_hash(),
+            heat.params_hash(),
+            "a subset is a new curve"
+        );
+        short.embedding.heat.subset = EnergySelection::Band { from: 0, to: 10 };
+        assert!(short.validate().is_err(), "n_times is 10");
         assert_eq!(Config::default().params_hash(), "da30d0ca1ecb684a");
         c.pipeline.memory_budget = crate::budget::Budget::Bytes(1 << 30);
         assert_eq!(c.params_hash(), "e65d0d722baff07c");

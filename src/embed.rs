@@ -8,24 +8,46 @@ use crate::array::F64Array;
 use crate::eigen::Eigenbasis;
 use serde::{Deserialize, Serialize};
 
-/// Which wave-kernel energies are summed.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// Which points of a filter's list are summed: the wave kernel's energies, or the heat
+/// filter's times.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase", tag = "kind")]
 pub enum EnergySelection {
-    /// All `n_energies` energies (the WKS default).
+    /// All of them (the WKS default, and the heat filter's).
+    #[default]
     All,
-    /// One energy, by index in `0..n_energies` (the paper's eq. 10 with one `e_N`).
+    /// One, by index in `0..n` (for the wave, the paper's eq. 10 with one `e_N`).
     Single {
-        /// Energy index.
+        /// Index.
         index: usize,
     },
-    /// Energies with index in `from..=to`.
+    /// Those with index in `from..=to`.
     Band {
         /// First index.
         from: usize,
         /// Last index (inclusive).
         to: usize,
     },
+}
+
+impl EnergySelection {
+    /// Whether every point is summed (the default, left out of cache keys).
+    pub fn is_all(&self) -> bool {
+        *self == EnergySelection::All
+    }
+
+    /// The inclusive index range `from..=to` of a list of `n`, or an error naming it.
+    pub fn range(&self, n: usize) -> Result<(usize, usize), FilterError> {
+        let (from, to) = match *self {
+            EnergySelection::All => (0, n.saturating_sub(1)),
+            EnergySelection::Single { index } => (index, index),
+            EnergySelection::Band { from, to } => (from, to),
+        };
+        if from > to || to >= n {
+            return Err(FilterError::BadEnergy(format!("{from}..={to}"), n));
+        }
+        Ok((from, to))
+    }
 }
 
 /// Wave kernel (WKS) filter parameters, in pyFM's and geomfum's convention.
@@ -59,6 +81,10 @@ pub struct HeatParams {
     pub times: Vec<f64>,
     /// Points of the default grid from `4 ln 10 / l_max` to `4 ln 10 / l_1`.
     pub n_times: usize,
+    /// Which of the times (explicit or the grid's, shortest first) are summed; a band of
+    /// the grid is a scale-free choice of short or long times.
+    #[serde(skip_serializing_if = "EnergySelection::is_all")]
+    pub subset: EnergySelection,
 }
 
 impl Default for HeatParams {
@@ -66,6 +92,7 @@ impl Default for HeatParams {
         HeatParams {
             times: Vec::new(),
             n_times: 10,
+            subset: EnergySelection::All,
         }
     }
 }
@@ -123,8 +150,8 @@ pub enum FilterError {
     /// No non-zero eigenvalue to filter.
     #[error("no non-zero eigenvalue (all {0} modes are zero modes)")]
     NoNonZeroModes(usize),
-    /// An energy index or band outside `0..n_energies`.
-    #[error("energy selection {0} is outside 0..{1}")]
+    /// A selected index or band outside the list of energies (or times) `0..n`.
+    #[error("selection {0} is outside 0..{1}")]
     BadEnergy(String, usize),
     /// A filter parameter that is not positive/finite.
     #[error("invalid filter parameter: {0}")]
@@ -166,15 +193,7 @@ pub fn weights(lambdas: &[f64], params: &FilterParams) -> Result<Vec<f64>, Filte
         FilterKind::Wave => {
             let p = &params.wave;
             let (energies, sigma) = wave_energies(l_first, l_max, p);
-            let e = energies.len();
-            let (from, to) = match p.selection {
-                EnergySelection::All => (0, e - 1),
-                EnergySelection::Single { index } => (index, index),
-                EnergySelection::Band { from, to } => (from, to),
-            };
-            if from > to || to >= e {
-                return Err(FilterError::BadEnergy(format!("{from}..={to}"), e));
-            }
+            let (from, to) = p.selection.range(energies.len())?;
             if !(sigma > 0.0) {
                 // l_first == l_max: a single distinct eigenvalue; every mode weighs the same.
                 return Ok(vec![1.0; lambdas.len()]);
@@ -198,8 +217,15 @@ pub fn weights(lambdas: &[f64], params: &FilterParams) -> Result<Vec<f64>, Filte
     })
 }
 
-/// The heat filter's diffusion times (explicit, or the default geometric grid).
+/// The heat filter's diffusion times: the explicit ones or the default geometric grid
+/// (shortest first), restricted to `p.subset`.
 pub fn heat_times(l_first: f64, l_max: f64, p: &HeatParams) -> Result<Vec<f64>, FilterError> {
+    let all = all_heat_times(l_first, l_max, p)?;
+    let (from, to) = p.subset.range(all.len())?;
+    Ok(all[from..=to].to_vec())
+}
+
+fn all_heat_times(l_first: f64, l_max: f64, p: &HeatParams) -> Result<Vec<f64>, FilterError> {
     if !p.times.is_empty() {
         if p.times.iter().any(|t| !(*t > 0.0 && t.is_finite())) {
             return Err(FilterError::BadParameter(
@@ -338,5 +364,33 @@ mod tests {
         assert_eq!(t.len(), 10);
         assert!((t[0] - 4.0 * 10f64.ln() / 4.0).abs() < 1e-12);
         assert!((t[9] - 4.0 * 10f64.ln() / 2.0).abs() < 1e-12);
+    }
+
+    /// A band of heat times sums the grid's terms of those times: the halves add up to the
+    /// whole, the short half weighs high frequencies more than the long half, and a band
+    /// outside the grid is refused.
+    #[test]
+    fn heat_subsets_are_parts_of_the_grid() {
+        let l: Vec<f64> = (1..30).map(|i| (i * i) as f64).collect();
+        let mut p = FilterParams {
+            filter: FilterKind::Heat,
+            ..Default::default()
+        };
+        let all = weights(&l, &p).unwrap();
+        p.heat.subset = EnergySelection::Band { from: 0, to: 4 };
+        let short = weights(&l, &p).unwrap();
+        assert_eq!(heat_times(1.0, 841.0, &p.heat).unwrap().len(), 5);
+        p.heat.subset = EnergySelection::Band { from: 5, to: 9 };
+        let long = weights(&l, &p).unwrap();
+        for i in 0..l.len() {
+            assert!((all[i] - short[i] - long[i]).abs() < 1e-12 * all[i].max(1e-300));
+        }
+        let (top, bottom) = (l.len() - 1, 0);
+        assert!(short[top] / short[bottom] > 1e3 * (long[top] / long[bottom]));
+        p.heat.subset = EnergySelection::Single { index: 10 };
+        assert!(matches!(weights(&l, &p), Err(FilterError::BadEnergy(..))));
+        p.heat.times = vec![0.1, 0.2, 0.4];
+        p.heat.subset = EnergySelection::Single { index: 2 };
+        assert_eq!(heat_times(1.0, 841.0, &p.heat).unwrap(), vec![0.4]);
     }
 }

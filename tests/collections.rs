@@ -260,6 +260,63 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
     assert!(settings.contains(&v["picked"].as_str().unwrap()));
     assert_eq!(v["leave_one_out"].as_array().unwrap().len(), 2);
     assert_eq!(run(), first, "seeded and cached: the same report");
+    // `--sweep` adds seven parametrised filters on every axis and distance as candidates; the
+    // other rows stay as they were.
+    let swept = dir.path().join("swept");
+    ok(&[
+        "bench-retrieval",
+        kinds.to_str().unwrap(),
+        proportions.to_str().unwrap(),
+        "--sweep",
+        "--cache",
+        cache.to_str().unwrap(),
+        "--out",
+        swept.to_str().unwrap(),
+    ]);
+    let w: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(swept.join("bench-retrieval.json")).unwrap())
+            .unwrap();
+    let name = |r: &serde_json::Value| {
+        format!(
+            "{} {} {}",
+            r["descriptor"].as_str().unwrap(),
+            r["axis"].as_str().unwrap(),
+            r["distance"].as_str().unwrap()
+        )
+    };
+    for (c, d) in collections.iter().zip(w["collections"].as_array().unwrap()) {
+        let (plain, rows) = (c["rows"].as_array().unwrap(), d["rows"].as_array().unwrap());
+        assert_eq!(rows.len(), plain.len() + 7 * 21);
+        let by_name: std::collections::HashMap<String, &serde_json::Value> =
+            rows.iter().map(|r| (name(r), r)).collect();
+        for r in plain {
+            assert_eq!(by_name[&name(r)], r, "{}", name(r));
+        }
+        for f in [
+            "wave:band=0-32",
+            "wave:band=33-65",
+            "wave:band=66-99",
+            "wave:sigma=3.5",
+            "wave:sigma=14",
+            "heat:times=0-4",
+            "heat:times=5-9",
+        ] {
+            for axis in ["zscore", "unit", "mean"] {
+                assert!(
+                    by_name.contains_key(&format!("{f} {axis} frechet")),
+                    "{f} {axis}"
+                );
+            }
+        }
+    }
+    let candidates: Vec<&str> = w["standings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["setting"].as_str().unwrap())
+        .collect();
+    assert_eq!(candidates.len(), settings.len() + 7 * 21);
+    assert!(candidates.contains(&"heat:times=5-9 mean wasserstein"));
 }
 
 /// `demo --hard` writes two collections of solids, *objects* and *uneven*: six classes of seven

@@ -16,7 +16,7 @@ use std::process::ExitCode;
 use wdd::baselines;
 use wdd::combine::Combination;
 use wdd::curve::{Axis, Curve, DistanceKind};
-use wdd::embed::FilterKind;
+use wdd::embed::{EnergySelection, FilterKind, FilterParams};
 use wdd::pipeline::{self, IngestOptions};
 use wdd::retrieval::{self, DistanceMatrix};
 use wdd::selection::{self, Interval, Scored};
@@ -31,6 +31,12 @@ pub struct BenchArgs {
     /// `path,class` CSV (default: the collection's own classes; one input only).
     #[arg(long)]
     pub classes: Option<PathBuf>,
+    /// Also sweep the filters' parameters: the wave energies in three bands (low, middle,
+    /// high), the wave width `sigma` halved and doubled, and the heat filter's short and long
+    /// halves of its time grid, each on every axis and distance (descriptor names such as
+    /// `wave:band=0-32`, `heat:times=5-9`).
+    #[arg(long)]
+    pub sweep: bool,
     /// Seed of the bootstrap resamples (collection `i` uses `SEED + i`).
     #[arg(long, default_value_t = 0, value_name = "SEED")]
     pub bootstrap_seed: u64,
@@ -76,6 +82,66 @@ impl Setting {
             format!("{} {} {}", self.descriptor, self.axis, self.distance)
         }
     }
+}
+
+/// A filter with its parameters: what a row's descriptor names.
+#[derive(Clone, Debug)]
+pub(super) struct Filter {
+    /// The filter's name, with the swept parameter after a colon (`wave:band=0-32`).
+    pub name: String,
+    /// What the embedding is computed with.
+    pub params: FilterParams,
+}
+
+impl Filter {
+    /// `kind` with the configuration's parameters, named by the kind alone.
+    pub(super) fn plain(kind: FilterKind, cfg: &wdd::config::Config) -> Filter {
+        Filter {
+            name: kind.name().into(),
+            params: FilterParams {
+                filter: kind,
+                ..cfg.embedding.clone()
+            },
+        }
+    }
+}
+
+/// The filters `--sweep` adds, from the configuration's parameters: the wave energies in
+/// thirds (low, middle and high frequencies), the wave width halved and doubled, and the
+/// heat times in halves (short times weigh fine detail, long times the coarse shape). Each is
+/// scale-free: bands of index lists that are themselves spread over the mesh's own spectrum.
+fn sweep(cfg: &wdd::config::Config) -> Vec<Filter> {
+    let mut out = Vec::new();
+    let wave = Filter::plain(FilterKind::Wave, cfg);
+    let e = cfg.embedding.wave.n_energies;
+    if e >= 3 {
+        for (from, to) in [(0, e / 3 - 1), (e / 3, 2 * e / 3 - 1), (2 * e / 3, e - 1)] {
+            let mut f = wave.clone();
+            f.params.wave.selection = EnergySelection::Band { from, to };
+            f.name = format!("wave:band={from}-{to}");
+            out.push(f);
+        }
+    }
+    for factor in [0.5, 2.0] {
+        let mut f = wave.clone();
+        f.params.wave.sigma_factor *= factor;
+        f.name = format!("wave:sigma={}", f.params.wave.sigma_factor);
+        out.push(f);
+    }
+    let heat = Filter::plain(FilterKind::Heat, cfg);
+    let n = match cfg.embedding.heat.times.len() {
+        0 => cfg.embedding.heat.n_times,
+        n => n,
+    };
+    if n >= 2 {
+        for (from, to) in [(0, n / 2 - 1), (n / 2, n - 1)] {
+            let mut f = heat.clone();
+            f.params.heat.subset = EnergySelection::Band { from, to };
+            f.name = format!("heat:times={from}-{to}");
+            out.push(f);
+        }
+    }
+    out
 }
 
 /// The weight grid of the combinations over [`wdd::combine::PARTS`]: each curve part 0 or 1,
@@ -329,15 +395,22 @@ fn collection(
         );
     }
     let t0 = std::time::Instant::now();
-    let mut each = Vec::new();
-    for filter in [
+    let mut filters: Vec<Filter> = [
         FilterKind::Wave,
         FilterKind::Commute,
         FilterKind::Biharmonic,
         FilterKind::Heat,
-    ] {
+    ]
+    .into_iter()
+    .map(|k| Filter::plain(k, cfg))
+    .collect();
+    if a.sweep {
+        filters.extend(sweep(cfg));
+    }
+    let mut each = Vec::new();
+    for filter in &filters {
         for axis in Axis::ALL {
-            each.push((filter, axis));
+            each.push((filter.clone(), axis));
         }
     }
     let Some(curves) = curves_for(&inputs, &each, cfg, cache, opts)? else {
@@ -350,11 +423,11 @@ fn collection(
         .collect();
     let classes: Vec<String> = labels.iter().map(|l| class_map[l].clone()).collect();
     let mut settings = Vec::new();
-    for (&(filter, axis), map) in each.iter().zip(&curves) {
+    for ((filter, axis), map) in each.iter().zip(&curves) {
         let cs: Vec<Curve> = labels.iter().map(|l| map[l].clone()).collect();
         for kind in DistanceKind::ALL {
             settings.push(Setting {
-                descriptor: filter.name().into(),
+                descriptor: filter.name.clone(),
                 axis: axis.name().into(),
                 distance: kind.name().into(),
                 matrix: retrieval::matrix(labels.clone(), &cs, kind, cfg.curve.ground),
@@ -419,23 +492,24 @@ fn collection(
 /// fails is reported and left out of that setting.
 pub(super) fn curves_for(
     inputs: &[wdd::inputs::Input],
-    each: &[(FilterKind, Axis)],
+    each: &[(Filter, Axis)],
     cfg: &wdd::config::Config,
     cache: &wdd::cache::Cache,
     opts: &IngestOptions,
 ) -> Result<Option<Vec<HashMap<String, Curve>>>> {
     let bar = super::progress((each.len() * inputs.len()) as u64, "curves");
     let mut curves = Vec::new();
-    for &(filter, axis) in each {
+    for (filter, axis) in each {
+        let axis = *axis;
         let mut c = cfg.clone();
-        c.embedding.filter = filter;
+        c.embedding = filter.params.clone();
         c.curve.axis = axis;
         // Each setting's curve is all this needs: the records need not carry parts.
         c.collection.descriptor = "curve".into();
         let mut got = HashMap::new();
         let s = pipeline::ingest(inputs.to_vec(), &c, cache, opts, |r| {
             if let Some(b) = &bar {
-                b.set_message(format!("{} {}", filter.name(), axis.name()));
+                b.set_message(format!("{} {}", filter.name, axis.name()));
                 b.inc(1);
             }
             if let (Some(x), Some(f)) = (&r.x, &r.f) {
@@ -457,7 +531,7 @@ pub(super) fn curves_for(
             eprintln!(
                 "wdd: interrupted during {} {} ({} of {} settings done; their artifacts are \
                  cached)",
-                filter.name(),
+                filter.name,
                 axis.name(),
                 curves.len(),
                 each.len()
@@ -466,8 +540,8 @@ pub(super) fn curves_for(
         }
         let computed: usize = s.stages.values().map(|c| c.computed).sum();
         let line = format!(
-            "{:>10} {:?}: {} curves, {} artifacts computed, {:.1}s",
-            filter.name(),
+            "{:>16} {:?}: {} curves, {} artifacts computed, {:.1}s",
+            filter.name,
             axis,
             got.len(),
             computed,

@@ -4,7 +4,7 @@
 //! combination beside those of each part. Everything goes through the cache: the parts share
 //! one eigenbasis per mesh, and a second run computes nothing.
 
-use super::bench_retrieval::{baseline_matrices, curves_for};
+use super::bench_retrieval::{baseline_matrices, curves_for, Filter};
 use super::StageArgs;
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -70,7 +70,7 @@ pub fn run(a: RetrieveArgs) -> Result<ExitCode> {
         .collect();
     let settings: Vec<_> = curve_parts
         .iter()
-        .map(|&k| (CURVE_PARTS[k].0, CURVE_PARTS[k].1))
+        .map(|&k| (Filter::plain(CURVE_PARTS[k].0, &cfg), CURVE_PARTS[k].1))
         .collect();
     let Some(curves) = curves_for(&inputs, &settings, &cfg, &cache, &opts)? else {
         return Ok(ExitCode::from(super::exit::INTERRUPTED));
