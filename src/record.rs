@@ -162,20 +162,29 @@ pub struct CurveFile {
     pub curve: Curve,
     /// The parameter hash it was computed with, when the file says.
     pub params_hash: Option<String>,
+    /// The distance its parameters compare curves by (`curve.distance`), when the file says
+    /// (a CSV written before 2026-12-24 does not).
+    pub distance: Option<DistanceKind>,
 }
 
 /// The CSV metadata line's prefix.
 const CSV_META: &str = "# wdd ";
 
 /// Writes the `x,F` header, the metadata line and the rows.
-pub fn write_csv(curve: &Curve, params_hash: &str, w: &mut impl Write) -> std::io::Result<()> {
+pub fn write_csv(
+    curve: &Curve,
+    params_hash: &str,
+    distance: DistanceKind,
+    w: &mut impl Write,
+) -> std::io::Result<()> {
     writeln!(w, "x,F")?;
     writeln!(
         w,
-        "{CSV_META}{} axis={} mode={} params_hash={params_hash}",
+        "{CSV_META}{} axis={} mode={} params_hash={params_hash} distance={}",
         env!("CARGO_PKG_VERSION"),
         curve.axis.name(),
-        curve.mode
+        curve.mode,
+        distance.name()
     )?;
     for (x, f) in curve.x.iter().zip(&curve.f) {
         writeln!(w, "{x:?},{f:?}")?;
@@ -183,19 +192,32 @@ pub fn write_csv(curve: &Curve, params_hash: &str, w: &mut impl Write) -> std::i
     Ok(())
 }
 
-/// The `axis`, `mode` and `params_hash` of a CSV metadata line (after [`CSV_META`]).
-fn parse_csv_meta(line: &str) -> Result<(Axis, String, Option<String>), String> {
-    let (mut axis, mut mode, mut hash) = (None, "exact".to_string(), None);
+/// What a CSV metadata line (after [`CSV_META`]) says besides the points.
+struct CsvMeta {
+    axis: Axis,
+    mode: String,
+    params_hash: Option<String>,
+    distance: Option<DistanceKind>,
+}
+
+/// Parses a CSV metadata line (after [`CSV_META`]); `axis=` is required.
+fn parse_csv_meta(line: &str) -> Result<CsvMeta, String> {
+    let (mut axis, mut mode, mut hash, mut distance) = (None, "exact".to_string(), None, None);
     for field in line.split_whitespace().skip(1) {
         match field.split_once('=') {
             Some(("axis", v)) => axis = Some(v.parse::<Axis>()?),
             Some(("mode", v)) => mode = v.to_string(),
             Some(("params_hash", v)) if !v.is_empty() => hash = Some(v.to_string()),
+            Some(("distance", v)) => distance = Some(v.parse::<DistanceKind>()?),
             _ => {}
         }
     }
-    let axis = axis.ok_or("the metadata line has no axis=")?;
-    Ok((axis, mode, hash))
+    Ok(CsvMeta {
+        axis: axis.ok_or("the metadata line has no axis=")?,
+        mode,
+        params_hash: hash,
+        distance,
+    })
 }
 
 /// Reads a curve from a JSON record (needs `x` and `F`) or a CSV written by [`write_csv`].
@@ -212,7 +234,7 @@ pub fn read_curve(path: &Path) -> Result<CurveFile, RecordError> {
     let is_csv = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
-    let (x, f, axis, mode, params_hash) = if is_csv {
+    let (x, f, axis, mode, params_hash, distance) = if is_csv {
         let mut x = Vec::new();
         let mut f = Vec::new();
         let mut meta = None;
@@ -237,14 +259,14 @@ pub fn read_curve(path: &Path) -> Result<CurveFile, RecordError> {
             x.push(parse(a)?);
             f.push(parse(b)?);
         }
-        let (axis, mode, hash) = meta.ok_or_else(|| {
+        let meta = meta.ok_or_else(|| {
             bad(format!(
                 "no metadata line `{CSV_META}... axis=...`, so its x-axis is unknown (the file \
                  is from an older wdd or made by hand): add `{CSV_META}- axis=mean` (or \
                  axis=unit, axis=zscore: the axis it was computed on) as its second line"
             ))
         })?;
-        (x, f, axis, mode, hash)
+        (x, f, meta.axis, meta.mode, meta.params_hash, meta.distance)
     } else {
         #[derive(Deserialize)]
         struct Minimal {
@@ -259,8 +281,18 @@ pub fn read_curve(path: &Path) -> Result<CurveFile, RecordError> {
             params_hash: Option<String>,
             #[serde(default)]
             params: Option<serde_json::Value>,
+            /// An ingest record's own field.
+            #[serde(default)]
+            distance: Option<DistanceKind>,
         }
         let m: Minimal = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        // A `wdd curve` record names its distance among its parameters; a record written
+        // before the parameter existed was compared by Fréchet (`None` here, as below).
+        let distance = m.distance.or_else(|| {
+            m.params
+                .as_ref()
+                .and_then(|p| p.get("curve")?.get("distance")?.as_str()?.parse().ok())
+        });
         // Records written before `params_hash` was stored carry the parameters themselves.
         let hash = m.params_hash.filter(|h| !h.is_empty()).or_else(|| {
             m.params
@@ -268,18 +300,24 @@ pub fn read_curve(path: &Path) -> Result<CurveFile, RecordError> {
                 .map(|c| c.params_hash())
         });
         let mode = m.mode.unwrap_or_else(|| "exact".into());
-        (m.x, m.f, m.axis, mode, hash)
+        (m.x, m.f, m.axis, mode, hash, distance)
     };
     Ok(CurveFile {
         curve: Curve::checked_points(x, f, axis, mode).map_err(bad)?,
         params_hash,
+        distance,
     })
 }
 
 /// Writes a record as pretty JSON, or its curve as CSV when `format` is `"csv"`.
 pub fn write(record: &CurveRecord, format: &str, w: &mut impl Write) -> std::io::Result<()> {
     if format == "csv" {
-        write_csv(&record.curve(), &record.params_hash, w)?;
+        write_csv(
+            &record.curve(),
+            &record.params_hash,
+            record.params.curve.distance,
+            w,
+        )?;
     } else {
         serde_json::to_writer_pretty(&mut *w, record)?;
         writeln!(w)?;
@@ -509,20 +547,22 @@ mod tests {
         }
     }
 
-    /// A CSV curve reads back bit for bit, with its axis, mode and hash, for awkward floats.
+    /// A CSV curve reads back bit for bit, with its axis, mode, hash and distance, for
+    /// awkward floats.
     #[test]
     fn csv_curves_round_trip_exactly() {
         let x = vec![-1.234_567_890_123_456_7e-300, 0.1 + 0.2, 1.0 / 3.0, 7.0e300];
         let f = vec![0.0, 1e-17, 0.999_999_999_999_999_9, 1.0];
-        for axis in Axis::ALL {
+        for (axis, kind) in Axis::ALL.into_iter().zip(DistanceKind::ALL) {
             let c = Curve::from_points(x.clone(), f.clone(), axis, "sampled");
             let dir = tempfile::tempdir().unwrap();
             let p = dir.path().join("c.csv");
             let mut w = Vec::new();
-            write_csv(&c, "abc123", &mut w).unwrap();
+            write_csv(&c, "abc123", kind, &mut w).unwrap();
             std::fs::write(&p, w).unwrap();
             let back = read_curve(&p).unwrap();
             assert_eq!(back.params_hash.as_deref(), Some("abc123"));
+            assert_eq!(back.distance, Some(kind));
             assert_eq!(back.curve.axis, axis);
             assert_eq!(back.curve.mode, "sampled");
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();

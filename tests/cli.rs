@@ -127,6 +127,48 @@ fn compare_prints_a_bare_number() {
     assert_eq!(last(ok(&["compare", json.to_str().unwrap(), b])), d);
 }
 
+/// A curve file is compared by the distance its parameters name, not the configuration's:
+/// two `--preset paper` files (JSON and CSV) by Fréchet without being told, as their meshes
+/// are under the preset; `--distance` still overrides; the CSV says its distance.
+#[test]
+fn curve_files_are_compared_by_their_own_distance() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = meshes(dir.path());
+    let (a, b) = (a.to_str().unwrap(), b.to_str().unwrap());
+    let last = |s: String| s.lines().last().unwrap().trim().parse::<f64>().unwrap();
+    let (ja, cb) = (dir.path().join("a.json"), dir.path().join("b.csv"));
+    let (ja, cb) = (ja.to_str().unwrap(), cb.to_str().unwrap());
+    ok(&["curve", a, "--preset", "paper", "--out", ja]);
+    ok(&["curve", b, "--preset", "paper", "--out", cb]);
+    assert!(std::fs::read_to_string(cb)
+        .unwrap()
+        .lines()
+        .nth(1)
+        .unwrap()
+        .ends_with(" distance=frechet"));
+    let frechet = last(ok(&["compare", a, b, "--preset", "paper"]));
+    assert_eq!(
+        frechet,
+        last(ok(&[
+            "compare",
+            a,
+            b,
+            "--preset",
+            "paper",
+            "--distance",
+            "frechet"
+        ]))
+    );
+    assert_eq!(last(ok(&["compare", ja, cb])), frechet);
+    assert_eq!(last(ok(&["compare", cb, ja])), frechet);
+    let w1 = last(ok(&["compare", ja, cb, "--distance", "wasserstein"]));
+    assert!(w1 > 0.0 && w1 != frechet, "{w1} {frechet}");
+    // A CSV written before the field is read as Fréchet's, the default it was written under.
+    let text = std::fs::read_to_string(cb).unwrap();
+    std::fs::write(cb, text.replace(" distance=frechet", "")).unwrap();
+    assert_eq!(last(ok(&["compare", cb, ja])), frechet);
+}
+
 #[test]
 fn failures_exit_non_zero_with_one_line() {
     let dir = tempfile::tempdir().unwrap();

@@ -7,7 +7,7 @@ use clap::Args;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use wdd::config::Config;
-use wdd::curve;
+use wdd::curve::{self, DistanceKind};
 use wdd::mesh::Format;
 use wdd::record::CurveFile;
 
@@ -17,8 +17,9 @@ pub struct CompareArgs {
     pub a: PathBuf,
     /// Second mesh or curve file.
     pub b: PathBuf,
-    /// frechet, hausdorff, l1, linf, correlation, cosine or wasserstein (default from the
-    /// config).
+    /// frechet, hausdorff, l1, linf, correlation, cosine or wasserstein (default: the one
+    /// the curves were computed to be compared by: a mesh's from the config, a curve file's
+    /// from its parameters; Fréchet for a file older than that).
     #[arg(long)]
     pub distance: Option<DistanceArg>,
     #[command(flatten)]
@@ -36,6 +37,7 @@ fn curve_of(path: &Path, cfg: &Config, cache: &wdd::cache::Cache) -> Result<Curv
         Ok(CurveFile {
             curve: rec.curve(),
             params_hash: Some(rec.params_hash),
+            distance: Some(cfg.curve.distance),
         })
     } else {
         Ok(wdd::record::read_curve(path)?)
@@ -45,7 +47,6 @@ fn curve_of(path: &Path, cfg: &Config, cache: &wdd::cache::Cache) -> Result<Curv
 pub fn run(a: CompareArgs) -> Result<ExitCode> {
     let mut cfg = a.stages.config()?;
     a.store.apply(&mut cfg.pipeline);
-    let kind = a.distance.map_or(cfg.curve.distance, |d| d.0);
     check_mesh_input(&a.a)?;
     check_mesh_input(&a.b)?;
     let cache = a.store.open(&cfg)?;
@@ -74,6 +75,17 @@ pub fn run(a: CompareArgs) -> Result<ExitCode> {
             );
         }
     }
+    let kind = match (a.distance, fa.distance, fb.distance) {
+        (Some(d), _, _) => d.0,
+        (None, Some(x), Some(y)) if x != y => bail!(
+            "{} is compared by {} and {} by {}: give --distance",
+            a.a.display(),
+            x.name(),
+            a.b.display(),
+            y.name()
+        ),
+        (None, x, y) => x.or(y).unwrap_or(DistanceKind::Frechet),
+    };
     let d = curve::distance(ca, cb, kind, cfg.curve.ground);
     if !d.is_finite() {
         bail!(
