@@ -18,7 +18,9 @@
 //! margin is compared as it is. A candidate is *better across collections*
 //! when the interval of the mean over collections (each weighted equally) of its paired
 //! `(NN + FT + ST) / 3` gain lies above zero. The rule: among the candidates not worse on every
-//! collection and better across them, the one with the largest mean gain; if none is, the
+//! collection and better across them, the one with the largest mean gain, unless a cheaper
+//! one (fewer all-pairs passes per mesh) is not significantly behind it (the paired interval
+//! of the lead reaches zero): then the cheapest such. If no candidate qualifies, the
 //! reference.
 
 use crate::retrieval::{score_query, DistanceMatrix};
@@ -219,29 +221,54 @@ pub fn standing(
 }
 
 /// The rule over candidates `scored[s][c]` (setting `s`, collection `c`) with `reference` the
-/// index of the reference setting: the chosen setting's index and every standing.
+/// index of the reference setting and `cost[s]` what setting `s` costs to compute (all-pairs
+/// passes per mesh): the chosen setting's index and every standing.
+///
+/// Among the qualifying candidates, `best` has the largest mean gain; the pick is the
+/// cheapest qualifier that `best` is not significantly better than (the paired interval of
+/// its mean-gain lead reaches zero), the largest gain among equal costs: a costlier
+/// descriptor has to earn its cost.
 pub fn choose(
     scored: &[Vec<Scored>],
     reference: usize,
     draws: &[Vec<Vec<usize>>],
+    cost: &[u32],
 ) -> (usize, Vec<Standing>) {
+    assert_eq!(cost.len(), scored.len(), "one cost per candidate");
     let r: Vec<&Scored> = scored[reference].iter().collect();
     let standings: Vec<Standing> = scored
         .iter()
         .map(|s| standing(&s.iter().collect::<Vec<_>>(), &r, draws))
         .collect();
-    let best = standings
+    let by_gain = |a: &(usize, &Standing), b: &(usize, &Standing)| {
+        a.1.mean_gain
+            .value
+            .total_cmp(&b.1.mean_gain.value)
+            .then(b.0.cmp(&a.0))
+    };
+    let qualifiers: Vec<(usize, &Standing)> = standings
         .iter()
         .enumerate()
         .filter(|(i, s)| *i != reference && s.qualifies())
-        .max_by(|a, b| {
-            a.1.mean_gain
-                .value
-                .total_cmp(&b.1.mean_gain.value)
-                .then(b.0.cmp(&a.0))
+        .collect();
+    let Some(&(best, _)) = qualifiers.iter().max_by(|a, b| by_gain(a, b)) else {
+        return (reference, standings);
+    };
+    let mut cheaper: Vec<(usize, &Standing)> = qualifiers
+        .iter()
+        .copied()
+        .filter(|&(i, _)| cost[i] < cost[best])
+        .collect();
+    cheaper.sort_by(|a, b| cost[a.0].cmp(&cost[b.0]).then(by_gain(b, a)));
+    let b: Vec<&Scored> = scored[best].iter().collect();
+    let pick = cheaper
+        .iter()
+        .find(|&&(i, _)| {
+            let lead = standing(&b, &scored[i].iter().collect::<Vec<_>>(), draws);
+            lead.mean_gain.lo <= 0.0
         })
-        .map_or(reference, |(i, _)| i);
-    (best, standings)
+        .map_or(best, |&(i, _)| i);
+    (pick, standings)
 }
 
 /// Leave-one-collection-out: for each collection, the setting [`choose`] picks on the others
@@ -250,6 +277,7 @@ pub fn leave_one_out(
     scored: &[Vec<Scored>],
     reference: usize,
     draws: &[Vec<Vec<usize>>],
+    cost: &[u32],
 ) -> Vec<usize> {
     let n = draws.len();
     (0..n)
@@ -263,7 +291,7 @@ pub fn leave_one_out(
                 .map(|s| keep.iter().map(|&c| s[c].clone()).collect())
                 .collect();
             let d: Vec<Vec<Vec<usize>>> = keep.iter().map(|&c| draws[c].clone()).collect();
-            choose(&sub, reference, &d).0
+            choose(&sub, reference, &d, cost).0
         })
         .collect()
 }
@@ -321,7 +349,7 @@ mod tests {
             vec![poor.clone(), poor.clone()],
             vec![good.clone(), good.clone()],
         ];
-        let (pick, st) = choose(&scored, 0, &d);
+        let (pick, st) = choose(&scored, 0, &d, &[1, 1]);
         assert_eq!(pick, 1);
         assert!(st[1].qualifies() && st[1].mean_gain.lo > 0.0);
         // Better on one, worse on the other: not worse everywhere, so the reference stays.
@@ -329,7 +357,7 @@ mod tests {
             vec![poor.clone(), good.clone()],
             vec![good.clone(), poor.clone()],
         ];
-        let (pick, st) = choose(&mixed, 0, &d);
+        let (pick, st) = choose(&mixed, 0, &d, &[1, 1]);
         assert_eq!(pick, 0);
         assert_eq!(st[1].not_worse, [true, false]);
         // Equal settings: no gain, the reference.
@@ -337,9 +365,40 @@ mod tests {
             vec![poor.clone(), poor.clone()],
             vec![poor.clone(), poor.clone()],
         ];
-        assert_eq!(choose(&same, 0, &d).0, 0);
+        assert_eq!(choose(&same, 0, &d, &[1, 1]).0, 0);
         // Leave-one-out on the mixed pair: each side picks what won on the other.
-        assert_eq!(leave_one_out(&mixed, 0, &d), [0, 1]);
+        assert_eq!(leave_one_out(&mixed, 0, &d, &[1, 1]), [0, 1]);
+    }
+
+    /// A costlier candidate is picked only when it is significantly better than every
+    /// cheaper qualifier: two equally good candidates, the cheaper; a clearly better one over
+    /// a cheaper weaker one, the better.
+    #[test]
+    fn a_costlier_candidate_has_to_earn_its_cost() {
+        let d = vec![draws(20, 1), draws(20, 2)];
+        // `poor`'s classes interleave on one grid (Dunn 0), `mid`'s overlap a little.
+        let (good, mid, poor) = (
+            line(10, 100.0, 0.01),
+            line(10, 1.0, 0.12),
+            line(10, 0.3, 0.3),
+        );
+        let both = |s: &Scored| vec![s.clone(), s.clone()];
+        let tie = vec![both(&poor), both(&good), both(&good)];
+        assert_eq!(choose(&tie, 0, &d, &[1, 2, 1]).0, 2);
+        assert_eq!(choose(&tie, 0, &d, &[1, 1, 2]).0, 1);
+        assert_eq!(
+            choose(&tie, 0, &d, &[1, 1, 1]).0,
+            1,
+            "equal costs: the first"
+        );
+        let apart = vec![both(&poor), both(&good), both(&mid)];
+        let (pick, st) = choose(&apart, 0, &d, &[1, 2, 1]);
+        assert!(st[2].qualifies(), "the cheaper one qualifies: {:?}", st[2]);
+        let lead = standing(&[&good, &good], &[&mid, &mid], &d);
+        assert!(lead.mean_gain.lo > 0.0, "{lead:?}");
+        assert_eq!(pick, 1);
+        // Leave-one-out weighs costs the same way.
+        assert_eq!(leave_one_out(&tie, 0, &d, &[1, 2, 1]), [2, 2]);
     }
 
     /// Two classes on a line (ten points each, 0..0.9 and 10..10.9), one of class 1 moved to

@@ -260,7 +260,8 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
     assert!(settings.contains(&v["picked"].as_str().unwrap()));
     assert_eq!(v["leave_one_out"].as_array().unwrap().len(), 2);
     assert_eq!(run(), first, "seeded and cached: the same report");
-    // `--sweep` adds seven parametrised filters on every axis and distance as candidates; the
+    // `--sweep` adds seven parametrised filters on every axis and distance as candidates, and
+    // the default combination with each in place of its filter's part and beside it; the
     // other rows stay as they were.
     let swept = dir.path().join("swept");
     ok(&[
@@ -286,7 +287,7 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
     };
     for (c, d) in collections.iter().zip(w["collections"].as_array().unwrap()) {
         let (plain, rows) = (c["rows"].as_array().unwrap(), d["rows"].as_array().unwrap());
-        assert_eq!(rows.len(), plain.len() + 7 * 21);
+        assert_eq!(rows.len(), plain.len() + 7 * 21 + 7 * 2);
         let by_name: std::collections::HashMap<String, &serde_json::Value> =
             rows.iter().map(|r| (name(r), r)).collect();
         for r in plain {
@@ -315,8 +316,15 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
         .iter()
         .map(|s| s["setting"].as_str().unwrap())
         .collect();
-    assert_eq!(candidates.len(), settings.len() + 7 * 21);
-    assert!(candidates.contains(&"heat:times=5-9 mean wasserstein"));
+    assert_eq!(candidates.len(), settings.len() + 7 * 21 + 7 * 2);
+    for c in [
+        "heat:times=5-9 mean wasserstein",
+        "combined heatw+wavew+dna[heatw=heat:times=5-9]",
+        "combined heatw+wavew+dna[wavew=wave:band=0-32]",
+        "combined heatw+wavew+dna+wave:sigma=14",
+    ] {
+        assert!(candidates.contains(&c), "{c}");
+    }
 }
 
 /// `demo --hard` writes two collections of solids, *objects* and *uneven*: six classes of seven

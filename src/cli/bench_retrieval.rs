@@ -72,6 +72,9 @@ struct Setting {
     /// Whether the selection rule may pick it (curves and combinations; the baselines are
     /// shown beside them, not chosen).
     candidate: bool,
+    /// All-pairs passes per mesh it needs (one per distinct filter): what the rule weighs
+    /// against a gain.
+    cost: u32,
 }
 
 impl Setting {
@@ -142,6 +145,21 @@ fn sweep(cfg: &wdd::config::Config) -> Vec<Filter> {
         }
     }
     out
+}
+
+/// All-pairs passes per mesh a combination needs: one per distinct filter of its weighted
+/// curve parts (`heat` and `heatw` share the heat filter's histogram, `wave` and `wavew` the
+/// wave filter's); ShapeDNA, D2 and the heat signatures need none.
+fn passes(c: &Combination) -> u32 {
+    let mut filters: Vec<FilterKind> = wdd::combine::CURVE_PARTS
+        .iter()
+        .zip(c.weights)
+        .filter(|(_, w)| *w > 0.0)
+        .map(|(p, _)| p.0)
+        .collect();
+    filters.sort_by_key(|f| f.name());
+    filters.dedup();
+    filters.len() as u32
 }
 
 /// The weight grid of the combinations over [`wdd::combine::PARTS`]: each curve part 0 or 1,
@@ -283,8 +301,12 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
         .collect();
     let candidates: Vec<Vec<Scored>> = curve_settings.iter().map(|&s| scored[s].clone()).collect();
     let ref_in = curve_settings.iter().position(|&s| s == reference).unwrap();
-    let (pick, standings) = selection::choose(&candidates, ref_in, &draws);
-    let loco = selection::leave_one_out(&candidates, ref_in, &draws);
+    let cost: Vec<u32> = curve_settings
+        .iter()
+        .map(|&s| collections[0].settings[s].cost)
+        .collect();
+    let (pick, standings) = selection::choose(&candidates, ref_in, &draws, &cost);
+    let loco = selection::leave_one_out(&candidates, ref_in, &draws, &cost);
     let mean = |s: usize, m: usize| {
         scored[s].iter().map(|x| x.full()[m]).sum::<f64>() / collections.len() as f64
     };
@@ -329,13 +351,34 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
         ));
     }
     let chosen = curve_settings[pick];
+    // The qualifier of largest gain, when the cost rule passed over it.
+    let best = (0..standings.len())
+        .filter(|&i| i != ref_in && standings[i].qualifies())
+        .max_by(|&a, &b| {
+            standings[a]
+                .mean_gain
+                .value
+                .total_cmp(&standings[b].mean_gain.value)
+                .then(b.cmp(&a))
+        })
+        .filter(|&b| b != pick);
     md.push_str(&format!(
         "\n**The rule picks: {}**{}\n",
         names[chosen],
-        if chosen == reference {
-            " (no setting is not worse on every collection and better across them)"
-        } else {
-            ""
+        match best {
+            _ if chosen == reference => {
+                " (no setting is not worse on every collection and better across them)".into()
+            }
+            Some(b) => format!(
+                " ({} passes per mesh): {}, of the largest gain ({:+.4} against {:+.4}), needs {} \
+                 and is not significantly better",
+                cost[pick],
+                names[curve_settings[b]],
+                standings[b].mean_gain.value,
+                standings[pick].mean_gain.value,
+                cost[b]
+            ),
+            None => String::new(),
         }
     ));
     let mut loco_rows = Vec::new();
@@ -432,6 +475,7 @@ fn collection(
                 distance: kind.name().into(),
                 matrix: retrieval::matrix(labels.clone(), &cs, kind, cfg.curve.ground),
                 candidate: true,
+                cost: 1,
             });
         }
     }
@@ -442,6 +486,7 @@ fn collection(
         distance: distance.into(),
         matrix,
         candidate: false,
+        cost: 0,
     };
     settings.push(baseline("shapedna", "euclidean", b.dna_euclidean));
     settings.push(baseline("shapedna", "log", b.dna));
@@ -475,9 +520,53 @@ fn collection(
             distance: c.to_string(),
             matrix,
             candidate: true,
+            cost: passes(&c),
         });
     }
+    // With --sweep, the default combination with each swept curve (mean axis, W1) in place
+    // of its filter's part, and beside it.
+    let mut swept = Vec::new();
+    for f in filters.iter().filter(|f| f.name.contains(':')) {
+        let m = part((
+            f.name.as_str(),
+            Axis::Mean.name(),
+            DistanceKind::Wasserstein.name(),
+        ));
+        let picked = Combination::PICKED;
+        let own = match f.params.filter {
+            FilterKind::Heat => "heatw",
+            _ => "wavew",
+        };
+        let slot = wdd::combine::PARTS.iter().position(|p| *p == own).unwrap();
+        let mut instead = parts;
+        instead[slot] = m;
+        let mut beside: Vec<(&DistanceMatrix, f64)> =
+            parts.into_iter().zip(picked.weights).collect();
+        beside.push((m, 1.0));
+        for (name, matrix, cost) in [
+            (
+                format!("{picked}[{}={}]", wdd::combine::PARTS[slot], f.name),
+                picked.apply(instead),
+                passes(&picked),
+            ),
+            (
+                format!("{picked}+{}", f.name),
+                wdd::combine::combine(&beside),
+                passes(&picked) + 1,
+            ),
+        ] {
+            swept.push(Setting {
+                descriptor: "combined".into(),
+                axis: "-".into(),
+                matrix: matrix.with_context(|| format!("{}: combining {name}", input.display()))?,
+                distance: name,
+                candidate: true,
+                cost,
+            });
+        }
+    }
     settings.extend(combined);
+    settings.extend(swept);
     Ok(Some(Collection {
         name: input.display().to_string(),
         labels,
