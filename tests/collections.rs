@@ -317,6 +317,25 @@ fn bench_retrieval_over_collections_is_seeded_and_picks_one_setting() {
         .map(|s| s["setting"].as_str().unwrap())
         .collect();
     assert_eq!(candidates.len(), settings.len() + 7 * 21 + 7 * 2);
+    let passes = |name: &str| {
+        w["standings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["setting"] == name)
+            .unwrap()["passes"]
+            .as_u64()
+            .unwrap()
+    };
+    assert_eq!(passes("heat:times=5-9 mean wasserstein"), 1);
+    assert_eq!(
+        passes("combined heat+heatw+dna"),
+        1,
+        "heat and heatw share one pass"
+    );
+    assert_eq!(passes("combined heatw+wavew+dna"), 2);
+    assert_eq!(passes("combined heatw+wavew+dna+wave:sigma=14"), 3);
+    assert_eq!(passes("combined dna+d2"), 0);
     for c in [
         "heat:times=5-9 mean wasserstein",
         "combined heatw+wavew+dna[heatw=heat:times=5-9]",

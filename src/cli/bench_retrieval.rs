@@ -162,6 +162,14 @@ fn passes(c: &Combination) -> u32 {
     filters.len() as u32
 }
 
+/// `n` all-pairs passes, in words.
+fn passes_per_mesh(n: u32) -> String {
+    match n {
+        1 => "one all-pairs pass per mesh".into(),
+        n => format!("{n} all-pairs passes per mesh"),
+    }
+}
+
 /// The weight grid of the combinations over [`wdd::combine::PARTS`]: each curve part 0 or 1,
 /// each other part 0, 1/4, 1/2 or 1, at least two parts weighted. A common factor changes no
 /// ranking, so the grid holds each ratio it can express once.
@@ -370,13 +378,13 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
                 " (no setting is not worse on every collection and better across them)".into()
             }
             Some(b) => format!(
-                " ({} passes per mesh): {}, of the largest gain ({:+.4} against {:+.4}), needs {} \
-                 and is not significantly better",
-                cost[pick],
+                " ({}): {}, of the largest gain ({:+.4} against {:+.4}), needs {} and is not \
+                 significantly better",
+                passes_per_mesh(cost[pick]),
                 names[curve_settings[b]],
                 standings[b].mean_gain.value,
                 standings[pick].mean_gain.value,
-                cost[b]
+                passes_per_mesh(cost[b])
             ),
             None => String::new(),
         }
@@ -402,7 +410,8 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
     let standings_json: Vec<_> = curve_settings
         .iter()
         .zip(&standings)
-        .map(|(&s, st)| serde_json::json!({"setting": names[s], "standing": st}))
+        .zip(&cost)
+        .map(|((&s, st), c)| serde_json::json!({"setting": names[s], "standing": st, "passes": c}))
         .collect();
     std::fs::write(
         a.out.join("bench-retrieval.json"),
