@@ -163,6 +163,21 @@ fn curve_files_are_compared_by_their_own_distance() {
     assert_eq!(last(ok(&["compare", cb, ja])), frechet);
     let w1 = last(ok(&["compare", ja, cb, "--distance", "wasserstein"]));
     assert!(w1 > 0.0 && w1 != frechet, "{w1} {frechet}");
+    // `curve --distance` names another.
+    let l1 = dir.path().join("l1.csv");
+    ok(&[
+        "curve",
+        b,
+        "--distance",
+        "l1",
+        "--out",
+        l1.to_str().unwrap(),
+    ]);
+    let meta = std::fs::read_to_string(&l1).unwrap();
+    assert!(
+        meta.lines().nth(1).unwrap().ends_with(" distance=l1"),
+        "{meta}"
+    );
     // A CSV written before the field is read as Fréchet's, the default it was written under.
     let text = std::fs::read_to_string(cb).unwrap();
     std::fs::write(cb, text.replace(" distance=frechet", "")).unwrap();
@@ -311,6 +326,7 @@ fn records_name_their_distance_and_matrix_takes_it() {
     for (flags, name) in [
         (&["--descriptor", "curve"][..], "wasserstein"),
         (&["--preset", "paper"][..], "frechet"),
+        (&["--descriptor", "curve", "--distance", "l1"][..], "l1"),
     ] {
         let records = dir.path().join(format!("{name}.jsonl"));
         let mut args = vec!["ingest", folder.to_str().unwrap(), "--cache"];

@@ -1,7 +1,7 @@
 //! `wdd curve MESH`: one mesh's curve with its metadata, through the cache.
 
 use super::output::{check_mesh_input, Output};
-use super::{item_failed, ComputeStoreArgs, StageArgs};
+use super::{item_failed, ComputeStoreArgs, DistanceArg, StageArgs};
 use anyhow::{Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -18,6 +18,10 @@ pub struct CurveArgs {
     /// the JSON record on stdout.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
+    /// The distance the curves are to be compared by (`curve.distance`: records and curve
+    /// files carry it, `matrix`, `knn` and `compare` take it; part of the parameter hash).
+    #[arg(long)]
+    pub distance: Option<DistanceArg>,
     #[command(flatten)]
     pub store: ComputeStoreArgs,
     #[command(flatten)]
@@ -52,6 +56,9 @@ pub fn record_of(path: &Path, cfg: &Config, cache: &wdd::cache::Cache) -> Result
 
 pub fn run(a: CurveArgs) -> Result<ExitCode> {
     let mut cfg = a.stages.config()?;
+    if let Some(d) = a.distance {
+        cfg.curve.distance = d.0;
+    }
     a.store.apply(&mut cfg.pipeline);
     let out = Output::resolve(a.out.as_deref(), &["json", "csv"], "json")?;
     check_mesh_input(&a.mesh)?;

@@ -2,7 +2,7 @@
 //! pipeline and the cache; with `--run`, the shard's plan and records go to the cache's store.
 
 use super::output::Output;
-use super::{exit, ComputeStoreArgs, ShardArgs, StageArgs};
+use super::{exit, ComputeStoreArgs, DistanceArg, ShardArgs, StageArgs};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use std::io::Write;
@@ -33,6 +33,10 @@ pub struct IngestArgs {
     /// Writes the run summary as JSON.
     #[arg(long, value_name = "FILE.json")]
     pub summary: Option<PathBuf>,
+    /// The distance the curves are to be compared by (`curve.distance`: records and curve
+    /// files carry it, `matrix`, `knn` and `compare` take it; part of the parameter hash).
+    #[arg(long)]
+    pub distance: Option<DistanceArg>,
     #[command(flatten)]
     pub store: ComputeStoreArgs,
     #[command(flatten)]
@@ -103,6 +107,9 @@ fn records_output(a: &IngestArgs) -> Result<(Output, OutFormat)> {
 pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
     let (output, format) = records_output(&a)?;
     let mut cfg = a.stages.config()?;
+    if let Some(d) = a.distance {
+        cfg.curve.distance = d.0;
+    }
     a.store.apply(&mut cfg.pipeline);
     let shard = a.shard.resolve()?;
     if !threads_given {
