@@ -553,7 +553,8 @@ mod tests {
     fn csv_curves_round_trip_exactly() {
         let x = vec![-1.234_567_890_123_456_7e-300, 0.1 + 0.2, 1.0 / 3.0, 7.0e300];
         let f = vec![0.0, 1e-17, 0.999_999_999_999_999_9, 1.0];
-        for (axis, kind) in Axis::ALL.into_iter().zip(DistanceKind::ALL) {
+        for (i, kind) in DistanceKind::ALL.into_iter().enumerate() {
+            let axis = Axis::ALL[i % Axis::ALL.len()];
             let c = Curve::from_points(x.clone(), f.clone(), axis, "sampled");
             let dir = tempfile::tempdir().unwrap();
             let p = dir.path().join("c.csv");
