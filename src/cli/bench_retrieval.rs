@@ -325,7 +325,7 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
             .fold(f64::INFINITY, f64::min)
     };
     md.push_str(&format!(
-        "## Across the {} collections\n\nMean (and worst) over collections; gain: the paired `(NN + FT + ST) / 3` gain over the paper's setting ({}), averaged over collections, with its interval; not worse: on how many collections no score is significantly below the paper's.\n\n| setting | NN | FT | ST | Dunn | gain | not worse |\n|---|---|---|---|---|---|---|\n",
+        "## Across the {} collections\n\nMean (and worst) over collections; gain: the paired `(NN + FT + ST) / 3` gain over the paper's setting ({}), averaged over collections, with its interval; not worse: on how many collections no score is significantly below the paper's; passes: all-pairs passes per mesh, the cost the rule weighs.\n\n| setting | NN | FT | ST | Dunn | gain | not worse | passes |\n|---|---|---|---|---|---|---|---|\n",
         collections.len(),
         names[reference]
     ));
@@ -346,7 +346,7 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
             None => ("-".into(), "-".into()),
         };
         md.push_str(&format!(
-            "| {} | {:.3} ({:.3}) | {:.3} ({:.3}) | {:.3} ({:.3}) | {:.3} ({:.3}) | {gain} | {nw} |\n",
+            "| {} | {:.3} ({:.3}) | {:.3} ({:.3}) | {:.3} ({:.3}) | {:.3} ({:.3}) | {gain} | {nw} | {} |\n",
             names[s],
             mean(s, 0),
             min(s, 0),
@@ -356,6 +356,7 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
             min(s, 2),
             mean(s, 3),
             min(s, 3),
+            collections[0].settings[s].cost,
         ));
     }
     let chosen = curve_settings[pick];
