@@ -240,35 +240,39 @@ pub fn choose(
         .iter()
         .map(|s| standing(&s.iter().collect::<Vec<_>>(), &r, draws))
         .collect();
-    let by_gain = |a: &(usize, &Standing), b: &(usize, &Standing)| {
-        a.1.mean_gain
-            .value
-            .total_cmp(&b.1.mean_gain.value)
-            .then(b.0.cmp(&a.0))
-    };
-    let qualifiers: Vec<(usize, &Standing)> = standings
-        .iter()
-        .enumerate()
-        .filter(|(i, s)| *i != reference && s.qualifies())
-        .collect();
-    let Some(&(best, _)) = qualifiers.iter().max_by(|a, b| by_gain(a, b)) else {
+    let Some(best) = best_qualifier(&standings, reference) else {
         return (reference, standings);
     };
-    let mut cheaper: Vec<(usize, &Standing)> = qualifiers
-        .iter()
-        .copied()
-        .filter(|&(i, _)| cost[i] < cost[best])
+    let mut cheaper: Vec<usize> = (0..standings.len())
+        .filter(|&i| i != reference && standings[i].qualifies() && cost[i] < cost[best])
         .collect();
-    cheaper.sort_by(|a, b| cost[a.0].cmp(&cost[b.0]).then(by_gain(b, a)));
+    cheaper.sort_by(|&a, &b| cost[a].cmp(&cost[b]).then(gain_order(&standings, b, a)));
     let b: Vec<&Scored> = scored[best].iter().collect();
     let pick = cheaper
-        .iter()
-        .find(|&&(i, _)| {
+        .into_iter()
+        .find(|&i| {
             let lead = standing(&b, &scored[i].iter().collect::<Vec<_>>(), draws);
             lead.mean_gain.lo <= 0.0
         })
-        .map_or(best, |&(i, _)| i);
+        .unwrap_or(best);
     (pick, standings)
+}
+
+/// Orders candidates `a`, `b` by mean gain, the earlier first among equals.
+fn gain_order(standings: &[Standing], a: usize, b: usize) -> std::cmp::Ordering {
+    standings[a]
+        .mean_gain
+        .value
+        .total_cmp(&standings[b].mean_gain.value)
+        .then(b.cmp(&a))
+}
+
+/// The qualifying candidate (not the reference) of largest mean gain, the earliest among
+/// equals; `None` when none qualifies. [`choose`] picks it unless a cheaper one ties it.
+pub fn best_qualifier(standings: &[Standing], reference: usize) -> Option<usize> {
+    (0..standings.len())
+        .filter(|&i| i != reference && standings[i].qualifies())
+        .max_by(|&a, &b| gain_order(standings, a, b))
 }
 
 /// Leave-one-collection-out: for each collection, the setting [`choose`] picks on the others

@@ -361,16 +361,7 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
     }
     let chosen = curve_settings[pick];
     // The qualifier of largest gain, when the cost rule passed over it.
-    let best = (0..standings.len())
-        .filter(|&i| i != ref_in && standings[i].qualifies())
-        .max_by(|&a, &b| {
-            standings[a]
-                .mean_gain
-                .value
-                .total_cmp(&standings[b].mean_gain.value)
-                .then(b.cmp(&a))
-        })
-        .filter(|&b| b != pick);
+    let best = selection::best_qualifier(&standings, ref_in).filter(|&b| b != pick);
     md.push_str(&format!(
         "\n**The rule picks: {}**{}\n",
         names[chosen],
