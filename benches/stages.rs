@@ -4,7 +4,9 @@
 //! icosphere of subdivision S: 5 -> 10k, 6 -> 41k, 7 -> 164k vertices), either with
 //! `:sampled` for DKW-sampled pairs (eps = alpha = 1e-3; `WDD_BENCH_RANGE=sample` bins them on
 //! the sample's extremes alone, without the probes) or `:f32` for the single-precision
-//! exact pass, and `@KERNEL` to force a build of the exact pass (`@portable`, `@avx2`,
+//! exact pass, then optionally `:area` for area pair weights (exact: the portable vertex pass
+//! for the bracket and one weighted pass, so its GFLOP/s count one of its two passes), and
+//! `@KERNEL` to force a build of the exact pass (`@portable`, `@avx2`,
 //! `@avx512`, `@amx`; default `auto`); fixed seeds. The default runs include the 51.2k torus
 //! once per build this processor has, in both precisions, each with its ratio to its own
 //! precision's floor. Meshes below 10k vertices run 5 times, below 100k 3 times, and
@@ -203,10 +205,13 @@ fn reps(n: usize) -> usize {
 }
 
 /// Runs one mesh in this process and prints one table row.
-fn one(spec: &str, sampled: bool, f32: bool, kernel: KernelChoice) {
+fn one(spec: &str, sampled: bool, f32: bool, area: bool, kernel: KernelChoice) {
     let mesh = mesh_for(spec);
     let mut cfg = Config::default();
     cfg.histogram.kernel = kernel;
+    if area {
+        cfg.histogram.weights = wdd::histogram::PairWeights::Area;
+    }
     if let Some(t) = std::env::var("WDD_BENCH_TILE")
         .ok()
         .and_then(|t| t.parse().ok())
@@ -290,10 +295,13 @@ fn one(spec: &str, sampled: bool, f32: bool, kernel: KernelChoice) {
         "| {} {} | {} | {ran} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.2e} | {} | {floor} | {floor32} | {re} | {rt} |",
         spec.split(':').next().unwrap(),
         n_vertices,
-        match (sampled, f32) {
-            (true, _) => "sampled",
-            (false, true) => "exact f32",
-            (false, false) => "exact",
+        match (sampled, f32, area) {
+            (true, _, false) => "sampled",
+            (true, _, true) => "sampled area",
+            // The exact area-weighted pass is f64 whatever the precision.
+            (false, _, true) => "exact area",
+            (false, true, false) => "exact f32",
+            (false, false, false) => "exact",
         },
         tm.operators,
         tm.eigen,
@@ -322,12 +330,15 @@ fn main() {
             Some((s, k)) => (s.to_string(), k.parse().expect("kernel")),
             None => (spec.clone(), KernelChoice::Auto),
         };
+        let area = spec.ends_with(":area");
+        let spec = spec.trim_end_matches(":area");
         let sampled = spec.ends_with(":sampled");
         let f32 = spec.ends_with(":f32");
         one(
             spec.trim_end_matches(":sampled").trim_end_matches(":f32"),
             sampled,
             f32,
+            area,
             kernel,
         );
         return;
@@ -347,6 +358,7 @@ fn main() {
             .chain(per_build)
             .chain(
                 [
+                    "torus:51200:area",
                     "torus:200000",
                     "torus:200000:f32",
                     "torus:200000:sampled",

@@ -358,13 +358,6 @@ impl Config {
         if let Err(e) = h.kernel.resolve() {
             range("histogram.kernel", false, e.to_string())?;
         }
-        if h.weights == crate::histogram::PairWeights::Area && h.pairs == PairMode::Exact {
-            range(
-                "histogram.weights",
-                false,
-                crate::histogram::AREA_NEEDS_SAMPLED,
-            )?;
-        }
         if let PairMode::Sampled { eps, alpha, .. } = h.pairs {
             range(
                 "histogram.pairs.eps",
@@ -609,29 +602,21 @@ mod tests {
         assert!(e("k", "many".into()).contains("`k`"));
         assert!(e("axis", "sideways".into()).contains("`axis`"));
         assert!(e("k", 0.into()).contains("eigen.k"));
-        // Area weights need sampled pairs: alone they are refused, with them accepted in
-        // either order, and a refused set changes nothing.
-        assert!(e("weights", "area".into()).contains("histogram.weights"));
+        // Area weights go with exact and with sampled pairs.
         let sampled = serde_json::json!({"mode": "sampled", "eps": 1e-2, "alpha": 1e-3, "seed": 1});
-        for order in [["weights", "pairs"], ["pairs", "weights"]] {
+        for pairs in [serde_json::json!({"mode": "exact"}), sampled] {
             let mut c = Config::default();
-            c.set_all(order.map(|n| {
-                let v = if n == "weights" {
-                    "area".into()
-                } else {
-                    sampled.clone()
-                };
-                (n.to_string(), v)
-            }))
+            c.set_all([
+                ("weights".to_string(), "area".into()),
+                ("pairs".to_string(), pairs),
+            ])
             .unwrap();
             assert_eq!(c.histogram.weights, crate::histogram::PairWeights::Area);
         }
+        // A refused set changes nothing, not even the names before the bad one.
         let mut c = Config::default();
         assert!(c
-            .set_all([
-                ("k".to_string(), 20.into()),
-                ("weights".to_string(), "area".into())
-            ])
+            .set_all([("k".to_string(), 20.into()), ("bins".to_string(), 0.into())])
             .is_err());
         assert_eq!(c, Config::default());
         // A short name that two sections share must be given in full.

@@ -267,42 +267,38 @@ fn kernel_flag_runs_the_named_build_or_refuses_it() {
     assert!(String::from_utf8_lossy(&res.stderr).contains("sse9"));
 }
 
-/// `--pair-weights area` weighs each pair by its lumped masses, on sampled pairs: the record
-/// names it in its parameters and its curve differs from the vertex-weighted one; asking for
-/// it with exact pairs is refused before anything runs, saying what it needs.
+/// `--pair-weights area` weighs each pair by its lumped masses, on sampled pairs and on all
+/// of them: the record names it in its parameters, its curve differs from the vertex-weighted
+/// one, and with exact pairs it counts every pair once.
 #[test]
-fn pair_weights_flag_needs_sampled_pairs() {
+fn pair_weights_flag_weighs_pairs_by_mass() {
     let dir = tempfile::tempdir().unwrap();
     let (a, _) = meshes(dir.path());
-    let curve = |weights: &str| {
-        let out = dir.path().join(format!("{weights}.json"));
-        ok(&[
-            "curve",
-            a.to_str().unwrap(),
-            "--sampled",
-            "--eps",
-            "0.01",
-            "--pair-weights",
-            weights,
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+    let curve = |weights: &str, sampled: bool| {
+        let out = dir.path().join(format!("{weights}-{sampled}.json"));
+        let mut args = vec!["curve", a.to_str().unwrap(), "--pair-weights", weights];
+        if sampled {
+            args.extend(["--sampled", "--eps", "0.01"]);
+        }
+        args.extend(["--out", out.to_str().unwrap()]);
+        ok(&args);
         let v: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
         v
     };
-    let (area, vertex) = (curve("area"), curve("vertex"));
-    assert_eq!(area["params"]["histogram"]["weights"], "area");
-    assert!(vertex["params"]["histogram"].get("weights").is_none());
-    assert_ne!(area["F"], vertex["F"]);
-    assert_ne!(area["params_hash"], vertex["params_hash"]);
-    let res = wdd(&["curve", a.to_str().unwrap(), "--pair-weights", "area"]);
-    assert_eq!(res.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&res.stderr);
-    assert!(
-        err.contains("histogram.weights") && err.contains("sampled"),
-        "{err}"
-    );
+    for sampled in [true, false] {
+        let (area, vertex) = (curve("area", sampled), curve("vertex", sampled));
+        assert_eq!(area["params"]["histogram"]["weights"], "area");
+        assert!(vertex["params"]["histogram"].get("weights").is_none());
+        assert_ne!(area["F"], vertex["F"]);
+        assert_ne!(area["params_hash"], vertex["params_hash"]);
+        assert_eq!(area["mode"], vertex["mode"]);
+        if !sampled {
+            let n = area["n_vertices"].as_u64().unwrap();
+            assert_eq!(area["mode"], "exact");
+            assert_eq!(area["stats"]["n_pairs"].as_u64(), Some(n * (n - 1) / 2));
+        }
+    }
 }
 
 /// Records name the distance their parameters compare curves by (`curve.distance`), and

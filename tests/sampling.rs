@@ -1,7 +1,8 @@
 //! Exact against sampled pairs on a 5,000-vertex mesh: the sampled empirical CDF of the raw
 //! distances stays within the DKW bound `eps` at the exact curve's bin edges, and the extra
 //! error of the sampled curve (its range from the sample and the probes, its own mean and
-//! std) is measured; area pair weights against a change of vertex density.
+//! std) is measured; area pair weights (sampled and exact) against a change of vertex
+//! density.
 
 use wdd::config::Config;
 use wdd::curve::{self, Axis};
@@ -185,4 +186,59 @@ fn area_weighted_curves_do_not_depend_on_the_sampling_density() {
         ca < 0.5 * cv,
         "curves: area weights {ca}, vertex weights {cv}"
     );
+}
+
+/// Exact area weights on a real surface: on the unevenly sampled torus the weighted draws
+/// are within their DKW bound of the exact area-weighted CDF at its bin edges; and the exact
+/// area-weighted curves of the even and the uneven torus are closer than their exact
+/// vertex-weighted curves, as the sampled ones are above.
+#[test]
+fn exact_area_weights_match_their_draws_and_remove_the_sampling() {
+    let mut cfg = Config::default();
+    cfg.embedding.filter = FilterKind::Heat;
+    let exact = |weights| HistogramParams {
+        weights,
+        ..Default::default()
+    };
+    let run = |mesh: &wdd::mesh::Mesh| {
+        let mut t = Timings::default();
+        let (ops, basis) = pipeline::spectrum(mesh, &cfg, &mut t).unwrap();
+        let emb = embed::embed(&basis, &cfg.embedding).unwrap();
+        let h = |w| histogram::histogram_with_mass(&emb, &ops.mass, &exact(w)).unwrap();
+        let (vertex, area) = (h(PairWeights::Vertex), h(PairWeights::Area));
+        (emb, ops.mass.clone(), vertex, area)
+    };
+    let (emb, mass, uneven_vertex, uneven_area) = run(&warped_torus(120, 40, 0.6));
+    let n = emb.n as u64;
+    assert_eq!(uneven_area.stats.n_pairs, n * (n - 1) / 2);
+    assert_eq!(
+        (uneven_area.stats.min, uneven_area.stats.max),
+        (uneven_vertex.stats.min, uneven_vertex.stats.max)
+    );
+    let (eps, alpha) = (1e-3, 1e-3);
+    let bins = uneven_area.bins();
+    let delta = (uneven_area.stats.max - uneven_area.stats.min) / bins as f64;
+    let f = uneven_area.cdf();
+    let mut d =
+        histogram::sample_weighted_distances(&emb, &mass, dkw_pairs(eps, alpha), 0).unwrap();
+    d.sort_by(f64::total_cmp);
+    let worst = (0..bins)
+        .map(|i| {
+            let t = uneven_area.stats.min + i as f64 * delta;
+            (d.partition_point(|x| *x <= t) as f64 / d.len() as f64 - f[i]).abs()
+        })
+        .fold(0.0, f64::max);
+    assert!(worst <= eps, "sup |F_n - F_area| = {worst} > {eps}");
+    let (_, _, even_vertex, even_area) = run(&synth::torus(2.0, 0.8, 120, 40));
+    let gap = |a: &histogram::PairHistogram, b: &histogram::PairHistogram| {
+        let (a, b) = (curve::curve(a, Axis::Mean), curve::curve(b, Axis::Mean));
+        curve::distance(&a, &b, curve::DistanceKind::Wasserstein, Default::default())
+    };
+    let (cv, ca) = (
+        gap(&even_vertex, &uneven_vertex),
+        gap(&even_area, &uneven_area),
+    );
+    eprintln!("even vs uneven torus, exact pairs (W1, mean axis): vertex {cv:.4}, area {ca:.4}; draws {worst:.1e}");
+    // Measured: 0.0002 against 0.0226 (W1 on the mean axis).
+    assert!(ca < 0.1 * cv, "area weights {ca}, vertex weights {cv}");
 }

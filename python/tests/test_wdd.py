@@ -74,7 +74,7 @@ def test_keywords_are_pipeline_toml_names(tmp_path):
         ({"filter": "blur"}, "filter"),
         ({"preset": "fancy"}, "preset"),
         ({"pairs": {"mode": "sampled"}}, "pairs"),
-        ({"weights": "area"}, "histogram.weights"),
+        ({"weights": "volume"}, "weights"),
     ],
 )
 def test_bad_parameters_raise_value_error_naming_them(tmp_path, kw, names):
@@ -95,6 +95,11 @@ def test_area_weights_with_sampled_pairs_in_either_order():
     v = wdd.curve(V, F, k=30, pairs=pairs)
     assert "weights" not in v.params["histogram"] and v.params_hash != a.params_hash
     assert v.F.tolist() != a.F.tolist()
+    # Exact pairs take area weights too: every pair once, a curve of its own.
+    e = wdd.curve(V, F, k=30, weights="area")
+    assert e.params["histogram"]["weights"] == "area" and e.mode == "exact"
+    assert e.record["stats"]["n_pairs"] == len(V) * (len(V) - 1) // 2
+    assert e.F.tolist() != wdd.curve(V, F, k=30).F.tolist()
 
 
 def test_bad_meshes_raise_mesh_error_with_file_stage_and_reason(tmp_path):

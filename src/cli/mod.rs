@@ -325,7 +325,7 @@ pub struct StageArgs {
     pub kernel: Option<wdd::histogram::KernelChoice>,
     /// What each vertex pair weighs: vertex (each pair once, the paper's) or area (the
     /// product of the two lumped masses: the same distribution for any sampling of a surface,
-    /// a mesh and a point cloud of it alike; needs --sampled).
+    /// a mesh and a point cloud of it alike; with exact pairs one more pass).
     #[arg(long)]
     pub pair_weights: Option<wdd::histogram::PairWeights>,
     /// Fail a mesh with degenerate input (k cut, several components, no distance spread)

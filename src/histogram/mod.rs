@@ -33,13 +33,17 @@
 //!
 //! Sampled mode draws `ceil(ln(2/alpha) / (2 eps^2))` pairs uniformly with replacement; by the
 //! Dvoretzky–Kiefer–Wolfowitz–Massart inequality the empirical CDF of their distances is then
-//! within `eps` of the exact one everywhere, with probability `1 - alpha`. With area weights
-//! ([`PairWeights::Area`]) pairs are drawn by the product of their lumped masses instead, and
-//! the bound holds for that distribution (the exact pass counts vertex pairs only).
+//! within `eps` of the exact one everywhere, with probability `1 - alpha`.
+//!
+//! With area weights ([`PairWeights::Area`]) pair `(p, q)` weighs `m_p m_q`, the product of
+//! the lumped masses: exact mode adds every pair's weight to its bin (`weighted.rs`: the
+//! vertex pass's bracket, then one weighted pass), sampled mode draws pairs by weight, and the
+//! DKW bound holds for that distribution.
 //!
 //! Where each part lives: this file holds the parameters, the result, the builds' dispatch
 //! ([`Kernel`]) and the entry point; `exact.rs` the pass (tiles, bracket, certificate, the
-//! shared arithmetic), `probe.rs` the bracket's probes, `sampled.rs` sampled mode; the builds
+//! shared arithmetic), `probe.rs` the bracket's probes, `weighted.rs` the exact pass with area
+//! weights, `sampled.rs` sampled mode; the builds
 //! of the binning in `portable.rs`, `avx2.rs`, `certified.rs` (f64 on AVX2 and AVX-512),
 //! `avx512.rs` and `amx.rs`; `tests.rs` checks them against each other and against the direct
 //! pairs.
@@ -64,6 +68,7 @@ mod probe;
 mod sampled;
 #[cfg(test)]
 mod tests;
+mod weighted;
 #[cfg(target_arch = "x86_64")]
 use amx::Scratch as AmxScratch;
 #[cfg(target_arch = "x86_64")]
@@ -134,7 +139,7 @@ pub enum PairWeights {
     /// Pair `(p, q)` weighs `m_p m_q`, the product of the lumped masses: each vertex stands
     /// for its share of the surface, so the distribution is that of pairs of surface points,
     /// the same for any sampling of one surface (a mesh and a point cloud of it, two
-    /// resolutions). Pairs are drawn by weight, so it needs sampled pairs.
+    /// resolutions).
     Area,
 }
 
@@ -210,7 +215,11 @@ impl HistogramParams {
     /// out so that its keys are those of earlier versions).
     pub fn effective(&self) -> serde_json::Value {
         let mut v = serde_json::json!({"bins": self.bins, "pairs": self.pairs});
-        if self.precision == Precision::F32 && self.pairs == PairMode::Exact {
+        // The exact area-weighted pass is f64 whatever `precision` says.
+        if self.precision == Precision::F32
+            && self.pairs == PairMode::Exact
+            && self.weights == PairWeights::Vertex
+        {
             v["precision"] = serde_json::json!("f32");
         }
         if self.weights == PairWeights::Area {
@@ -265,7 +274,9 @@ pub struct SampleBound {
 }
 
 /// Distances binned on `[min, max]`: `counts[c]` pairs have `ceil((d - min) / delta) = c`, so
-/// the CDF at edge `i` is `sum(counts[..=i]) / n_pairs`.
+/// the CDF at edge `i` is `sum(counts[..=i]) / sum(counts)` (`sum(counts)` is `n_pairs`, except
+/// for exact area weights, whose counts are the weights of the bin's pairs in fixed-point units,
+/// `weighted.rs`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PairHistogram {
     /// `bins + 1` counts.
@@ -285,9 +296,10 @@ impl PairHistogram {
     pub fn bins(&self) -> usize {
         self.counts.len() - 1
     }
-    /// `F_i`, the fraction of pairs with `d <= min + i delta`, for `i = 0..=I`.
+    /// `F_i`, the fraction of pairs (of their weight) with `d <= min + i delta`, for
+    /// `i = 0..=I`.
     pub fn cdf(&self) -> Vec<f64> {
-        let total = self.stats.n_pairs as f64;
+        let total = self.counts.iter().sum::<u64>() as f64;
         let mut acc = 0u64;
         self.counts
             .iter()
@@ -359,7 +371,8 @@ pub fn histogram_with_mass(
     }
     match &params.pairs {
         PairMode::Exact if params.weights == PairWeights::Area => {
-            Err(HistogramError::BadParameter(AREA_NEEDS_SAMPLED.into()))
+            let kernel = params.kernel.resolve()?;
+            weighted::exact_area(emb, mass, params, kernel)
         }
         PairMode::Exact => {
             let kernel = params.kernel.resolve()?;
@@ -381,10 +394,6 @@ pub fn histogram_with_mass(
         }
     }
 }
-
-/// Why area weights with exact pairs are refused (the config check says the same).
-pub const AREA_NEEDS_SAMPLED: &str = "area pair weights are drawn: they need sampled pairs \
-     (histogram.pairs = { mode = \"sampled\", ... } or --sampled)";
 
 /// A build of the exact pass. Every build gives the same counts and extremes; they differ in
 /// speed and in the instructions they execute.

@@ -128,17 +128,12 @@ pub fn sample_weighted_distances(
     count: u64,
     seed: u64,
 ) -> Result<Vec<f64>, HistogramError> {
-    let bad = |why: String| Err(HistogramError::BadParameter(format!("pair weights: {why}")));
-    if mass.len() != emb.n {
-        return bad(format!("{} masses for {} vertices", mass.len(), emb.n));
-    }
-    if let Some(p) = mass.iter().position(|m| !(m.is_finite() && *m >= 0.0)) {
-        return bad(format!("vertex {p} has mass {}", mass[p]));
-    }
-    let sum: f64 = mass.iter().sum();
+    let sum = super::weighted::check_mass(mass, emb.n)?;
     let largest = mass.iter().cloned().fold(0.0, f64::max);
-    if !(sum > 0.0) || largest >= 0.9 * sum {
-        return bad("one vertex holds nearly all the mass (or none has any)".into());
+    if largest >= 0.9 * sum {
+        return Err(HistogramError::BadParameter(
+            "pair weights: one vertex holds nearly all the mass".into(),
+        ));
     }
     let index = WeightedIndex::new(mass)
         .map_err(|e| HistogramError::BadParameter(format!("pair weights: {e}")))?;

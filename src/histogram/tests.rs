@@ -771,14 +771,15 @@ fn area_weights_through_the_parameters() {
         Err(HistogramError::BadParameter(m)) => m,
         other => panic!("accepted: {other:?}"),
     };
-    assert!(bad(
-        &mass,
-        &HistogramParams {
-            pairs: PairMode::Exact,
-            ..sampled.clone()
-        }
-    )
-    .contains("sampled"));
+    // Exact pairs take area weights too: every pair once, counts in units of weight.
+    let exact_area = HistogramParams {
+        pairs: PairMode::Exact,
+        ..sampled.clone()
+    };
+    let e = histogram_with_mass(&emb, &mass, &exact_area).unwrap();
+    assert_eq!(e.stats.n_pairs, 200 * 199 / 2);
+    assert_ne!(e.counts.iter().sum::<u64>(), e.stats.n_pairs);
+    assert!(bad(&mass[1..], &exact_area).contains("199 masses for 200"));
     assert!(matches!(
         histogram(&emb, &sampled),
         Err(HistogramError::BadParameter(_))
@@ -791,8 +792,26 @@ fn area_weights_through_the_parameters() {
     assert!(bad(&m, &sampled).contains("vertex 7"));
     let mut one = vec![0.0; emb.n];
     one[3] = 1.0;
+    for p in [&sampled, &exact_area] {
+        assert!(bad(&one, p).contains("fewer than two"));
+        assert!(bad(&vec![0.0; emb.n], p).contains("fewer than two"));
+    }
+    one[4] = 1e-3;
     assert!(bad(&one, &sampled).contains("nearly all"));
-    assert!(bad(&vec![0.0; emb.n], &sampled).contains("nearly all"));
+    let two = histogram_with_mass(&emb, &one, &exact_area).unwrap();
+    let (d34, bin) = (
+        all_distances(&Embedding {
+            n: 2,
+            dim: emb.dim,
+            data: [emb.row(3), emb.row(4)].concat().into(),
+            weights: emb.weights.clone(),
+        })[0],
+        Binning::new(two.stats.min, two.stats.max, two.bins()),
+    );
+    // One pair weighs anything: all of the distribution is in its bin.
+    let cdf = two.cdf();
+    let i = bin.index(d34);
+    assert!(cdf[..i].iter().all(|&f| f == 0.0) && cdf[i..].iter().all(|&f| f == 1.0));
     // Bin counts the kernels' truncation to `i32` cannot hold are refused, as is none.
     for bins in [0, MAX_BINS + 1, usize::MAX] {
         let p = HistogramParams {
@@ -802,6 +821,147 @@ fn area_weights_through_the_parameters() {
             ..Default::default()
         };
         assert!(bad(&mass, &p).contains("bins must be in"), "{bins}");
+    }
+}
+
+/// The area-weighted CDF and moments of all pairs, directly: pair `(p, q)` weighs
+/// `m_p m_q`, binned on the bracket of all pairs.
+fn direct_weighted(emb: &Embedding, mass: &[f64], bins: usize) -> (Vec<f64>, f64, f64) {
+    let d = all_distances(emb);
+    let w: Vec<f64> = (0..emb.n)
+        .flat_map(|p| (p + 1..emb.n).map(move |q| mass[p] * mass[q]))
+        .collect();
+    let (min, max) = d
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let bin = Binning::new(min, max, bins);
+    let mut at = vec![0.0; bins + 1];
+    for (&v, &w) in d.iter().zip(&w) {
+        at[bin.index(v)] += w;
+    }
+    let total: f64 = w.iter().sum();
+    let mut acc = 0.0;
+    let cdf = at
+        .iter()
+        .map(|a| {
+            acc += a;
+            acc / total
+        })
+        .collect();
+    let mean = d.iter().zip(&w).map(|(v, w)| v * w).sum::<f64>() / total;
+    let var = d
+        .iter()
+        .zip(&w)
+        .map(|(v, w)| w * (v - mean) * (v - mean))
+        .sum::<f64>()
+        / total;
+    (cdf, mean, var.sqrt())
+}
+
+/// Exact area weights: the CDF and moments of the pairs weighed one by one, in every build
+/// (the same counts from each: the bracket is certified), on one thread and on three; with
+/// equal masses, the vertex-weighted CDF.
+#[test]
+fn exact_area_weights_agree_with_the_direct_pairs() {
+    // Small clouds: CI runs this under emulated processors too.
+    let cases = [
+        (random_embedding(157, 7, 3), 512, 99),
+        (random_embedding(600, 30, 6), 100, 99),
+        (near_duplicates(302, 20, 5), 64, 99),
+        (lattice(300), 32, 298),
+        (falling(300, 99, 12), 64, 99),
+    ];
+    let kernels = runnable_kernels();
+    for (emb, tile, bins) in cases {
+        let mass = lopsided_masses(&emb);
+        let (want, mean, std) = direct_weighted(&emb, &mass, bins);
+        let params = |kernel| HistogramParams {
+            tile,
+            bins,
+            kernel,
+            weights: PairWeights::Area,
+            ..Default::default()
+        };
+        let h = histogram_with_mass(&emb, &mass, &params(KernelChoice::Portable)).unwrap();
+        let err = sup(&h.cdf(), &want);
+        assert!(err < 1e-12, "n = {}: sup |F - F_direct| = {err}", emb.n);
+        assert!(
+            (h.stats.mean - mean).abs() <= 1e-12 * mean,
+            "{} {mean}",
+            h.stats.mean
+        );
+        assert!(
+            (h.stats.std - std).abs() <= 1e-9 * std,
+            "{} {std}",
+            h.stats.std
+        );
+        assert_eq!(h.stats.n_pairs, (emb.n * (emb.n - 1) / 2) as u64);
+        for &k in &kernels {
+            let choice = match k {
+                Kernel::Portable => KernelChoice::Portable,
+                Kernel::Avx2 => KernelChoice::Avx2,
+                Kernel::Avx512 => KernelChoice::Avx512,
+                Kernel::Amx => KernelChoice::Amx,
+            };
+            let other = histogram_with_mass(&emb, &mass, &params(choice)).unwrap();
+            // As for vertex weights: the same counts, extremes from the Gram form in f64 or
+            // directly, equal to 1e-12 of the largest.
+            assert_eq!(other.counts, h.counts, "{k:?}");
+            let near = |a: f64, b: f64| (a - b).abs() <= 1e-12 * h.stats.max;
+            assert!(near(other.stats.min, h.stats.min) && near(other.stats.max, h.stats.max));
+        }
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let again = pool
+                .install(|| histogram_with_mass(&emb, &mass, &params(KernelChoice::Portable)))
+                .unwrap();
+            assert_eq!(again, h, "{threads} threads");
+        }
+        // Equal masses: the vertex-weighted distribution (both moments in f64).
+        let portable = params(KernelChoice::Portable);
+        let even = histogram_with_mass(&emb, &vec![0.7; emb.n], &portable);
+        let vertex = histogram(
+            &emb,
+            &HistogramParams {
+                weights: PairWeights::Vertex,
+                ..portable
+            },
+        );
+        let (even, vertex) = (even.unwrap(), vertex.unwrap());
+        assert!(sup(&even.cdf(), &vertex.cdf()) < 1e-12);
+        assert!((even.stats.mean - vertex.stats.mean).abs() <= 1e-12 * vertex.stats.mean);
+    }
+}
+
+/// Sampled area weights are within their DKW bound of the exact area-weighted CDF, at every
+/// edge of the exact histogram, for several seeds: the two modes agree as stated.
+#[test]
+fn sampled_area_weights_are_within_the_dkw_bound_of_the_exact_ones() {
+    let emb = random_embedding(1500, 6, 13);
+    let mass = lopsided_masses(&emb);
+    let exact = HistogramParams {
+        weights: PairWeights::Area,
+        ..Default::default()
+    };
+    let h = histogram_with_mass(&emb, &mass, &exact).unwrap();
+    let delta = (h.stats.max - h.stats.min) / h.bins() as f64;
+    let edges: Vec<f64> = (0..=h.bins())
+        .map(|i| h.stats.min + i as f64 * delta)
+        .collect();
+    let (eps, alpha) = (5e-3, 1e-3);
+    for seed in 0..3 {
+        let mut d = sample_weighted_distances(&emb, &mass, dkw_pairs(eps, alpha), seed).unwrap();
+        // The last edge is the farthest pair itself: every draw is at or below it.
+        let err = sup(&ecdf(&mut d, &edges[..h.bins()]), &h.cdf()[..h.bins()]);
+        assert!(
+            err <= eps,
+            "seed {seed}: sup |F_n - F_exact| = {err} > {eps}"
+        );
     }
 }
 
