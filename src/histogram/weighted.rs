@@ -9,8 +9,9 @@
 //! order, then rounds its totals to whole units of `2^-e` (`e` chosen so that the total of
 //! all pairs, at most `(sum u)^2 / 2 = N^2 / 2`, fits in a `u64`), and the units add up in any
 //! order: the result does not depend on the number of threads. The CDF at an edge is the
-//! units up to it over all units ([`PairHistogram::cdf`]); the rounding moves it by less than
-//! `tiles * 2^-e / (N^2 / 2)`, under 1e-12 at 200,000 vertices. Moments are weighted.
+//! units up to it over all units ([`PairHistogram::cdf`]); the rounding moves it by at most
+//! half a unit per tile and bin, about 1e-12 of the total at 200,000 vertices (1e-15 at
+//! 10,000). Moments are weighted.
 //!
 //! Both passes are portable Rust (faer's product dispatches on the processor at run time), so
 //! `histogram.kernel` changes nothing here but is still checked; precision is always `f64`.
@@ -52,7 +53,7 @@ pub(super) fn unit_exponent(n: usize) -> i32 {
     ((62.0 - most.log2()).floor() as i32).clamp(0, 40)
 }
 
-/// Per-tile sums: weight per bin, and the weighted sums of `d / max` and its square.
+/// Per-tile sums: weight per bin, and the weighted sums of `d` and `d^2`.
 struct Sums {
     bins: Vec<f64>,
     s: f64,
