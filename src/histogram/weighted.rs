@@ -175,7 +175,10 @@ pub(super) fn exact_area(
 
 /// One tile's weighted bins: rows `ni` (weights `ui`) against columns `nj` (weights `uj`),
 /// the upper triangle only when `diagonal`. Distances from the Gram block `g`, recomputed
-/// directly where they cancelled; bins by the truncation rule of every build.
+/// directly where they cancelled; bins by the truncation rule of every build. Each column goes
+/// in chunks through buffers, one simple loop per step, with four interleaved copies of the
+/// bins and four lanes of sums, so that steps vectorise and runs of pairs in one bin do not
+/// wait on each other's additions (as in the portable vertex build).
 #[allow(clippy::too_many_arguments)]
 fn tile(
     g: MatRef<'_, f64>,
@@ -188,13 +191,13 @@ fn tile(
     ex: &Exact<'_>,
 ) -> Sums {
     const CHUNK: usize = 64;
+    const L: usize = 4;
     let top = bin.bins as f64;
-    let mut out = Sums {
-        bins: vec![0.0; bin.bins + 1],
-        s: 0.0,
-        s2: 0.0,
-    };
+    let stride = bin.bins + 1;
+    let mut lanes = vec![0.0f64; L * stride];
+    let (mut s, mut s2) = ([0.0f64; L], [0.0f64; L]);
     let mut d = [0.0f64; CHUNK];
+    let mut w = [0.0f64; CHUNK];
     let mut idx = [0u32; CHUNK];
     for (c, (&rq, &wq)) in nj.iter().zip(uj).enumerate() {
         let rows = if diagonal { c } else { ni.len() };
@@ -206,27 +209,53 @@ fn tile(
         let chunks = ni[..rows].chunks(CHUNK).zip(col.chunks(CHUNK));
         for (k, (nr, gc)) in chunks.enumerate() {
             let m = nr.len();
-            let (d, idx) = (&mut d[..m], &mut idx[..m]);
+            let (d, w, idx) = (&mut d[..m], &mut w[..m], &mut idx[..m]);
+            let mut cancel = false;
             for ((v, &rp), &gpq) in d.iter_mut().zip(nr).zip(gc) {
-                *v = rp + rq - 2.0 * gpq;
+                let sum = rp + rq;
+                *v = sum - 2.0 * gpq;
+                cancel |= *v < CLOSE as f64 * sum;
             }
-            for (l, v) in d.iter_mut().enumerate() {
-                if *v < CLOSE as f64 * (nr[l] + rq) {
-                    *v = ex.d2(ex.i0 + k * CHUNK + l, ex.j0 + c);
+            if cancel {
+                for (l, v) in d.iter_mut().enumerate() {
+                    if *v < CLOSE as f64 * (nr[l] + rq) {
+                        *v = ex.d2(ex.i0 + k * CHUNK + l, ex.j0 + c);
+                    }
                 }
+            }
+            let wr = &ui[k * CHUNK..k * CHUNK + m];
+            for ((v, wv), &wp) in d.iter_mut().zip(w.iter_mut()).zip(wr) {
                 *v = (if *v > 0.0 { *v } else { 0.0 }).sqrt();
+                *wv = wp * wq;
+            }
+            let mut groups = d.chunks_exact(L).zip(w.chunks_exact(L));
+            for (dg, wg) in &mut groups {
+                for j in 0..L {
+                    s[j] += wg[j] * dg[j];
+                    s2[j] += wg[j] * dg[j] * dg[j];
+                }
+            }
+            let done = m - m % L;
+            for (j, (&r, &wv)) in d[done..].iter().zip(&w[done..]).enumerate() {
+                s[j] += wv * r;
+                s2[j] += wv * r * r;
             }
             for (i, &r) in idx.iter_mut().zip(d.iter()) {
                 *i = bin_near((r - bin.min) * bin.inv_delta, top, 0.0).0;
             }
-            let wr = &ui[k * CHUNK..k * CHUNK + m];
-            for ((&i, &r), &wp) in idx.iter().zip(d.iter()).zip(wr) {
-                let w = wp * wq;
-                out.bins[i as usize] += w;
-                out.s += w * r;
-                out.s2 += w * r * r;
+            for (l, (&i, &wv)) in idx.iter().zip(w.iter()).enumerate() {
+                lanes[(l & (L - 1)) * stride + i as usize] += wv;
             }
         }
     }
-    out
+    // The copies in a fixed order, so that a tile's sums do not depend on anything else.
+    Sums {
+        bins: (0..stride)
+            .map(|i| {
+                (lanes[i] + lanes[stride + i]) + (lanes[2 * stride + i] + lanes[3 * stride + i])
+            })
+            .collect(),
+        s: (s[0] + s[1]) + (s[2] + s[3]),
+        s2: (s2[0] + s2[1]) + (s2[2] + s2[3]),
+    }
 }
