@@ -10,7 +10,9 @@ other under OUT:
 - ``points-N/`` for each N of ``--points``: N points drawn uniformly on each surface (area-
   weighted triangles, uniform barycentrics), as ``.xyz``;
 
-each with its own ``classes.csv``. Seeded, so the same command writes the same files. Needs
+each with its own ``classes.csv``; and ``meshes-and-points-N.csv``, each mesh followed by its
+N-point cloud, both in the mesh's class (a mesh against its own scan). Seeded, so the same
+command writes the same files. Needs
 numpy and the ``wdd`` package (``pip install .``) to read the meshes as wdd does.
 
     python tools/derive_collections.py ../shared/data/meshes/classes.csv derived/
@@ -19,6 +21,7 @@ numpy and the ``wdd`` package (``pip install .``) to read the meshes as wdd does
 
 import argparse
 import csv
+import os
 import pathlib
 
 import numpy as np
@@ -67,6 +70,7 @@ def main():
     rows = list(csv.DictReader(open(a.classes)))
     sizes = [int(s) for s in a.points.split(",") if s]
     outs = {"messy": []} | {f"points-{n}": [] for n in sizes}
+    mixed = {n: [] for n in sizes}
     for d in outs:
         (a.out / d).mkdir(parents=True, exist_ok=True)
     for i, row in enumerate(rows):
@@ -79,12 +83,20 @@ def main():
         for n in sizes:
             np.savetxt(a.out / f"points-{n}" / f"{stem}.xyz", sample_surface(V, F, n, rng), fmt="%.17g")
             outs[f"points-{n}"].append((f"{stem}.xyz", row["class"]))
+            mesh = os.path.relpath((a.classes.parent / row["path"]).resolve(), a.out.resolve())
+            mixed[n] += [(mesh, row["class"]), (f"points-{n}/{stem}.xyz", row["class"])]
     for d, listed in outs.items():
         with open(a.out / d / "classes.csv", "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(["path", "class"])
             w.writerows(listed)
         print(f"{a.out / d}: {len(listed)} shapes")
+    for n, listed in mixed.items():
+        with open(a.out / f"meshes-and-points-{n}.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["path", "class"])
+            w.writerows(listed)
+        print(f"{a.out / f'meshes-and-points-{n}.csv'}: {len(listed)} shapes")
 
 
 if __name__ == "__main__":
