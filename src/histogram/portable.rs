@@ -74,21 +74,7 @@ pub(super) fn bin_column(
     for (k0, (ni, col)) in ni.chunks(CHUNK).zip(col.chunks(CHUNK)).enumerate() {
         let m = ni.len();
         let (d, idx) = (&mut d[..m], &mut idx[..m]);
-        // Squared distances, branch-free; cancelled pairs fixed up after (the values of
-        // `d2_checked`).
-        let mut cancel = false;
-        for ((v, &rp), &g) in d.iter_mut().zip(ni).zip(col) {
-            let sum = rp + rq;
-            *v = sum - 2.0 * g;
-            cancel |= *v < CLOSE as f64 * sum;
-        }
-        if cancel {
-            for (l, v) in d.iter_mut().enumerate() {
-                if *v < CLOSE as f64 * (ni[l] + rq) {
-                    *v = ex.d2(ex.i0 + k0 * CHUNK + l, q);
-                }
-            }
-        }
+        squared_distances(d, ni, col, rq, ex, k0 * CHUNK, q);
         // Extremes of d^2 (NaN tracked by `nan`: plain comparisons vectorise where `f64::min`
         // does not), then the roots and their sums, lane `l % L` by lane: in groups of `L`
         // (the chunks start on multiples of `L`), so that each lane's sums stay in a register.
@@ -144,7 +130,36 @@ pub(super) fn bin_column(
 }
 
 /// Pairs a step of [`bin_column`] handles at a time (a buffer on the stack).
-const CHUNK: usize = 64;
+pub(super) const CHUNK: usize = 64;
+
+/// The squared distances of rows `ex.i0 + r0 ..` (squared norms `ni`, Gram entries `col`)
+/// to column `q` (squared norm `rq`), branch-free, then the cancelled ones, below [`CLOSE`] of
+/// `rp + rq`, recomputed directly: the values of `d2_checked`. Every `f64` pass that must
+/// see the portable build's distances bit for bit (the area-weighted pass) takes them here.
+#[inline(always)]
+pub(super) fn squared_distances(
+    d: &mut [f64],
+    ni: &[f64],
+    col: &[f64],
+    rq: f64,
+    ex: &Exact<'_>,
+    r0: usize,
+    q: usize,
+) {
+    let mut cancel = false;
+    for ((v, &rp), &g) in d.iter_mut().zip(ni).zip(col) {
+        let sum = rp + rq;
+        *v = sum - 2.0 * g;
+        cancel |= *v < CLOSE as f64 * sum;
+    }
+    if cancel {
+        for (l, v) in d.iter_mut().enumerate() {
+            if *v < CLOSE as f64 * (ni[l] + rq) {
+                *v = ex.d2(ex.i0 + r0 + l, q);
+            }
+        }
+    }
+}
 
 /// [`bin_column`] in `f32` arithmetic (distances, bins and guard tests in single precision;
 /// sums in double), in groups of eight pairs that the compiler vectorises, with the

@@ -3,8 +3,8 @@
 //!
 //! The bins span `[min, max]` of all pairs, which do not depend on the weights: they are the
 //! portable vertex pass's (its counts are dropped). Then one `f64` pass over the same tiles
-//! (faer's product per tile, the Gram distance recomputed directly where it cancelled, the
-//! portable build's distances bit for bit) adds each pair's weight to its bin. The
+//! (faer's product per tile, then the portable build's own `squared_distances`, so the
+//! distances are its bit for bit) adds each pair's weight to its bin. The
 //! weights are `u_p u_q` with `u = m / mean(m)`; a tile sums them per bin in `f64` in a fixed
 //! order, then rounds its totals to whole units of `2^-e` (`e` chosen so that the total of
 //! all pairs, at most `(sum u)^2 / 2 = N^2 / 2`, fits in a `u64`), and the units add up in any
@@ -18,8 +18,8 @@
 //! Area weights cost two portable passes where vertex weights cost one pass of the fastest
 //! build.
 
-use super::exact::{exact, Binning, Exact, CLOSE, FIXED};
-use super::portable::bin_near;
+use super::exact::{exact, Binning, Exact, FIXED};
+use super::portable::{bin_near, squared_distances, CHUNK};
 use super::{HistogramError, HistogramParams, Kernel, PairHistogram, PairMode, PairWeights};
 use crate::embed::Embedding;
 use faer::linalg::matmul::matmul;
@@ -190,7 +190,6 @@ fn tile(
     bin: Binning,
     ex: &Exact<'_>,
 ) -> Sums {
-    const CHUNK: usize = 64;
     const L: usize = 4;
     let top = bin.bins as f64;
     let stride = bin.bins + 1;
@@ -210,19 +209,7 @@ fn tile(
         for (k, (nr, gc)) in chunks.enumerate() {
             let m = nr.len();
             let (d, w, idx) = (&mut d[..m], &mut w[..m], &mut idx[..m]);
-            let mut cancel = false;
-            for ((v, &rp), &gpq) in d.iter_mut().zip(nr).zip(gc) {
-                let sum = rp + rq;
-                *v = sum - 2.0 * gpq;
-                cancel |= *v < CLOSE as f64 * sum;
-            }
-            if cancel {
-                for (l, v) in d.iter_mut().enumerate() {
-                    if *v < CLOSE as f64 * (nr[l] + rq) {
-                        *v = ex.d2(ex.i0 + k * CHUNK + l, ex.j0 + c);
-                    }
-                }
-            }
+            squared_distances(d, nr, gc, rq, ex, k * CHUNK, ex.j0 + c);
             let wr = &ui[k * CHUNK..k * CHUNK + m];
             for ((v, wv), &wp) in d.iter_mut().zip(w.iter_mut()).zip(wr) {
                 *v = (if *v > 0.0 { *v } else { 0.0 }).sqrt();
