@@ -134,3 +134,30 @@ fn the_cli_takes_a_cloud() {
         r.stderr
     );
 }
+
+/// `wdd ingest` of a mesh beside a cloud warns, once, that vertex weights count differently
+/// sampled points, and says what compares the surfaces; with area weights it does not.
+#[test]
+fn ingest_warns_when_clouds_and_meshes_mix_under_vertex_weights() {
+    let dir = tempfile::tempdir().unwrap();
+    let sphere = synth::icosphere(3);
+    write::save(&sphere, &dir.path().join("ball.off")).unwrap();
+    write::save(&points_on(&sphere, 1500, 2), &dir.path().join("scan.xyz")).unwrap();
+    let ingest = |extra: &[&str]| {
+        let mut args = vec![
+            "ingest".to_string(),
+            dir.path().to_str().unwrap().into(),
+            "--no-cache".into(),
+            "--k".into(),
+            "20".into(),
+        ];
+        args.extend(extra.iter().map(|s| s.to_string()));
+        TestCommand::new(args).expect(0).stderr
+    };
+    let vertex = ingest(&[]);
+    let warned = |e: &str| e.matches("1 point cloud and 1 mesh under").count();
+    assert_eq!(warned(&vertex), 1, "{vertex}");
+    assert!(vertex.contains("--pair-weights area"), "{vertex}");
+    let area = ingest(&["--pair-weights", "area"]);
+    assert_eq!(warned(&area), 0, "{area}");
+}

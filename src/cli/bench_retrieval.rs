@@ -628,6 +628,15 @@ pub(super) fn curves_for(
             );
             return Ok(None);
         }
+        if curves.is_empty() {
+            if let Some(w) = s.mixed_sampling(c.histogram.weights) {
+                let w = format!("wdd: warning: {w}");
+                match &bar {
+                    Some(b) => b.println(w),
+                    None => eprintln!("{w}"),
+                }
+            }
+        }
         let computed: usize = s.stages.values().map(|c| c.computed).sum();
         let line = format!(
             "{:>16} {:?}: {} curves, {} artifacts computed, {:.1}s",

@@ -233,6 +233,9 @@ pub fn run(a: IngestArgs, threads_given: bool) -> Result<ExitCode> {
         return Err(e.context(format!("writing records to {}", output.describe())));
     }
     print_summary(&summary, cache.store().location());
+    if let Some(w) = summary.mixed_sampling(cfg.histogram.weights) {
+        eprintln!("wdd: warning: {w}");
+    }
     if let (Some(run), false) = (run, summary.interrupted) {
         wdd::run::put_records(cache.store(), run, shard, &lines)
             .with_context(|| format!("storing the records of shard {shard} of run {run}"))?;

@@ -273,6 +273,7 @@ fn finish(summary: &mut Summary, cfg: &Config, w: Work) -> Option<MeshRecord> {
         }
         (None, Some(c)) => {
             summary.ok += 1;
+            summary.clouds += usize::from(w.n_faces == 0);
             rec.curve_key = keys.map(|k| k.curve.hex());
             rec.mode = Some(c.mode);
             rec.x = Some(c.x);

@@ -131,6 +131,8 @@ pub struct Summary {
     pub counts: Counts,
     /// Meshes with a curve.
     pub ok: usize,
+    /// Of `ok`, how many are point clouds (no faces).
+    pub clouds: usize,
     /// Meshes and input entries that failed.
     pub failed: Vec<Failure>,
     /// Entries of the input passed over while listing it without losing a mesh (symbolic-link
@@ -159,6 +161,25 @@ pub struct Summary {
 }
 
 impl Summary {
+    /// A warning when the curves mix point clouds and meshes under vertex pair weights: each
+    /// counts pairs of its own points, which sample the surface differently (a mesh more
+    /// densely where it is finely triangulated), so a scan's curve lies far from its own
+    /// mesh's; area weights compare the surfaces (docs/retrieval.md, "Clouds against their
+    /// meshes").
+    pub fn mixed_sampling(&self, weights: crate::histogram::PairWeights) -> Option<String> {
+        let meshes = self.ok - self.clouds;
+        (self.clouds > 0 && meshes > 0 && weights.is_vertex()).then(|| {
+            let clouds = self.clouds;
+            format!(
+                "{clouds} point cloud{} and {meshes} mesh{} under vertex pair weights: their \
+                 curves count pairs of differently sampled points, so a scan is far from its own \
+                 mesh; --pair-weights area (histogram.weights = \"area\") compares the surfaces",
+                if clouds == 1 { "" } else { "s" },
+                if meshes == 1 { "" } else { "es" },
+            )
+        })
+    }
+
     /// Adds what listing the input found: entries that lost a mesh fail, the others are
     /// skipped. Call before [`Summary::recount`].
     pub fn add_listing(&mut self, skipped: Vec<crate::inputs::Skipped>) {
@@ -273,6 +294,26 @@ mod tests {
         assert!(r.warnings.is_empty() && r.computed.is_empty());
         // A record without an axis or a distance is read as the defaults it was written under.
         assert_eq!((r.axis, r.distance), (crate::curve::Axis::Unit, None));
+    }
+
+    /// Clouds mixed with meshes under vertex weights are warned about, naming both counts
+    /// and the remedy; clouds alone, meshes alone or area weights are not.
+    #[test]
+    fn mixing_clouds_and_meshes_under_vertex_weights_is_warned_about() {
+        use crate::histogram::PairWeights::{Area, Vertex};
+        let s = |ok, clouds| Summary {
+            ok,
+            clouds,
+            ..Default::default()
+        };
+        let w = s(5, 2).mixed_sampling(Vertex).unwrap();
+        assert!(w.starts_with("2 point clouds and 3 meshes"), "{w}");
+        let one = s(2, 1).mixed_sampling(Vertex).unwrap();
+        assert!(one.starts_with("1 point cloud and 1 mesh under"), "{one}");
+        assert!(w.contains("--pair-weights area"), "{w}");
+        assert_eq!(s(5, 2).mixed_sampling(Area), None);
+        assert_eq!(s(5, 0).mixed_sampling(Vertex), None);
+        assert_eq!(s(5, 5).mixed_sampling(Vertex), None);
     }
 
     /// Every input item lands in exactly one count, and the line says the same figures.
