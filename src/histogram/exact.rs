@@ -527,6 +527,15 @@ pub(super) struct Block {
     pub(super) nj: usize,
 }
 
+/// Column `c` of a tile's Gram block, as a slice (the blocks are column-major).
+#[inline(always)]
+pub(super) fn column<T>(g: MatRef<'_, T>, c: usize) -> &[T] {
+    g.col(c)
+        .try_as_col_major()
+        .expect("contiguous tile")
+        .as_slice()
+}
+
 /// One tile: squared distances from the Gram block, then extremes (no pass) or bins, in the
 /// portable or the AVX2 build (vector sqrt, min/max and rounding instead of a libm `ceil`
 /// call per pair).
@@ -572,11 +581,7 @@ pub(super) fn tile_body<T: Real>(
     let mut lanes = vec![0u64; if pass.is_some() { 4 * stride } else { 0 }];
     for (c, &rq) in nj.iter().enumerate() {
         let rows = if diagonal { c } else { ni.len() };
-        let col = &g
-            .col(c)
-            .try_as_col_major()
-            .expect("contiguous tile")
-            .as_slice()[..rows];
+        let col = &column(g, c)[..rows];
         let ni = &ni[..rows];
         match pass {
             None => {

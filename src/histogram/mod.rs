@@ -371,8 +371,10 @@ pub fn histogram_with_mass(
     }
     match &params.pairs {
         PairMode::Exact if params.weights == PairWeights::Area => {
-            let kernel = params.kernel.resolve()?;
-            weighted::exact_area(emb, mass, params, kernel)
+            // Refuses a build this processor lacks, as for vertex weights; the pass itself
+            // runs the portable build (`weighted.rs`).
+            params.kernel.resolve()?;
+            weighted::exact_area(emb, mass, params)
         }
         PairMode::Exact => {
             let kernel = params.kernel.resolve()?;

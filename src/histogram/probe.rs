@@ -185,7 +185,7 @@ pub(super) fn farthest_pairs_probe<T: Real>(
             let mut near_best = Vec::new();
             let mut limit = 4096;
             for q in 0..nj {
-                let col = g.col(q).try_as_col_major().expect("contiguous").as_slice();
+                let col = super::exact::column(g.as_ref(), q);
                 let rq = norms[j0 + q];
                 for (r, (&rp, &gpq)) in probe_norms.iter().zip(col).enumerate() {
                     let d2 = T::d2(rp, rq, gpq);

@@ -14,11 +14,12 @@
 //! 10,000). Moments are weighted.
 //!
 //! Both passes are portable Rust (faer's product dispatches on the processor at run time), so
-//! `histogram.kernel` changes nothing here but is still checked; precision is always `f64`.
+//! `histogram.kernel` changes nothing here (a build the processor lacks is still refused, by
+//! the entry point); precision is always `f64`.
 //! Area weights cost two portable passes where vertex weights cost one pass of the fastest
 //! build.
 
-use super::exact::{exact, Binning, Exact, FIXED};
+use super::exact::{column, exact, Binning, Exact, FIXED};
 use super::portable::{bin_near, squared_distances, CHUNK};
 use super::{HistogramError, HistogramParams, Kernel, PairHistogram, PairMode, PairWeights};
 use crate::embed::Embedding;
@@ -65,7 +66,6 @@ pub(super) fn exact_area(
     emb: &Embedding,
     mass: &[f64],
     params: &HistogramParams,
-    kernel: Kernel,
 ) -> Result<PairHistogram, HistogramError> {
     let n = emb.n;
     let total = check_mass(mass, n)?;
@@ -73,7 +73,6 @@ pub(super) fn exact_area(
     // distances are these bit for bit (the same tiles, products and recomputed pairs), so
     // that the closest pair is in bin 0 and the farthest in the top bin. A certified build's
     // extremes are of directly computed distances, which can differ in the last bits.
-    kernel.check()?;
     let vertex = HistogramParams {
         weights: PairWeights::Vertex,
         pairs: PairMode::Exact,
@@ -200,11 +199,7 @@ fn tile(
     let mut idx = [0u32; CHUNK];
     for (c, (&rq, &wq)) in nj.iter().zip(uj).enumerate() {
         let rows = if diagonal { c } else { ni.len() };
-        let col = &g
-            .col(c)
-            .try_as_col_major()
-            .expect("contiguous tile")
-            .as_slice()[..rows];
+        let col = &column(g, c)[..rows];
         let chunks = ni[..rows].chunks(CHUNK).zip(col.chunks(CHUNK));
         for (k, (nr, gc)) in chunks.enumerate() {
             let m = nr.len();
